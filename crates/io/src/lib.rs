@@ -1,1 +1,13 @@
-//! (being written)
+//! Readers and writers for the Python data files research datasets ship: `.npy` arrays
+//! (read whole or memory-mapped), `.npz` archives, and pickles of numpy arrays (read by a
+//! small safe pickle machine that never executes code).
+//!
+//! One array type, [`npy::NpyArray`], is shared by every format. Every error names the
+//! file it concerns ([`Error`]).
+
+mod atomic;
+mod error;
+pub mod npy;
+
+pub use error::{Error, Result};
+pub use npy::{ArrayData, ByteOrder, DType, NpyArray, NpyMmap};

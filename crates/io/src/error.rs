@@ -1,0 +1,49 @@
+//! The crate's error type: one line naming the file and what is wrong with it.
+
+use std::path::{Path, PathBuf};
+
+/// Errors from reading or writing npy, npz and pickle files.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// The operating system refused an operation on the file.
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file is not a valid `.npy` file (bad magic, header, length, ...).
+    #[error("{}: invalid npy file: {message}", path.display())]
+    Npy { path: PathBuf, message: String },
+    /// The array's element type is not one this crate decodes.
+    #[error("{}: unsupported numpy dtype {descr:?} (supported: bool, int8-64, uint8-64, float32, float64)", path.display())]
+    UnsupportedDtype { path: PathBuf, descr: String },
+    /// An array's values cannot be converted to the requested type.
+    #[error("{}: {message}", path.display())]
+    Conversion { path: PathBuf, message: String },
+    /// An array was built from a shape and data that do not agree.
+    #[error("invalid array: {0}")]
+    InvalidArray(String),
+    /// Data handed to a writer is inconsistent (e.g. shape does not match length).
+    #[error("{}: cannot write: {message}", path.display())]
+    InvalidInput { path: PathBuf, message: String },
+}
+
+/// Shorthand for results with this crate's [`Error`].
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+impl Error {
+    pub(crate) fn io(path: &Path, source: std::io::Error) -> Self {
+        Error::Io {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
+
+    pub(crate) fn npy(path: &Path, message: impl Into<String>) -> Self {
+        Error::Npy {
+            path: path.to_path_buf(),
+            message: message.into(),
+        }
+    }
+}

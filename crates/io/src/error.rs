@@ -15,6 +15,9 @@ pub enum Error {
     /// The file is not a valid `.npy` file (bad magic, header, length, ...).
     #[error("{}: invalid npy file: {message}", path.display())]
     Npy { path: PathBuf, message: String },
+    /// The file is not a valid `.npz` archive, or a member is missing.
+    #[error("{}: invalid npz archive: {message}", path.display())]
+    Npz { path: PathBuf, message: String },
     /// The array's element type is not one this crate decodes.
     #[error("{}: unsupported numpy dtype {descr:?} (supported: bool, int8-64, uint8-64, float32, float64)", path.display())]
     UnsupportedDtype { path: PathBuf, descr: String },

@@ -8,6 +8,8 @@
 mod atomic;
 mod error;
 pub mod npy;
+pub mod npz;
 
 pub use error::{Error, Result};
 pub use npy::{ArrayData, ByteOrder, DType, NpyArray, NpyMmap};
+pub use npz::{NpzCompression, NpzReader};

@@ -1,1 +1,57 @@
-//! (being written)
+//! hava's head-pose core: rotations and their representations ([`rotation`]), per-frame
+//! pose tracks with resampling, scaling, offsets and the pose metrics ([`track`]), the
+//! paper's Gaussian smoothing of pose tracks ([`smoothing`]), and applying a pose to mesh
+//! vertices about a pivot with per-vertex weights ([`apply`]).
+//!
+//! A pose is a rotation vector (axis-angle, radians) per frame, as the paper's PsM outputs
+//! it: the head's rotation relative to the first frame. Everything here works on plain arrays
+//! (`&[[f32; 3]]` vertices, `[f64; 3]` rotation vectors) and knows nothing of mesh or pose
+//! file formats; importers build tracks with [`PoseTrack::from_euler_degrees`],
+//! [`PoseTrack::from_matrices`] or [`PoseTrack::new`]. Arithmetic is f64 throughout; vertex
+//! positions are f32 in and out.
+
+pub mod apply;
+pub mod rotation;
+pub mod smoothing;
+pub mod track;
+
+pub use apply::{
+    HeightFalloff, PoseRig, apply_pose, apply_pose_in_place, apply_pose_sequence, default_pivot,
+};
+pub use rotation::{
+    Axis, EulerConvention, EulerFrame, Matrix3, Matrix4, Rotation, Similarity, nearest_rotation,
+};
+pub use smoothing::{Boundary, GaussianSmoothing};
+pub use track::{PoseStats, PoseTrack};
+
+/// Everything that can go wrong with pose data. None of these concern files (this crate reads
+/// none); importers add the path.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PoseError {
+    #[error("non-finite value in {0}")]
+    NonFinite(String),
+    #[error("not a rotation matrix (determinant {det:.3e}, must be > 0 and not near 0): {matrix}")]
+    NotARotation { det: f64, matrix: String },
+    #[error("degenerate input: {0}")]
+    Degenerate(String),
+    #[error(
+        "unknown Euler sequence {0:?}: expected three of x,y,z (extrinsic) or of X,Y,Z (intrinsic), no two consecutive axes equal"
+    )]
+    BadEulerSequence(String),
+    #[error("invalid frame rate {0}: must be finite and > 0")]
+    InvalidFps(f64),
+    #[error("invalid smoothing parameters: {0}")]
+    InvalidSmoothing(String),
+    #[error("weight {value} of vertex {index} is not in [0, 1]")]
+    InvalidWeight { index: usize, value: f32 },
+    #[error("invalid weight falloff: {0}")]
+    InvalidFalloff(String),
+    #[error("{what}: expected {expected}, got {actual}")]
+    LengthMismatch {
+        what: &'static str,
+        expected: usize,
+        actual: usize,
+    },
+    #[error("{0} is empty")]
+    Empty(&'static str),
+}

@@ -67,10 +67,8 @@ impl BoundingBox {
             max: first,
         };
         for p in points {
-            for k in 0..3 {
-                bb.min[k] = bb.min[k].min(p[k]);
-                bb.max[k] = bb.max[k].max(p[k]);
-            }
+            bb.min = [0, 1, 2].map(|k| bb.min[k].min(p[k]));
+            bb.max = [0, 1, 2].map(|k| bb.max[k].max(p[k]));
         }
         Some(bb)
     }

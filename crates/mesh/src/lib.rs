@@ -6,8 +6,11 @@
 //! This crate knows nothing of models, audio or terminals. Every error that concerns a
 //! file names the file ([`MeshError`]).
 
+mod atomic;
 mod error;
 pub mod geometry;
+pub mod obj;
+pub mod ply;
 pub mod topology;
 
 use std::path::Path;
@@ -72,6 +75,25 @@ impl Mesh {
         };
         mesh.validate()?;
         Ok(mesh)
+    }
+
+    /// Reads an `.obj` or `.ply` file (by extension, case-insensitive), validated.
+    pub fn load(path: impl AsRef<Path>) -> Result<Self> {
+        let path = path.as_ref();
+        match MeshFormat::from_path(path)? {
+            MeshFormat::Obj => obj::read_obj(path),
+            MeshFormat::Ply => ply::read_ply(path),
+        }
+    }
+
+    /// Writes an `.obj` or `.ply` file (by extension; PLY as binary little endian),
+    /// atomically (temporary file in the same directory, then rename).
+    pub fn save(&self, path: impl AsRef<Path>) -> Result<()> {
+        let path = path.as_ref();
+        match MeshFormat::from_path(path)? {
+            MeshFormat::Obj => obj::write_obj(self, path),
+            MeshFormat::Ply => ply::write_ply(self, path, ply::PlyEncoding::BinaryLittleEndian),
+        }
     }
 
     pub fn num_vertices(&self) -> usize {

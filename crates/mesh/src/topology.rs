@@ -130,6 +130,56 @@ pub fn edges(faces: &[[u32; 3]]) -> Vec<[u32; 2]> {
     all
 }
 
+/// Edges used by exactly one face (the mesh's open borders), as `[a, b]` with `a < b`,
+/// sorted. Edges used by three or more faces (non-manifold) are not boundary edges.
+pub fn boundary_edges(faces: &[[u32; 3]]) -> Vec<[u32; 2]> {
+    let mut all: Vec<[u32; 2]> = Vec::with_capacity(faces.len() * 3);
+    for &[a, b, c] in faces {
+        for (p, q) in [(a, b), (b, c), (c, a)] {
+            if p != q {
+                all.push([p.min(q), p.max(q)]);
+            }
+        }
+    }
+    all.sort_unstable();
+    let mut boundary = Vec::new();
+    let mut i = 0;
+    while i < all.len() {
+        let run = all[i..].iter().take_while(|e| **e == all[i]).count();
+        if run == 1 {
+            boundary.push(all[i]);
+        }
+        i += run;
+    }
+    boundary
+}
+
+/// Connected components of the graph: `(count, label of each vertex)`, labels numbered
+/// from 0 in order of each component's lowest vertex. Isolated vertices are components.
+pub fn connected_components(csr: &Csr) -> (usize, Vec<u32>) {
+    const UNSEEN: u32 = u32::MAX;
+    let mut labels = vec![UNSEEN; csr.num_vertices()];
+    let mut count = 0u32;
+    let mut stack = Vec::new();
+    for start in 0..labels.len() {
+        if labels[start] != UNSEEN {
+            continue;
+        }
+        labels[start] = count;
+        stack.push(start);
+        while let Some(u) = stack.pop() {
+            for &v in csr.neighbours(u) {
+                if labels[v as usize] == UNSEEN {
+                    labels[v as usize] = count;
+                    stack.push(v as usize);
+                }
+            }
+        }
+        count += 1;
+    }
+    (count as usize, labels)
+}
+
 /// Euler characteristic `V - E + F` (2 for a closed sphere-like surface; each boundary
 /// loop and handle lowers it). `E` counts the undirected edges of [`edges`].
 pub fn euler_characteristic(num_vertices: usize, faces: &[[u32; 3]]) -> i64 {
@@ -251,6 +301,21 @@ mod tests {
         assert_eq!(csr.neighbours(6), &[3, 7]);
         assert_eq!(csr.neighbours(8), &[4, 5, 7]);
         assert_eq!(csr.degrees(), vec![3, 4, 2, 4, 6, 4, 2, 4, 3]);
+        // The 8 outer edges of the square, each used by one triangle.
+        let boundary = boundary_edges(&faces);
+        let outer = [
+            [0, 1],
+            [1, 2],
+            [2, 5],
+            [5, 8],
+            [7, 8],
+            [6, 7],
+            [3, 6],
+            [0, 3],
+        ];
+        let mut outer = outer.to_vec();
+        outer.sort_unstable();
+        assert_eq!(boundary, outer);
         assert!(csr.is_symmetric());
         // A disc: V - E + F = 9 - 16 + 8 = 1.
         assert_eq!(euler_characteristic(9, &faces), 1);
@@ -262,6 +327,19 @@ mod tests {
         assert_eq!(csr.neighbours(0), &[1]);
         assert_eq!(csr.neighbours(1), &[0, 2]);
         assert_eq!(csr.neighbours(2), &[1]);
+    }
+
+    #[test]
+    fn components_of_two_triangles_and_an_isolated_vertex() {
+        let csr = Csr::from_faces(7, &[[4, 5, 6], [0, 2, 1]]).unwrap();
+        let (count, labels) = connected_components(&csr);
+        assert_eq!(count, 3);
+        assert_eq!(labels, vec![0, 0, 0, 1, 2, 2, 2]);
+    }
+
+    #[test]
+    fn closed_tetrahedron_has_no_boundary() {
+        assert!(boundary_edges(&[[0, 1, 2], [0, 3, 1], [1, 3, 2], [2, 3, 0]]).is_empty());
     }
 
     #[test]

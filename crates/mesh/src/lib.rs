@@ -9,6 +9,7 @@
 mod atomic;
 mod error;
 pub mod geometry;
+pub mod info;
 pub mod obj;
 pub mod ply;
 pub mod topology;
@@ -17,6 +18,7 @@ use std::path::Path;
 
 pub use error::{MeshError, Result};
 pub use geometry::{BoundingBox, LikelyUnits};
+pub use info::MeshInfo;
 pub use topology::Csr;
 
 /// A per-corner attribute with its own index buffer, as OBJ stores texture coordinates and
@@ -162,6 +164,11 @@ impl Mesh {
         self.bounding_box().map_or(LikelyUnits::Unknown, |b| {
             LikelyUnits::from_diagonal(b.diagonal())
         })
+    }
+
+    /// A human-readable summary (counts, components, holes, size, units, hash).
+    pub fn info(&self) -> Result<MeshInfo> {
+        MeshInfo::of(self)
     }
 
     /// Checks that `other` has this mesh's (the template's) topology: same vertex count and identical faces

@@ -172,3 +172,40 @@ fn wrong_topology_is_reported_against_a_real_template() {
     );
     assert!(err.to_string().starts_with(&prefix), "{err}");
 }
+
+fn assert_info_matches(mesh: &Mesh, expected: &serde_json::Value) {
+    let info = mesh.info().unwrap();
+    let reference = expected["components_and_boundary_loops"]
+        .as_array()
+        .unwrap();
+    assert_eq!(info.num_components as u64, reference[0].as_u64().unwrap());
+    assert_eq!(
+        info.num_boundary_loops as u64,
+        reference[1].as_u64().unwrap()
+    );
+    assert_eq!(
+        info.euler_characteristic,
+        expected["euler_characteristic"].as_i64().unwrap()
+    );
+    assert_eq!(
+        format!("{:016x}", info.topology_hash),
+        expected["topology_hash"].as_str().unwrap()
+    );
+}
+
+#[test]
+fn info_matches_scipy_components_and_boundary_loops() {
+    let expected = read_json("topology_expected.json");
+    let mesh = Mesh::load(fixture(expected["file"].as_str().unwrap())).unwrap();
+    assert_info_matches(&mesh, &expected);
+    let edges = expected["edges"].as_array().unwrap().len();
+    assert_eq!(mesh.info().unwrap().num_edges, edges);
+
+    let Some(path) = flame_path() else { return };
+    if !fixture("flame_expected.json").exists() {
+        eprintln!("SKIPPED: flame_expected.json not found (fixture script ran without FLAME)");
+        return;
+    }
+    let flame = Mesh::load(path).unwrap();
+    assert_info_matches(&flame, &read_json("flame_expected.json"));
+}

@@ -9,6 +9,24 @@
 //! file formats; importers build tracks with [`PoseTrack::from_euler_degrees`],
 //! [`PoseTrack::from_matrices`] or [`PoseTrack::new`]. Arithmetic is f64 throughout; vertex
 //! positions are f32 in and out.
+//!
+//! ```
+//! use hava_pose::{GaussianSmoothing, HeightFalloff, PoseRig, PoseTrack, default_pivot};
+//!
+//! // Two frames of a 3-vertex "mesh", and a pose track (e.g. PsM output at 60 fps).
+//! let template = vec![[0.0f32, 0.1, 0.0], [0.0, -0.05, 0.02], [0.0, -0.15, 0.0]];
+//! let track = PoseTrack::new(vec![[0.0, 0.0, 0.0], [0.05, 0.1, 0.0]], 60.0)?
+//!     .relative_to_first()
+//!     .scaled(0.8)?
+//!     .smoothed(&GaussianSmoothing::paper());
+//! let pivot = default_pivot(&template)?;
+//! let weights = HeightFalloff::for_mesh(&template, pivot)?.weights(&template)?;
+//! let rig = PoseRig::new(pivot, Some(&weights))?;
+//! let mut frames: Vec<[f32; 3]> = [template.clone(), template.clone()].concat();
+//! rig.apply_sequence(&mut frames, template.len(), &track)?;
+//! println!("mean angular speed {} rad/frame", track.mean_abs_change());
+//! # Ok::<(), hava_pose::PoseError>(())
+//! ```
 
 pub mod apply;
 pub mod rotation;

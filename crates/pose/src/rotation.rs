@@ -50,6 +50,7 @@ impl Rotation {
     };
 
     /// From a rotation vector (axis times angle, radians). Exact identity for the zero vector.
+    /// Non-finite input gives a non-finite rotation; [`Rotation::try_from_rotvec`] checks.
     pub fn from_rotvec(v: [f64; 3]) -> Rotation {
         let angle = norm3(v);
         let scale = if angle <= SMALL_ANGLE {
@@ -99,7 +100,7 @@ impl Rotation {
     pub fn from_quat_wxyz(q: [f64; 4]) -> Result<Rotation, PoseError> {
         check_finite(&q, "quaternion")?;
         let n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
-        if !(n > 1e-12) {
+        if n <= 1e-12 {
             return Err(PoseError::Degenerate(format!(
                 "quaternion {q:?} has (near) zero norm"
             )));
@@ -309,7 +310,8 @@ impl Rotation {
         Rotation { q: [w, -x, -y, -z] }
     }
 
-    /// `self^-1 * other`: the rotation that takes `self` to `other` (in `self`'s frame).
+    /// `base^-1 * self`: this rotation relative to `base`, so that
+    /// `base * self.relative_to(base) == self` (the paper's `p_0^-1 p_i`).
     pub fn relative_to(&self, base: &Rotation) -> Rotation {
         base.inverse().compose(self)
     }
@@ -495,7 +497,8 @@ pub fn nearest_rotation(m: Matrix3) -> Result<Matrix3, PoseError> {
     check_finite(m.as_flattened(), "rotation matrix")?;
     let det = det3(&m);
     let scale = frobenius(&m);
-    if !(det > 1e-12 * scale * scale * scale) {
+    // Entries are finite (checked above), so the comparison is total.
+    if det <= 1e-12 * scale * scale * scale {
         return Err(PoseError::NotARotation {
             det,
             matrix: format!("{m:?}"),

@@ -54,7 +54,7 @@ impl GaussianSmoothing {
                 "sigma {sigma} must be finite and > 0"
             )));
         }
-        if window % 2 == 0 || window > MAX_WINDOW {
+        if window.is_multiple_of(2) || window > MAX_WINDOW {
             return Err(PoseError::InvalidSmoothing(format!(
                 "window {window} must be odd and at most {MAX_WINDOW}"
             )));

@@ -163,7 +163,10 @@ impl PoseTrack {
             return self.clone();
         };
         let inv_first = Rotation::from_rotvec(*first).inverse();
-        self.map_rotations(|r| inv_first.compose(&r))
+        let mut relative = self.map_rotations(|r| inv_first.compose(&r));
+        // Exactly the identity, not p0^-1 p0 with rounding noise.
+        relative.rotvecs[0] = [0.0; 3];
+        relative
     }
 
     /// Scales the motion: each frame's rotation relative to the first frame is scaled,

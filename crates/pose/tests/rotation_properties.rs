@@ -72,6 +72,9 @@ fn is_proper(conv: &EulerConvention) -> bool {
 }
 
 proptest! {
+    // Integration tests have no lib.rs beside them to keep a regressions file.
+    #![proptest_config(ProptestConfig { failure_persistence: None, ..ProptestConfig::default() })]
+
     #[test]
     fn rotvec_matrix_rotvec_round_trip(v in rotvec(PI - 1e-6)) {
         let back = Rotation::from_matrix(Rotation::from_rotvec(v).to_matrix()).unwrap().to_rotvec();

@@ -35,6 +35,7 @@ pub mod track;
 
 pub use apply::{
     HeightFalloff, PoseRig, apply_pose, apply_pose_in_place, apply_pose_sequence, default_pivot,
+    default_pivot_along,
 };
 pub use rotation::{
     Axis, EulerConvention, EulerFrame, Matrix3, Matrix4, Rotation, Similarity, nearest_rotation,

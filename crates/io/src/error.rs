@@ -18,6 +18,16 @@ pub enum Error {
     /// The file is not a valid `.npz` archive, or a member is missing.
     #[error("{}: invalid npz archive: {message}", path.display())]
     Npz { path: PathBuf, message: String },
+    /// The file is not a pickle this reader understands, or is corrupt or truncated.
+    #[error("{}: invalid pickle: {message}", path.display())]
+    Pickle { path: PathBuf, message: String },
+    /// The pickle names a Python global outside the whitelist (it could run code).
+    #[error("{}: pickle refers to the Python global {module}.{name}, which is not allowed (only numpy arrays, numpy scalars and plain containers are decoded; nothing is executed)", path.display())]
+    ForbiddenGlobal {
+        path: PathBuf,
+        module: String,
+        name: String,
+    },
     /// The array's element type is not one this crate decodes.
     #[error("{}: unsupported numpy dtype {descr:?} (supported: bool, int8-64, uint8-64, float32, float64)", path.display())]
     UnsupportedDtype { path: PathBuf, descr: String },

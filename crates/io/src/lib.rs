@@ -9,7 +9,9 @@ mod atomic;
 mod error;
 pub mod npy;
 pub mod npz;
+pub mod pickle;
 
 pub use error::{Error, Result};
 pub use npy::{ArrayData, ByteOrder, DType, NpyArray, NpyMmap};
 pub use npz::{NpzCompression, NpzReader};
+pub use pickle::PyValue;

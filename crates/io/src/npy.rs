@@ -440,6 +440,10 @@ impl NpyArray {
         self.origin.as_deref()
     }
 
+    pub(crate) fn set_origin(&mut self, origin: Arc<Path>) {
+        self.origin = Some(origin);
+    }
+
     /// Whether storage order and C order coincide (C order, or at most one axis longer
     /// than 1).
     fn storage_is_c_order(&self) -> bool {

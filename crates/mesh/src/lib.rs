@@ -12,6 +12,7 @@ pub mod geometry;
 pub mod info;
 pub mod obj;
 pub mod ply;
+pub mod regions;
 pub mod topology;
 
 use std::path::Path;

@@ -1,0 +1,317 @@
+//! The model checkpoint: one safetensors file holding the weights (named by where they
+//! live: `alm.conv0.weight`, `fsm.gcn3.w1.bias`, `psm.lstm.weight_hh_l1`, ...) and, in its
+//! string metadata, everything needed to use them safely:
+//!
+//! | key                  | value                                                   |
+//! |----------------------|---------------------------------------------------------|
+//! | `hava.format`        | `hava-model/1`                                          |
+//! | `hava.config`        | the full [`ModelConfig`] as TOML                        |
+//! | `hava.feature`       | JSON `{backend, dim, window, settings}` (copy of config) |
+//! | `hava.vertex_count`  | template vertex count, decimal                          |
+//! | `hava.topology_hash` | caller's topology hash, 16 hex digits                   |
+//! | `hava.provenance`    | free-form JSON (command, data, epochs, git rev, ...)    |
+//!
+//! Writes go to a temporary file in the same directory, then rename. Loads read the file
+//! once (allocation bounded by its length), check it, and report what differs from what
+//! the caller expects.
+
+use std::collections::{BTreeMap, HashMap};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use candle_core::{DType, Device, Tensor};
+use candle_nn::{VarBuilder, VarMap};
+use safetensors::SafeTensors;
+
+use crate::config::ModelConfig;
+use crate::error::{ModelError, Result};
+use crate::psm::Psm;
+use crate::stage1::Stage1;
+
+/// Format tag written to and required from every checkpoint.
+pub const FORMAT: &str = "hava-model/1";
+
+/// What a checkpoint says about itself.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CheckpointMeta {
+    pub config: ModelConfig,
+    pub vertex_count: usize,
+    pub topology_hash: u64,
+    pub provenance: serde_json::Value,
+}
+
+/// What the caller is about to use a checkpoint with; `None` fields are not checked.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Expected {
+    pub vertex_count: Option<usize>,
+    pub topology_hash: Option<u64>,
+    /// Feature backend name (`features.backend`).
+    pub feature_backend: Option<String>,
+    /// Values per feature frame (`features.dim`).
+    pub feature_dim: Option<usize>,
+}
+
+/// A loaded checkpoint: its metadata and weights.
+#[derive(Debug, Clone)]
+pub struct Checkpoint {
+    pub path: PathBuf,
+    pub meta: CheckpointMeta,
+    pub tensors: HashMap<String, Tensor>,
+}
+
+/// The named tensors of a VarMap (what training holds), for [`save`].
+pub fn varmap_tensors(varmap: &VarMap) -> BTreeMap<String, Tensor> {
+    let data = varmap
+        .data()
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner());
+    data.iter()
+        .map(|(name, var)| (name.clone(), var.as_tensor().clone()))
+        .collect()
+}
+
+fn feature_json(cfg: &ModelConfig) -> String {
+    serde_json::json!({
+        "backend": cfg.features.backend,
+        "dim": cfg.features.dim,
+        "window": cfg.features.window,
+        "settings": cfg.features.settings,
+    })
+    .to_string()
+}
+
+/// Writes weights and metadata atomically to `path`.
+pub fn save(path: &Path, meta: &CheckpointMeta, tensors: &BTreeMap<String, Tensor>) -> Result<()> {
+    let ck_err = |message: String| ModelError::Checkpoint {
+        path: path.to_path_buf(),
+        message,
+    };
+    let mut info = HashMap::new();
+    info.insert("hava.format".to_string(), FORMAT.to_string());
+    info.insert("hava.config".to_string(), meta.config.to_toml_string());
+    info.insert("hava.feature".to_string(), feature_json(&meta.config));
+    info.insert(
+        "hava.vertex_count".to_string(),
+        meta.vertex_count.to_string(),
+    );
+    info.insert(
+        "hava.topology_hash".to_string(),
+        format!("{:016x}", meta.topology_hash),
+    );
+    info.insert("hava.provenance".to_string(), meta.provenance.to_string());
+    let tensors = tensors
+        .iter()
+        .map(|(name, t)| Ok((name.as_str(), t.to_dtype(DType::F32)?.contiguous()?)))
+        .collect::<Result<Vec<_>>>()?;
+    let bytes = safetensors::serialize(tensors, Some(info))
+        .map_err(|e| ck_err(format!("cannot serialise: {e}")))?;
+
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let file_name = path
+        .file_name()
+        .ok_or_else(|| ck_err("path has no file name".into()))?;
+    let tmp = dir.join(format!(
+        ".{}.tmp{}",
+        file_name.to_string_lossy(),
+        std::process::id()
+    ));
+    let io_err = |what: &'static str, err: std::io::Error| ModelError::Io {
+        path: path.to_path_buf(),
+        what,
+        err,
+    };
+    let write = || -> std::io::Result<()> {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(&bytes)?;
+        f.sync_all()
+    };
+    if let Err(e) = write() {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(io_err("cannot write checkpoint", e));
+    }
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        io_err("cannot move checkpoint into place", e)
+    })
+}
+
+impl Checkpoint {
+    /// Reads and checks a checkpoint; `expected` lists what it must match.
+    pub fn load(path: &Path, expected: &Expected, device: &Device) -> Result<Self> {
+        let bytes = std::fs::read(path).map_err(|err| ModelError::Io {
+            path: path.to_path_buf(),
+            what: "cannot read checkpoint",
+            err,
+        })?;
+        Self::from_bytes(path, &bytes, expected, device)
+    }
+
+    /// As [`Checkpoint::load`], from bytes already read from `path`.
+    pub fn from_bytes(
+        path: &Path,
+        bytes: &[u8],
+        expected: &Expected,
+        device: &Device,
+    ) -> Result<Self> {
+        let ck_err = |message: String| ModelError::Checkpoint {
+            path: path.to_path_buf(),
+            message,
+        };
+        let st = SafeTensors::deserialize(bytes).map_err(|e| {
+            ck_err(format!(
+                "not a readable safetensors file (truncated or corrupt?): {e:?}"
+            ))
+        })?;
+        let (_, header) = SafeTensors::read_metadata(bytes)
+            .map_err(|e| ck_err(format!("unreadable safetensors header: {e:?}")))?;
+        let info = header.metadata().clone().unwrap_or_default();
+        let get = |key: &str| {
+            info.get(key).ok_or_else(|| {
+                ck_err(format!(
+                    "metadata lacks '{key}' (not a hava model checkpoint?)"
+                ))
+            })
+        };
+        let format = get("hava.format")?;
+        if format != FORMAT {
+            return Err(ck_err(format!(
+                "format '{format}', this build reads '{FORMAT}'"
+            )));
+        }
+        let config = ModelConfig::from_toml_str(
+            get("hava.config")?,
+            &format!("{} [hava.config]", path.display()),
+        )?;
+        let vertex_count: usize = get("hava.vertex_count")?
+            .parse()
+            .map_err(|e| ck_err(format!("hava.vertex_count is not a count: {e}")))?;
+        let topology_hash = u64::from_str_radix(get("hava.topology_hash")?, 16)
+            .map_err(|e| ck_err(format!("hava.topology_hash is not hex: {e}")))?;
+        let provenance: serde_json::Value = serde_json::from_str(get("hava.provenance")?)
+            .map_err(|e| ck_err(format!("hava.provenance is not JSON: {e}")))?;
+        if get("hava.feature")? != &feature_json(&config) {
+            return Err(ck_err(
+                "hava.feature disagrees with the [features] of hava.config".into(),
+            ));
+        }
+
+        let mismatch = |message: String| ModelError::Mismatch {
+            path: path.to_path_buf(),
+            message,
+        };
+        if let Some(n) = expected.vertex_count
+            && n != vertex_count
+        {
+            return Err(mismatch(format!(
+                "trained for {vertex_count} vertices, the template has {n}"
+            )));
+        }
+        if let Some(h) = expected.topology_hash
+            && h != topology_hash
+        {
+            return Err(mismatch(format!(
+                "trained on topology {topology_hash:016x}, the template's is {h:016x} (same vertex count, other connectivity?)"
+            )));
+        }
+        if let Some(b) = &expected.feature_backend
+            && *b != config.features.backend
+        {
+            return Err(mismatch(format!(
+                "trained on '{}' features, the caller supplies '{b}'",
+                config.features.backend
+            )));
+        }
+        if let Some(d) = expected.feature_dim
+            && d != config.features.dim
+        {
+            return Err(mismatch(format!(
+                "trained on {}-dim features, the caller supplies {d}-dim",
+                config.features.dim
+            )));
+        }
+
+        let mut tensors = HashMap::new();
+        for (name, view) in st.tensors() {
+            if view.dtype() != safetensors::Dtype::F32 {
+                return Err(ck_err(format!(
+                    "tensor '{name}' is {:?}, expected F32",
+                    view.dtype()
+                )));
+            }
+            let t = candle_core::safetensors::Load::load(&view, device)
+                .map_err(|e| ck_err(format!("tensor '{name}': {e}")))?;
+            let finite = t
+                .flatten_all()?
+                .to_vec1::<f32>()?
+                .iter()
+                .all(|v| v.is_finite());
+            if !finite {
+                return Err(ck_err(format!(
+                    "tensor '{name}' holds NaN or infinite values"
+                )));
+            }
+            tensors.insert(name, t);
+        }
+        Ok(Self {
+            path: path.to_path_buf(),
+            meta: CheckpointMeta {
+                config,
+                vertex_count,
+                topology_hash,
+                provenance,
+            },
+            tensors,
+        })
+    }
+
+    /// A VarBuilder over the weights (read-only).
+    pub fn var_builder(&self) -> VarBuilder<'static> {
+        let device = self
+            .tensors
+            .values()
+            .next()
+            .map(|t| t.device().clone())
+            .unwrap_or(Device::Cpu);
+        VarBuilder::from_tensors(self.tensors.clone(), DType::F32, &device)
+    }
+
+    /// Stage 1 with these weights for the mesh given as CSR (see [`Stage1::new`]).
+    pub fn stage1(&self, offsets: &[u32], indices: &[u32]) -> Result<Stage1> {
+        let n = offsets.len().saturating_sub(1);
+        if n != self.meta.vertex_count {
+            return Err(ModelError::Mismatch {
+                path: self.path.clone(),
+                message: format!(
+                    "trained for {} vertices, the neighbour graph has {n}",
+                    self.meta.vertex_count
+                ),
+            });
+        }
+        Stage1::new(&self.meta.config, offsets, indices, self.var_builder())
+            .map_err(|e| self.wrap(e))
+    }
+
+    /// The pose module with these weights.
+    pub fn psm(&self) -> Result<Psm> {
+        Psm::new(&self.meta.config, self.var_builder().pp("psm")).map_err(|e| self.wrap(e))
+    }
+
+    /// Missing or misshapen weights surface as candle errors; name the file.
+    fn wrap(&self, e: ModelError) -> ModelError {
+        match e {
+            ModelError::Candle(e) => {
+                // candle appends a backtrace when RUST_BACKTRACE is set; keep the one-line cause.
+                let text = e.to_string();
+                let message = text.lines().next().unwrap_or_default().to_string();
+                ModelError::Checkpoint {
+                    path: self.path.clone(),
+                    message,
+                }
+            }
+            other => other,
+        }
+    }
+}

@@ -1,0 +1,104 @@
+//! Fusion module (FsM): GraphConv layers over the mesh, then Linear -> 3 displacement.
+//!
+//! GraphConv is pytorch3d's: `y_i = w0(x_i) + sum_{j in N(i)} w1(x_j)` where `w0` and `w1`
+//! are Linear layers with biases (so the neighbour term carries `deg(i) * b1`). Layer 0
+//! maps the concatenated [local, global, mlm] feature to `hidden` and has no residual
+//! (its input and output widths differ); layers 1.. are `x + GraphConv(x)`. Every layer is
+//! followed by a LeakyReLU. The `lg-mlp` ablation drops `w1` and the neighbour term.
+//! Weights: `fsm.gcn{k}.w0`, `fsm.gcn{k}.w1`, `fsm.out`.
+
+use candle_core::{Module, Tensor};
+use candle_nn::{Linear, VarBuilder};
+
+use crate::config::ModelConfig;
+use crate::error::Result;
+use crate::graph::NeighbourGraph;
+
+/// One pytorch3d-style graph convolution.
+#[derive(Debug, Clone)]
+pub struct GraphConv {
+    w0: Linear,
+    /// None in the no-edges ablation.
+    w1: Option<Linear>,
+}
+
+/// Applies a Linear to every row of a (B, N, C) tensor as one matrix product.
+pub(crate) fn linear_rows(linear: &Linear, x: &Tensor) -> Result<Tensor> {
+    let (b, n, c) = x.dims3()?;
+    let y = linear.forward(&x.reshape((b * n, c))?)?;
+    let out = y.dim(1)?;
+    Ok(y.reshape((b, n, out))?)
+}
+
+impl GraphConv {
+    pub fn new(in_dim: usize, out_dim: usize, use_edges: bool, vb: VarBuilder) -> Result<Self> {
+        let w0 = candle_nn::linear(in_dim, out_dim, vb.pp("w0"))?;
+        let w1 = if use_edges {
+            Some(candle_nn::linear(in_dim, out_dim, vb.pp("w1"))?)
+        } else {
+            None
+        };
+        Ok(Self { w0, w1 })
+    }
+
+    /// `x (B, N, in)` -> `(B, N, out)`.
+    pub fn forward(&self, x: &Tensor, graph: &NeighbourGraph) -> Result<Tensor> {
+        let own = linear_rows(&self.w0, x)?;
+        match &self.w1 {
+            Some(w1) => Ok((own + graph.neighbour_sum(&linear_rows(w1, x)?)?)?),
+            None => Ok(own),
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct Fsm {
+    layers: Vec<GraphConv>,
+    out: Linear,
+    leaky_slope: f64,
+}
+
+impl Fsm {
+    /// `vb` is the `fsm` path of the model.
+    pub fn new(cfg: &ModelConfig, vb: VarBuilder) -> Result<Self> {
+        let s = &cfg.fsm;
+        let mut layers = Vec::with_capacity(s.layers);
+        let mut width = cfg.fsm_in_dim();
+        for k in 0..s.layers {
+            layers.push(GraphConv::new(
+                width,
+                s.hidden,
+                cfg.variant.has_edges(),
+                vb.pp(format!("gcn{k}")),
+            )?);
+            width = s.hidden;
+        }
+        let out = candle_nn::linear(s.hidden, 3, vb.pp("out"))?;
+        Ok(Self {
+            layers,
+            out,
+            leaky_slope: s.leaky_slope,
+        })
+    }
+
+    /// The GraphConv layers, in order.
+    pub fn layers(&self) -> &[GraphConv] {
+        &self.layers
+    }
+
+    /// Output of layer `k` (with residual and activation) for its input `x`.
+    pub fn layer_forward(&self, k: usize, x: &Tensor, graph: &NeighbourGraph) -> Result<Tensor> {
+        let y = self.layers[k].forward(x, graph)?;
+        let y = if k == 0 { y } else { (y + x)? };
+        Ok(candle_nn::ops::leaky_relu(&y, self.leaky_slope)?)
+    }
+
+    /// Per-vertex features `(B, N, fsm_in_dim)` -> displacements `(B, N, 3)`.
+    pub fn forward(&self, x: &Tensor, graph: &NeighbourGraph) -> Result<Tensor> {
+        let mut x = x.clone();
+        for k in 0..self.layers.len() {
+            x = self.layer_forward(k, &x, graph)?;
+        }
+        linear_rows(&self.out, &x)
+    }
+}

@@ -1,0 +1,100 @@
+//! The mesh neighbour structure and the neighbour sum `out_i = sum_{j in N(i)} x_j` that
+//! GraphConv needs.
+//!
+//! The sum is built on `index_select` + `index_add`, whose backward passes are correct in
+//! candle 0.11 (its `scatter_add` backward is not; DESIGN.md §5). The tests check the
+//! gradient by finite differences.
+
+use candle_core::{Device, Tensor};
+
+use crate::error::{ModelError, Result};
+
+/// Neighbour lists of a mesh, in CSR form, ready for the neighbour sum.
+#[derive(Debug, Clone)]
+pub struct NeighbourGraph {
+    vertex_count: usize,
+    directed_edges: usize,
+    /// For every stored (row, neighbour) pair: the neighbour (gathered from).
+    sources: Tensor,
+    /// For every stored pair: the row (accumulated into).
+    targets: Tensor,
+}
+
+impl NeighbourGraph {
+    /// Builds the graph from CSR slices: the neighbours of vertex `i` are
+    /// `indices[offsets[i]..offsets[i + 1]]`. Each undirected mesh edge should appear once
+    /// in each direction (as `hava_mesh::topology::Csr` provides).
+    pub fn from_csr(offsets: &[u32], indices: &[u32], device: &Device) -> Result<Self> {
+        let Some((&first, _)) = offsets.split_first() else {
+            return Err(ModelError::Graph(
+                "offsets is empty (needs vertex_count + 1 entries)".into(),
+            ));
+        };
+        let vertex_count = offsets.len() - 1;
+        if vertex_count == 0 {
+            return Err(ModelError::Graph("the mesh has no vertices".into()));
+        }
+        if first != 0 {
+            return Err(ModelError::Graph(format!(
+                "offsets[0] = {first}, must be 0"
+            )));
+        }
+        if let Some(i) = offsets.windows(2).position(|w| w[1] < w[0]) {
+            return Err(ModelError::Graph(format!(
+                "offsets decrease at vertex {i}: {} then {}",
+                offsets[i],
+                offsets[i + 1]
+            )));
+        }
+        let last = offsets[vertex_count] as usize;
+        if last != indices.len() {
+            return Err(ModelError::Graph(format!(
+                "offsets end at {last} but there are {} indices",
+                indices.len()
+            )));
+        }
+        if let Some(bad) = indices.iter().find(|&&j| j as usize >= vertex_count) {
+            return Err(ModelError::Graph(format!(
+                "neighbour index {bad} out of range for {vertex_count} vertices"
+            )));
+        }
+        let targets: Vec<u32> = (0..vertex_count)
+            .flat_map(|i| {
+                let n = offsets[i + 1] - offsets[i];
+                std::iter::repeat_n(i as u32, n as usize)
+            })
+            .collect();
+        Ok(Self {
+            vertex_count,
+            directed_edges: indices.len(),
+            sources: Tensor::new(indices, device)?,
+            targets: Tensor::new(targets.as_slice(), device)?,
+        })
+    }
+
+    /// Number of vertices N.
+    pub fn vertex_count(&self) -> usize {
+        self.vertex_count
+    }
+
+    /// Number of stored (vertex, neighbour) pairs: twice the undirected edge count.
+    pub fn directed_edges(&self) -> usize {
+        self.directed_edges
+    }
+
+    /// `out[b, i, :] = sum_{j in N(i)} x[b, j, :]` for `x` of shape (B, N, C).
+    pub fn neighbour_sum(&self, x: &Tensor) -> Result<Tensor> {
+        let (_, n, _) = x.dims3()?;
+        if n != self.vertex_count {
+            return Err(ModelError::Input(format!(
+                "neighbour sum over {n} vertices, but the graph has {}",
+                self.vertex_count
+            )));
+        }
+        if self.directed_edges == 0 {
+            return Ok(x.zeros_like()?);
+        }
+        let gathered = x.index_select(&self.sources, 1)?;
+        Ok(x.zeros_like()?.index_add(&self.targets, &gathered, 1)?)
+    }
+}

@@ -1,0 +1,142 @@
+//! Stage 1: speech-feature windows + template -> animated vertices, one mesh per frame.
+//!
+//! `[ALM(d) | AGM(d) broadcast | MLM] -> FsM -> displacement; output = template + it`.
+//! Which of ALM / AGM / graph edges take part is the config's `variant`.
+
+use candle_core::{DType, Device, Tensor};
+use candle_nn::VarBuilder;
+
+use crate::agm::Agm;
+use crate::alm::Alm;
+use crate::config::ModelConfig;
+use crate::error::{ModelError, Result};
+use crate::fsm::Fsm;
+use crate::graph::NeighbourGraph;
+use crate::mlm::fourier_embedding;
+
+#[derive(Debug, Clone)]
+pub struct Stage1 {
+    cfg: ModelConfig,
+    graph: NeighbourGraph,
+    alm: Option<Alm>,
+    agm: Option<Agm>,
+    mlm: Tensor,
+    fsm: Fsm,
+}
+
+impl Stage1 {
+    /// Builds stage 1 for a mesh whose neighbour lists are the CSR slices (neighbours of
+    /// vertex i: `indices[offsets[i]..offsets[i + 1]]`, each edge in both directions).
+    /// Weights come from `vb` at the paths `alm`, `agm`, `fsm`.
+    pub fn new(
+        cfg: &ModelConfig,
+        offsets: &[u32],
+        indices: &[u32],
+        vb: VarBuilder,
+    ) -> Result<Self> {
+        cfg.validate().map_err(|message| ModelError::Config {
+            origin: "<in memory>".into(),
+            message,
+        })?;
+        let device = vb.device().clone();
+        let graph = NeighbourGraph::from_csr(offsets, indices, &device)?;
+        let n = graph.vertex_count();
+        let alm = if cfg.variant.has_alm() {
+            Some(Alm::new(cfg, n, vb.pp("alm"))?)
+        } else {
+            None
+        };
+        let agm = if cfg.variant.has_agm() {
+            Some(Agm::new(cfg, vb.pp("agm"))?)
+        } else {
+            None
+        };
+        let mlm = fourier_embedding(n, cfg.mlm.frequencies, &device)?;
+        let fsm = Fsm::new(cfg, vb.pp("fsm"))?;
+        Ok(Self {
+            cfg: cfg.clone(),
+            graph,
+            alm,
+            agm,
+            mlm,
+            fsm,
+        })
+    }
+
+    pub fn config(&self) -> &ModelConfig {
+        &self.cfg
+    }
+    pub fn graph(&self) -> &NeighbourGraph {
+        &self.graph
+    }
+    pub fn vertex_count(&self) -> usize {
+        self.graph.vertex_count()
+    }
+    pub fn alm(&self) -> Option<&Alm> {
+        self.alm.as_ref()
+    }
+    pub fn agm(&self) -> Option<&Agm> {
+        self.agm.as_ref()
+    }
+    pub fn fsm(&self) -> &Fsm {
+        &self.fsm
+    }
+    /// The constant MLM embedding, `(N, 2F + 1)`.
+    pub fn mlm(&self) -> &Tensor {
+        &self.mlm
+    }
+    pub fn device(&self) -> &Device {
+        self.mlm.device()
+    }
+
+    fn check_features(&self, features: &Tensor) -> Result<usize> {
+        let f = &self.cfg.features;
+        match features.dims() {
+            &[b, w, d] if w == f.window && d == f.dim && features.dtype() == DType::F32 => Ok(b),
+            dims => Err(ModelError::Input(format!(
+                "speech features must be f32 (frames, {}, {}) windows of backend '{}', got {:?} {dims:?}",
+                f.window,
+                f.dim,
+                f.backend,
+                features.dtype()
+            ))),
+        }
+    }
+
+    /// The per-vertex feature fed to FsM: `(B, N, fsm_in_dim)`.
+    pub fn fused_features(&self, features: &Tensor) -> Result<Tensor> {
+        let b = self.check_features(features)?;
+        let n = self.vertex_count();
+        let mut parts = Vec::with_capacity(3);
+        if let Some(alm) = &self.alm {
+            parts.push(alm.forward(features)?);
+        }
+        if let Some(agm) = &self.agm {
+            let g = agm.forward(features)?;
+            let s = g.dim(1)?;
+            parts.push(g.unsqueeze(1)?.broadcast_as((b, n, s))?);
+        }
+        let m = self.mlm.dim(1)?;
+        parts.push(self.mlm.unsqueeze(0)?.broadcast_as((b, n, m))?);
+        Ok(Tensor::cat(&parts, 2)?)
+    }
+
+    /// Speech-feature windows `(B, W, D)` -> vertex displacements `(B, N, 3)`.
+    pub fn displacement(&self, features: &Tensor) -> Result<Tensor> {
+        let x = self.fused_features(features)?;
+        self.fsm.forward(&x, &self.graph)
+    }
+
+    /// Speech-feature windows `(B, W, D)` and template `(N, 3)` -> vertices `(B, N, 3)`.
+    pub fn forward(&self, features: &Tensor, template: &Tensor) -> Result<Tensor> {
+        let n = self.vertex_count();
+        if template.dims() != [n, 3] {
+            return Err(ModelError::Input(format!(
+                "template must be ({n}, 3) for this mesh, got {:?}",
+                template.dims()
+            )));
+        }
+        let d = self.displacement(features)?;
+        Ok(d.broadcast_add(&template.unsqueeze(0)?)?)
+    }
+}

@@ -1,0 +1,47 @@
+//! The crate's error type: one variant per distinct problem, each naming the file (if any).
+
+use std::path::PathBuf;
+
+/// Result alias for this crate.
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// Everything that can go wrong in the audio front end.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// The file could not be opened or read at the operating-system level.
+    #[error("{}: cannot read audio file: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file is empty (0 bytes).
+    #[error("{}: file is empty (0 bytes)", path.display())]
+    EmptyFile { path: PathBuf },
+    /// No supported container format was recognised (random bytes, unsupported format).
+    #[error("{}: not a supported audio file (wav, flac, mp3, ogg/vorbis): {reason}", path.display())]
+    UnsupportedFormat { path: PathBuf, reason: String },
+    /// The container holds no audio track that can be decoded.
+    #[error("{}: no decodable audio track: {reason}", path.display())]
+    NoAudioTrack { path: PathBuf, reason: String },
+    /// The stream is malformed or ends before the data its header announces.
+    #[error("{}: corrupt or truncated audio: {reason}", path.display())]
+    Corrupt { path: PathBuf, reason: String },
+    /// The file decodes to zero samples.
+    #[error("{}: contains no audio samples (zero-length audio)", path.display())]
+    NoSamples { path: PathBuf },
+    /// A decoded sample is NaN or infinite (only possible in float formats).
+    #[error("{}: sample {frame} of channel {channel} is not finite ({value})", path.display())]
+    NonFiniteSample {
+        path: PathBuf,
+        frame: usize,
+        channel: usize,
+        value: f32,
+    },
+    /// An argument or configuration value is out of range (rates, sizes, SNR, ...).
+    #[error("invalid argument: {0}")]
+    InvalidArgument(String),
+    /// The resampler reported an error (should not happen for valid arguments).
+    #[error("resampling {from} Hz -> {to} Hz failed: {reason}")]
+    Resample { from: u32, to: u32, reason: String },
+}

@@ -444,6 +444,21 @@ impl NpyArray {
         self.origin = Some(origin);
     }
 
+    /// Moves the array out of `self` if `take`, leaving an empty array, else clones it.
+    pub(crate) fn clone_or_take(&mut self, take: bool) -> Self {
+        if take {
+            let empty = NpyArray {
+                shape: vec![0],
+                fortran_order: false,
+                data: ArrayData::UInt8(Vec::new()),
+                origin: None,
+            };
+            std::mem::replace(self, empty)
+        } else {
+            self.clone()
+        }
+    }
+
     /// Whether storage order and C order coincide (C order, or at most one axis longer
     /// than 1).
     fn storage_is_c_order(&self) -> bool {

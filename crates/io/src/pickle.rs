@@ -10,6 +10,7 @@
 //! bytes actually present, and nesting depth and output size are bounded, so a malicious
 //! or truncated pickle gives an error, never a crash or a huge allocation.
 
+use std::borrow::Cow;
 use std::collections::HashMap;
 use std::path::Path;
 use std::sync::Arc;
@@ -196,10 +197,11 @@ pub fn from_bytes(bytes: &[u8], origin: &Path) -> Result<PyValue> {
         memo: HashMap::new(),
     };
     let root = machine.run()?;
+    let refs = machine.reference_counts(root);
     // Shared references (memo GETs) are copied when values are built; bound the total so
     // that a pickle referencing one object many times cannot expand without limit.
     let mut budget = bytes.len().saturating_mul(8).saturating_add(64 << 20);
-    machine.value(root, 0, &mut budget)
+    machine.value(root, 0, &mut budget, &refs)
 }
 
 type Id = usize;
@@ -255,6 +257,8 @@ enum Obj {
     Int(i64),
     Float(f64),
     Str(String),
+    /// A Python 3 `str` from a binary opcode, as UTF-8 not yet validated.
+    Utf8(Vec<u8>),
     /// A Python 2 `str`: raw bytes, text (latin1) as a value, bytes as array data.
     Py2Str(Vec<u8>),
     Bytes(Vec<u8>),
@@ -666,9 +670,8 @@ impl<'a> Machine<'a> {
                 0x93 => {
                     let name = self.pop()?;
                     let module = self.pop()?;
-                    let (module, name) = match (&self.objects[module], &self.objects[name]) {
-                        (Obj::Str(m), Obj::Str(n)) => (m.clone(), n.clone()),
-                        _ => return Err(self.error("STACK_GLOBAL needs two strings")),
+                    let (Some(module), Some(name)) = (self.text(module), self.text(name)) else {
+                        return Err(self.error("STACK_GLOBAL needs two strings"));
                     };
                     let callable = self.global(&module, &name)?;
                     self.push(Obj::Callable(callable));
@@ -727,12 +730,18 @@ impl<'a> Machine<'a> {
     }
 
     fn push_utf8(&mut self, n: usize) -> Result<()> {
-        let bytes = self.take(n)?;
-        let text = std::str::from_utf8(bytes)
-            .map_err(|_| self.error("string is not valid UTF-8"))?
-            .to_string();
-        self.push(Obj::Str(text));
+        // Validated when used: protocol 2 carries array data as latin1 text, which is
+        // decoded straight to bytes (see `latin1_bytes`) without a separate UTF-8 pass.
+        let bytes = self.take(n)?.to_vec();
+        self.push(Obj::Utf8(bytes));
         Ok(())
+    }
+
+    fn utf8<'b>(&self, bytes: &'b [u8]) -> Result<&'b str> {
+        std::str::from_utf8(bytes).map_err(|_| Error::Pickle {
+            path: self.origin.to_path_buf(),
+            message: "a string is not valid UTF-8".to_string(),
+        })
     }
 
     fn parse_int_text(&self, text: &str) -> Result<i64> {
@@ -870,6 +879,7 @@ impl<'a> Machine<'a> {
             Obj::Float(f) if f.fract() == 0.0 && f.abs() < 9.2e18 => Key::Int(*f as i64),
             Obj::Float(f) => Key::FloatBits(f.to_bits()),
             Obj::Str(s) => Key::Str(s.clone()),
+            Obj::Utf8(b) => Key::Str(self.utf8(b)?.to_string()),
             Obj::Py2Str(b) => Key::Str(latin1(b)),
             Obj::Bytes(b) => Key::Bytes(b.clone()),
             Obj::Tuple(items) => Key::Tuple(
@@ -921,6 +931,7 @@ impl<'a> Machine<'a> {
     fn text(&self, id: Id) -> Option<String> {
         match &self.objects[id] {
             Obj::Str(s) => Some(s.clone()),
+            Obj::Utf8(b) => std::str::from_utf8(b).ok().map(str::to_string),
             Obj::Py2Str(b) => Some(latin1(b)),
             _ => None,
         }
@@ -928,14 +939,15 @@ impl<'a> Machine<'a> {
 
     /// Raw bytes: bytes, a Python 2 str, or (numpy's latin1 convention) a str of chars
     /// below 256.
-    fn raw_bytes(&self, id: Id, what: &str) -> Result<Vec<u8>> {
+    fn raw_bytes(&self, id: Id, what: &str) -> Result<Cow<'_, [u8]>> {
         match &self.objects[id] {
-            Obj::Bytes(b) | Obj::Py2Str(b) => Ok(b.clone()),
-            Obj::Str(s) => s
-                .chars()
-                .map(|c| u8::try_from(c as u32))
-                .collect::<std::result::Result<_, _>>()
-                .map_err(|_| self.error(format!("{what}: text is not latin1"))),
+            Obj::Bytes(b) | Obj::Py2Str(b) => Ok(Cow::Borrowed(b)),
+            Obj::Str(s) => latin1_bytes(s.as_bytes())
+                .map(Cow::Owned)
+                .ok_or_else(|| self.error(format!("{what}: text is not latin1"))),
+            Obj::Utf8(b) => latin1_bytes(b)
+                .map(Cow::Owned)
+                .ok_or_else(|| self.error(format!("{what}: text is not latin1"))),
             other => Err(self.error(format!("{what}: expected bytes, found {}", obj_kind(other)))),
         }
     }
@@ -1090,7 +1102,7 @@ impl<'a> Machine<'a> {
                 };
                 match encoding.to_ascii_lowercase().replace('_', "-").as_str() {
                     "latin1" | "latin-1" | "iso-8859-1" => {
-                        Obj::Bytes(self.raw_bytes(args[0], "_codecs.encode")?)
+                        Obj::Bytes(self.raw_bytes(args[0], "_codecs.encode")?.into_owned())
                     }
                     "utf-8" | "utf8" => Obj::Bytes(
                         self.text(args[0])
@@ -1122,8 +1134,8 @@ impl<'a> Machine<'a> {
             },
             Callable::Bytes | Callable::ByteArray => match args.as_slice() {
                 [] => Obj::Bytes(Vec::new()),
-                [data] => Obj::Bytes(self.raw_bytes(*data, "bytes")?),
-                [data, _encoding] => Obj::Bytes(self.raw_bytes(*data, "bytearray")?),
+                [data] => Obj::Bytes(self.raw_bytes(*data, "bytes")?.into_owned()),
+                [data, _encoding] => Obj::Bytes(self.raw_bytes(*data, "bytearray")?.into_owned()),
                 _ => return Err(self.error("bytes expects at most two arguments")),
             },
         })
@@ -1196,76 +1208,100 @@ impl<'a> Machine<'a> {
         Ok(())
     }
 
-    /// Converts the object graph under `id` into a [`PyValue`] tree.
-    fn value(&self, id: Id, depth: usize, budget: &mut usize) -> Result<PyValue> {
-        if depth > MAX_DEPTH {
-            return Err(self.error(format!("values nested deeper than {MAX_DEPTH} levels")));
+    /// How many references each object has from containers (plus one for the root), so
+    /// that singly referenced arrays and strings can be moved into the result, not copied.
+    fn reference_counts(&self, root: Id) -> Vec<u32> {
+        let mut counts = vec![0u32; self.objects.len()];
+        counts[root] = 1;
+        for obj in &self.objects {
+            let children: &[Id] = match obj {
+                Obj::List(v) | Obj::Tuple(v) | Obj::Set(v) => v,
+                _ => &[],
+            };
+            for &c in children {
+                counts[c] = counts[c].saturating_add(1);
+            }
+            if let Obj::Dict(d) = obj {
+                for &(k, v) in &d.items {
+                    counts[k] = counts[k].saturating_add(1);
+                    counts[v] = counts[v].saturating_add(1);
+                }
+            }
         }
-        let mut spend = |n: usize| -> Result<()> {
-            *budget = budget
-                .checked_sub(n.saturating_add(16))
-                .ok_or_else(|| Error::Pickle {
-                    path: self.origin.to_path_buf(),
-                    message: "shared references expand to far more data than the file holds"
-                        .to_string(),
-                })?;
-            Ok(())
+        counts
+    }
+
+    /// Converts the object graph under `id` into a [`PyValue`] tree.
+    fn value(&mut self, id: Id, depth: usize, budget: &mut usize, refs: &[u32]) -> Result<PyValue> {
+        if depth > MAX_DEPTH {
+            return Err(Error::Pickle {
+                path: self.origin.to_path_buf(),
+                message: format!("values nested deeper than {MAX_DEPTH} levels"),
+            });
+        }
+        let cost = match &self.objects[id] {
+            Obj::Str(s) => s.len(),
+            Obj::Utf8(b) => b.len(),
+            Obj::Py2Str(b) | Obj::Bytes(b) => b.len(),
+            Obj::Array(a) => a.len() * a.dtype().item_size(),
+            Obj::List(v) | Obj::Tuple(v) | Obj::Set(v) => v.len() * 8,
+            Obj::Dict(d) => d.items.len() * 16,
+            _ => 0,
         };
-        let seq = |items: &[Id], budget: &mut usize| -> Result<Vec<PyValue>> {
+        *budget = budget
+            .checked_sub(cost.saturating_add(16))
+            .ok_or_else(|| Error::Pickle {
+                path: self.origin.to_path_buf(),
+                message: "shared references expand to far more data than the file holds"
+                    .to_string(),
+            })?;
+        let unshared = refs[id] <= 1;
+        let seq = |this: &mut Self, items: Vec<Id>, budget: &mut usize| -> Result<Vec<PyValue>> {
             items
-                .iter()
-                .map(|&i| self.value(i, depth + 1, budget))
+                .into_iter()
+                .map(|i| this.value(i, depth + 1, budget, refs))
                 .collect()
         };
-        Ok(match &self.objects[id] {
-            Obj::None => {
-                spend(0)?;
-                PyValue::None
+        Ok(match &mut self.objects[id] {
+            Obj::None => PyValue::None,
+            Obj::Bool(b) => PyValue::Bool(*b),
+            Obj::Int(i) => PyValue::Int(*i),
+            Obj::Float(f) => PyValue::Float(*f),
+            Obj::Str(s) if unshared => PyValue::Str(std::mem::take(s)),
+            Obj::Str(s) => PyValue::Str(s.clone()),
+            Obj::Utf8(b) => {
+                let text = if unshared {
+                    std::mem::take(b)
+                } else {
+                    b.clone()
+                };
+                PyValue::Str(String::from_utf8(text).map_err(|_| Error::Pickle {
+                    path: self.origin.to_path_buf(),
+                    message: "a string is not valid UTF-8".to_string(),
+                })?)
             }
-            Obj::Bool(b) => {
-                spend(0)?;
-                PyValue::Bool(*b)
-            }
-            Obj::Int(i) => {
-                spend(0)?;
-                PyValue::Int(*i)
-            }
-            Obj::Float(f) => {
-                spend(0)?;
-                PyValue::Float(*f)
-            }
-            Obj::Str(s) => {
-                spend(s.len())?;
-                PyValue::Str(s.clone())
-            }
-            Obj::Py2Str(b) => {
-                spend(b.len())?;
-                PyValue::Str(latin1(b))
-            }
-            Obj::Bytes(b) => {
-                spend(b.len())?;
-                PyValue::Bytes(b.clone())
-            }
+            Obj::Py2Str(b) => PyValue::Str(latin1(b)),
+            Obj::Bytes(b) if unshared => PyValue::Bytes(std::mem::take(b)),
+            Obj::Bytes(b) => PyValue::Bytes(b.clone()),
             Obj::Array(a) => {
-                spend(a.len() * a.dtype().item_size())?;
-                PyValue::Array(a.clone())
+                let array = a.clone_or_take(unshared);
+                PyValue::Array(array)
             }
             Obj::List(items) | Obj::Set(items) => {
-                spend(items.len() * 8)?;
-                PyValue::List(seq(items, budget)?)
+                let items = items.clone();
+                PyValue::List(seq(self, items, budget)?)
             }
             Obj::Tuple(items) => {
-                spend(items.len() * 8)?;
-                PyValue::Tuple(seq(items, budget)?)
+                let items = items.clone();
+                PyValue::Tuple(seq(self, items, budget)?)
             }
             Obj::Dict(d) => {
-                spend(d.items.len() * 16)?;
-                let mut out = Vec::with_capacity(d.items.len());
-                for &(k, v) in &d.items {
-                    out.push((
-                        self.value(k, depth + 1, budget)?,
-                        self.value(v, depth + 1, budget)?,
-                    ));
+                let pairs = d.items.clone();
+                let mut out = Vec::with_capacity(pairs.len());
+                for (k, v) in pairs {
+                    let key = self.value(k, depth + 1, budget, refs)?;
+                    let value = self.value(v, depth + 1, budget, refs)?;
+                    out.push((key, value));
                 }
                 PyValue::Dict(out)
             }
@@ -1279,6 +1315,31 @@ impl<'a> Machine<'a> {
     }
 }
 
+/// The latin1 encoding of UTF-8 text, `None` if it has a character above U+00FF or is
+/// not valid UTF-8. Decodes and validates in one pass: protocol 2 carries array data as
+/// such text, so this is on the hot path for large pickles.
+fn latin1_bytes(utf8: &[u8]) -> Option<Vec<u8>> {
+    let mut out = Vec::with_capacity(utf8.len());
+    let mut i = 0;
+    while i < utf8.len() {
+        let b = utf8[i];
+        if b < 0x80 {
+            out.push(b);
+            i += 1;
+        } else if b == 0xc2 || b == 0xc3 {
+            let next = *utf8.get(i + 1)?;
+            if next & 0xc0 != 0x80 {
+                return None;
+            }
+            out.push(((b & 0x1f) << 6) | (next & 0x3f));
+            i += 2;
+        } else {
+            return None;
+        }
+    }
+    Some(out)
+}
+
 fn latin1(bytes: &[u8]) -> String {
     bytes.iter().map(|&b| b as char).collect()
 }
@@ -1289,7 +1350,7 @@ fn obj_kind(obj: &Obj) -> &'static str {
         Obj::Bool(_) => "bool",
         Obj::Int(_) => "int",
         Obj::Float(_) => "float",
-        Obj::Str(_) | Obj::Py2Str(_) => "str",
+        Obj::Str(_) | Obj::Utf8(_) | Obj::Py2Str(_) => "str",
         Obj::Bytes(_) => "bytes",
         Obj::List(_) => "list",
         Obj::Tuple(_) => "tuple",

@@ -272,3 +272,68 @@ fn missing_file_is_an_io_error_naming_it() {
         .to_string();
     assert!(err.contains("/nonexistent/dir/x.npy"), "{err}");
 }
+
+/// A VOCASET-sized file (123341 x 5023 x 3 float32, 7.4 GB) opens instantly by mapping:
+/// the test file is sparse, so only the header and the touched rows occupy disk.
+#[test]
+fn mmap_opens_a_vocaset_sized_file_without_reading_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("data_verts.npy");
+    let shape = [123_341usize, 5023, 3];
+    let row_len = 5023 * 3;
+    // Take numpy's header layout from a small file written the same way, then patch in the
+    // big shape (same header length after padding).
+    let dict = format!(
+        "{{'descr': '<f4', 'fortran_order': False, 'shape': ({}, {}, {}), }}",
+        shape[0], shape[1], shape[2]
+    );
+    let mut header = dict.into_bytes();
+    let pad = (64 - (10 + header.len() + 1) % 64) % 64;
+    header.extend(std::iter::repeat_n(b' ', pad));
+    header.push(b'\n');
+    let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
+    bytes.extend_from_slice(&(header.len() as u16).to_le_bytes());
+    bytes.extend_from_slice(&header);
+    let data_offset = bytes.len() as u64;
+    let total = data_offset + (shape.iter().product::<usize>() * 4) as u64;
+    {
+        use std::io::{Seek, SeekFrom, Write};
+        let mut file = std::fs::File::create(&path).unwrap();
+        file.write_all(&bytes).unwrap();
+        file.set_len(total).unwrap();
+        // Row 100000: values 0, 1, 2, ...
+        let row: Vec<u8> = (0..row_len)
+            .flat_map(|i| (i as f32).to_le_bytes())
+            .collect();
+        file.seek(SeekFrom::Start(data_offset + 100_000 * row_len as u64 * 4))
+            .unwrap();
+        file.write_all(&row).unwrap();
+    }
+    let started = std::time::Instant::now();
+    let mmap = NpyMmap::open(&path).unwrap();
+    assert_eq!(mmap.shape(), &shape);
+    assert_eq!(mmap.row_len(), row_len);
+    let row = mmap.rows_f32_slice(100_000..100_001).unwrap();
+    assert_eq!(row[0], 0.0);
+    assert_eq!(row[row_len - 1], (row_len - 1) as f32);
+    let mut copy = vec![0f32; row_len];
+    mmap.row_f32(99_999, &mut copy).unwrap();
+    assert!(copy.iter().all(|&v| v == 0.0));
+    assert!(
+        started.elapsed().as_secs_f64() < 2.0,
+        "open + two rows took {:?}",
+        started.elapsed()
+    );
+    // The whole-file reader refuses to pretend: truncating the file makes both fail.
+    std::fs::OpenOptions::new()
+        .write(true)
+        .open(&path)
+        .unwrap()
+        .set_len(total - 1)
+        .unwrap();
+    let err = NpyMmap::open(&path).unwrap_err().to_string();
+    assert!(
+        err.contains("data_verts.npy") && err.contains("truncated"),
+        "{err}"
+    );
+}

@@ -10,6 +10,7 @@ mod error;
 pub mod npy;
 pub mod npz;
 pub mod pickle;
+pub mod pickle_writer;
 
 pub use error::{Error, Result};
 pub use npy::{ArrayData, ByteOrder, DType, NpyArray, NpyMmap};

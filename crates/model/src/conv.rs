@@ -16,7 +16,8 @@ use crate::error::Result;
 
 #[derive(Debug, Clone)]
 pub struct TimeConv {
-    /// `(out, kernel * in)`, kernel-major, matching the unfolded input's column order.
+    /// `(out, in, kernel)`: the variable itself, so optimiser updates are seen. (A
+    /// reordered copy made here would freeze the weights during training.)
     weight: Tensor,
     bias: Tensor,
     kernel: usize,
@@ -42,9 +43,6 @@ impl TimeConv {
         };
         let weight = vb.get_with_hints((out_dim, in_dim, kernel), "weight", init)?;
         let bias = vb.get_with_hints(out_dim, "bias", init)?;
-        let weight = weight
-            .permute((0, 2, 1))?
-            .reshape((out_dim, kernel * in_dim))?;
         Ok(Self {
             weight,
             bias,
@@ -92,7 +90,13 @@ impl TimeConv {
             })
             .collect::<Result<Vec<_>>>()?;
         let cols = Tensor::cat(&taps, D::Minus1)?.reshape((b * out_len, self.kernel * c))?;
-        let y = cols.matmul(&self.weight.t()?)?.broadcast_add(&self.bias)?;
-        Ok(y.reshape((b, out_len, self.weight.dim(0)?))?)
+        // (out, in, kernel) -> (kernel * in, out), kernel-major like the unfolded columns.
+        let out_dim = self.weight.dim(0)?;
+        let w = self
+            .weight
+            .permute((2, 1, 0))?
+            .reshape((self.kernel * c, out_dim))?;
+        let y = cols.matmul(&w)?.broadcast_add(&self.bias)?;
+        Ok(y.reshape((b, out_len, out_dim))?)
     }
 }

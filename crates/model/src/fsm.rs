@@ -5,10 +5,12 @@
 //! maps the concatenated [local, global, mlm] feature to `hidden` and has no residual
 //! (its input and output widths differ); layers 1.. are `x + GraphConv(x)`. Every layer is
 //! followed by a LeakyReLU. The `lg-mlp` ablation drops `w1` and the neighbour term.
+//! Fresh weights: GraphConv as pytorch3d initialises it (normal, std 0.01, zero bias);
+//! `fsm.out` zero, so training starts from the static template.
 //! Weights: `fsm.gcn{k}.w0`, `fsm.gcn{k}.w1`, `fsm.out`.
 
 use candle_core::{Module, Tensor};
-use candle_nn::{Linear, VarBuilder};
+use candle_nn::{Init, Linear, VarBuilder};
 
 use crate::config::ModelConfig;
 use crate::error::Result;
@@ -23,6 +25,25 @@ pub struct GraphConv {
 }
 
 /// Applies a Linear to every row of a (B, N, C) tensor as one matrix product.
+/// A Linear whose fresh weights are drawn from `weight_init` and whose fresh bias is 0
+/// (loaded weights are used as they are).
+pub(crate) fn linear_init(
+    in_dim: usize,
+    out_dim: usize,
+    weight_init: Init,
+    vb: VarBuilder,
+) -> Result<Linear> {
+    let weight = vb.get_with_hints((out_dim, in_dim), "weight", weight_init)?;
+    let bias = vb.get_with_hints(out_dim, "bias", Init::Const(0.0))?;
+    Ok(Linear::new(weight, Some(bias)))
+}
+
+/// pytorch3d's GraphConv initialisation: weights normal with std 0.01, biases zero.
+const GRAPH_CONV_INIT: Init = Init::Randn {
+    mean: 0.0,
+    stdev: 0.01,
+};
+
 pub(crate) fn linear_rows(linear: &Linear, x: &Tensor) -> Result<Tensor> {
     let (b, n, c) = x.dims3()?;
     let y = linear.forward(&x.reshape((b * n, c))?)?;
@@ -32,9 +53,9 @@ pub(crate) fn linear_rows(linear: &Linear, x: &Tensor) -> Result<Tensor> {
 
 impl GraphConv {
     pub fn new(in_dim: usize, out_dim: usize, use_edges: bool, vb: VarBuilder) -> Result<Self> {
-        let w0 = candle_nn::linear(in_dim, out_dim, vb.pp("w0"))?;
+        let w0 = linear_init(in_dim, out_dim, GRAPH_CONV_INIT, vb.pp("w0"))?;
         let w1 = if use_edges {
-            Some(candle_nn::linear(in_dim, out_dim, vb.pp("w1"))?)
+            Some(linear_init(in_dim, out_dim, GRAPH_CONV_INIT, vb.pp("w1"))?)
         } else {
             None
         };
@@ -73,7 +94,8 @@ impl Fsm {
             )?);
             width = s.hidden;
         }
-        let out = candle_nn::linear(s.hidden, 3, vb.pp("out"))?;
+        // Zero-initialised: an untrained model predicts the template itself.
+        let out = linear_init(s.hidden, 3, Init::Const(0.0), vb.pp("out"))?;
         Ok(Self {
             layers,
             out,

@@ -15,6 +15,7 @@ pub mod conv;
 pub mod error;
 pub mod fsm;
 pub mod graph;
+pub mod init;
 pub mod mlm;
 pub mod psm;
 pub mod stage1;

@@ -27,8 +27,8 @@ use crate::error::{ModelError, Result};
 pub struct LstmLayer {
     w_ih: Tensor,
     w_hh: Tensor,
-    /// b_ih + b_hh: they only ever appear summed.
-    bias: Tensor,
+    b_ih: Tensor,
+    b_hh: Tensor,
     hidden: usize,
 }
 
@@ -48,14 +48,20 @@ impl LstmLayer {
         Ok(Self {
             w_ih,
             w_hh,
-            bias: (b_ih + b_hh)?,
+            b_ih,
+            b_hh,
             hidden,
         })
     }
 
     /// One time step: `x (B, in)`, state `(h, c)` each `(B, H)` -> new `(h, c)`.
+    /// b_ih + b_hh, summed per call so optimiser updates of either are seen.
+    fn bias(&self) -> Result<Tensor> {
+        Ok((&self.b_ih + &self.b_hh)?)
+    }
+
     pub fn step(&self, x: &Tensor, h: &Tensor, c: &Tensor) -> Result<(Tensor, Tensor)> {
-        let gates = x.matmul(&self.w_ih.t()?)?.broadcast_add(&self.bias)?;
+        let gates = x.matmul(&self.w_ih.t()?)?.broadcast_add(&self.bias()?)?;
         self.step_projected(&gates, h, c)
     }
 
@@ -84,7 +90,7 @@ impl LstmLayer {
         let gates = x
             .reshape((b * t, d))?
             .matmul(&self.w_ih.t()?)?
-            .broadcast_add(&self.bias)?
+            .broadcast_add(&self.bias()?)?
             .reshape((b, t, 4 * self.hidden))?;
         let (mut h, mut c) = (h.clone(), c.clone());
         let mut outs = Vec::with_capacity(t);
@@ -152,7 +158,8 @@ impl Psm {
             lstm.push(LstmLayer::new(width, p.lstm_hidden, k, vb.pp("lstm"))?);
             width = p.lstm_hidden;
         }
-        let out = candle_nn::linear(width, 3, vb.pp("out"))?;
+        // Zero-initialised: an untrained model predicts the zero pose.
+        let out = crate::fsm::linear_init(width, 3, Init::Const(0.0), vb.pp("out"))?;
         Ok(Self {
             convs,
             conv_in,

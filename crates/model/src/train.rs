@@ -8,12 +8,13 @@
 //! batch sizes and meshes.
 //! Adam is candle-nn's AdamW with zero weight decay (betas 0.9, 0.999, eps 1e-8).
 
-use candle_core::{DType, Device, Tensor};
+use candle_core::{Device, Tensor};
+use candle_nn::VarMap;
 use candle_nn::optim::{AdamW, Optimizer, ParamsAdamW};
-use candle_nn::{VarBuilder, VarMap};
 
 use crate::config::ModelConfig;
 use crate::error::{ModelError, Result};
+use crate::init::seeded_var_builder;
 use crate::psm::Psm;
 use crate::stage1::Stage1;
 
@@ -73,15 +74,16 @@ pub struct Stage1Trainer {
 }
 
 impl Stage1Trainer {
-    /// Fresh weights (candle-nn's default initialisers) for the mesh given as CSR.
+    /// Fresh weights drawn from `seed`, for the mesh given as CSR.
     pub fn new(
         cfg: &ModelConfig,
         offsets: &[u32],
         indices: &[u32],
+        seed: u64,
         device: &Device,
     ) -> Result<Self> {
         let varmap = VarMap::new();
-        let vb = VarBuilder::from_varmap(&varmap, DType::F32, device);
+        let vb = seeded_var_builder(&varmap, seed, device);
         let model = Stage1::new(cfg, offsets, indices, vb)?;
         let optimizer = adam(&varmap, cfg.train.stage1.lr)?;
         Ok(Self {
@@ -114,9 +116,10 @@ pub struct Stage2Trainer {
 }
 
 impl Stage2Trainer {
-    pub fn new(cfg: &ModelConfig, device: &Device) -> Result<Self> {
+    /// Fresh weights drawn from `seed`.
+    pub fn new(cfg: &ModelConfig, seed: u64, device: &Device) -> Result<Self> {
         let varmap = VarMap::new();
-        let vb = VarBuilder::from_varmap(&varmap, DType::F32, device);
+        let vb = seeded_var_builder(&varmap, seed, device);
         let model = Psm::new(cfg, vb.pp("psm"))?;
         let optimizer = adam(&varmap, cfg.train.stage2.lr)?;
         Ok(Self {

@@ -5,7 +5,7 @@ mod common;
 use std::path::Path;
 
 use candle_nn::{VarBuilder, VarMap};
-use common::{assert_close, csr_from_edges, pseudo_random, tiny_config};
+use common::{assert_close, csr_from_edges, pseudo_random, randomise, tiny_config};
 use hava_model::checkpoint::{save, varmap_tensors};
 use hava_model::{
     Checkpoint, CheckpointMeta, DType, Device, Expected, ModelError, Psm, Stage1, Tensor, Variant,
@@ -15,7 +15,7 @@ const EDGES: [[u32; 2]; 7] = [[0, 1], [1, 2], [2, 3], [3, 0], [0, 2], [3, 4], [4
 const N: usize = 6;
 const HASH: u64 = 0xfeed_beef_0123_4567;
 
-/// Trains nothing: builds both stages with fresh weights and saves them.
+/// Builds both stages with random weights and saves them.
 fn write_checkpoint(path: &Path) -> (Stage1, Psm, CheckpointMeta) {
     let cfg = tiny_config(Variant::LgGcn);
     let (offsets, indices) = csr_from_edges(N, &EDGES);
@@ -23,6 +23,7 @@ fn write_checkpoint(path: &Path) -> (Stage1, Psm, CheckpointMeta) {
     let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
     let stage1 = Stage1::new(&cfg, &offsets, &indices, vb.clone()).unwrap();
     let psm = Psm::new(&cfg, vb.pp("psm")).unwrap();
+    randomise(&varmap, 9, 0.5);
     let meta = CheckpointMeta {
         config: cfg,
         vertex_count: N,

@@ -3,7 +3,7 @@
 mod common;
 
 use candle_nn::{VarBuilder, VarMap};
-use common::{assert_close, pseudo_random, tiny_config};
+use common::{assert_close, pseudo_random, randomise, tiny_config};
 use hava_model::{DType, Device, Psm, Tensor, Variant};
 
 fn psm_and_clip(frames: usize) -> (Psm, Tensor) {
@@ -11,6 +11,7 @@ fn psm_and_clip(frames: usize) -> (Psm, Tensor) {
     let varmap = VarMap::new();
     let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
     let psm = Psm::new(&cfg, vb.pp("psm")).unwrap();
+    randomise(&varmap, 3, 0.5);
     let mels = Tensor::from_vec(
         pseudo_random(2 * frames * cfg.psm.mels, 42),
         (2, frames, cfg.psm.mels),

@@ -83,3 +83,23 @@ pub fn pseudo_random(len: usize, seed: u64) -> Vec<f32> {
         })
         .collect()
 }
+
+/// Overwrites every variable with pseudo-random values in [-scale, scale), so outputs
+/// depend on every weight (fresh output layers start at zero).
+pub fn randomise(varmap: &candle_nn::VarMap, seed: u64, scale: f32) {
+    let data = varmap.data().lock().unwrap();
+    let mut names: Vec<_> = data.keys().cloned().collect();
+    names.sort();
+    for (i, name) in names.iter().enumerate() {
+        let var = &data[name];
+        let values: Vec<f32> = pseudo_random(var.elem_count(), seed + i as u64)
+            .into_iter()
+            .map(|v| v * scale)
+            .collect();
+        let t = Tensor::from_vec(values, var.shape(), var.device())
+            .unwrap()
+            .to_dtype(var.dtype())
+            .unwrap();
+        var.set(&t).unwrap();
+    }
+}

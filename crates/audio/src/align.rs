@@ -76,7 +76,9 @@ pub const VOCA_WINDOW: usize = 16;
 /// Returned as `windows[i]`, each a `window x dim` matrix.
 pub fn centred_windows(features: &FrameMatrix, window: usize) -> Result<Vec<FrameMatrix>> {
     if window == 0 {
-        return Err(Error::InvalidArgument("window length must be positive".into()));
+        return Err(Error::InvalidArgument(
+            "window length must be positive".into(),
+        ));
     }
     let (frames, dim) = features.shape();
     let half = window / 2;
@@ -120,8 +122,8 @@ mod tests {
     #[test]
     fn linear_ramp_interpolates_exactly() {
         // A ramp f(t) = t sampled at 50 fps stays f(t) = t at 60 fps inside the range.
-        let input = FrameMatrix::from_vec(50, 1, (0..50).map(|i| i as f32 / 50.0).collect())
-            .unwrap();
+        let input =
+            FrameMatrix::from_vec(50, 1, (0..50).map(|i| i as f32 / 50.0).collect()).unwrap();
         let out = interpolate_features(&input, 50.0, 60.0, None).unwrap();
         assert_eq!(out.frames(), 60);
         let last_input_time = 49.0 / 50.0;
@@ -138,7 +140,10 @@ mod tests {
         let windows = centred_windows(&input, 4).unwrap();
         assert_eq!(windows.len(), 5);
         // Window 0 = two zero rows, then frames 0 and 1.
-        assert_eq!(windows[0].as_slice(), &[0.0, 0.0, 0.0, 0.0, 1.0, 2.0, 3.0, 4.0]);
+        assert_eq!(
+            windows[0].as_slice(),
+            &[0.0, 0.0, 0.0, 0.0, 1.0, 2.0, 3.0, 4.0]
+        );
         assert_eq!(windows[4].row(3), &[0.0, 0.0]);
     }
 }

@@ -15,7 +15,7 @@
 use std::fs::File;
 use std::path::{Path, PathBuf};
 
-use symphonia::core::codecs::audio::AudioDecoderOptions;
+use symphonia::core::codecs::audio::{AudioCodecParameters, AudioDecoderOptions};
 use symphonia::core::errors::Error as SymphoniaError;
 use symphonia::core::formats::probe::Hint;
 use symphonia::core::formats::{FormatOptions, TrackType};
@@ -363,8 +363,24 @@ fn decode_file(path: &Path) -> Result<Audio> {
         sample_rate,
         format: format_name,
         codec: codec_name,
-        bits_per_sample: params.bits_per_sample,
+        bits_per_sample: params.bits_per_sample.or_else(|| float_pcm_bits(&params)),
     })
+}
+
+/// symphonia leaves `bits_per_sample` unset for float PCM; its codec id says the width.
+fn float_pcm_bits(params: &AudioCodecParameters) -> Option<u32> {
+    use symphonia::core::codecs::audio::well_known::*;
+    match params.codec {
+        CODEC_ID_PCM_F32LE
+        | CODEC_ID_PCM_F32BE
+        | CODEC_ID_PCM_F32LE_PLANAR
+        | CODEC_ID_PCM_F32BE_PLANAR => Some(32),
+        CODEC_ID_PCM_F64LE
+        | CODEC_ID_PCM_F64BE
+        | CODEC_ID_PCM_F64LE_PLANAR
+        | CODEC_ID_PCM_F64BE_PLANAR => Some(64),
+        _ => None,
+    }
 }
 
 fn check_finite(path: &Path, samples: &[f32], channels: usize) -> Result<()> {

@@ -50,7 +50,11 @@ impl FrameMatrix {
 
     /// Value at frame `frame`, column `col`; panics when out of range, like slice indexing.
     pub fn get(&self, frame: usize, col: usize) -> f32 {
-        assert!(col < self.dim, "column {col} out of range for dim {}", self.dim);
+        assert!(
+            col < self.dim,
+            "column {col} out of range for dim {}",
+            self.dim
+        );
         self.data[frame * self.dim + col]
     }
 

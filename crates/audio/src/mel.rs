@@ -104,7 +104,10 @@ impl MelConfig {
         }
         let fmax = self.fmax_hz();
         if !(self.fmin.is_finite() && fmax.is_finite() && 0.0 <= self.fmin && self.fmin < fmax) {
-            return bad(format!("need 0 <= fmin < fmax, got fmin {} fmax {fmax}", self.fmin));
+            return bad(format!(
+                "need 0 <= fmin < fmax, got fmin {} fmax {fmax}",
+                self.fmin
+            ));
         }
         if !(self.power.is_finite() && self.power > 0.0) {
             return bad(format!("power must be positive, got {}", self.power));

@@ -27,7 +27,11 @@ pub fn signal_power(samples: &[f32]) -> f64 {
     if samples.is_empty() {
         return 0.0;
     }
-    samples.iter().map(|&s| f64::from(s) * f64::from(s)).sum::<f64>() / samples.len() as f64
+    samples
+        .iter()
+        .map(|&s| f64::from(s) * f64::from(s))
+        .sum::<f64>()
+        / samples.len() as f64
 }
 
 /// Realised SNR in dB of `noisy` relative to `clean`: `10 log10(P(clean) / P(noisy - clean))`.
@@ -50,7 +54,9 @@ pub fn add_white_noise(
     scaling: NoiseScaling,
 ) -> Result<Vec<f32>> {
     if !snr_db.is_finite() {
-        return Err(Error::InvalidArgument(format!("SNR must be finite, got {snr_db} dB")));
+        return Err(Error::InvalidArgument(format!(
+            "SNR must be finite, got {snr_db} dB"
+        )));
     }
     let power = signal_power(samples);
     if !(power.is_finite() && power > 0.0) {
@@ -65,9 +71,7 @@ pub fn add_white_noise(
         .collect();
     let drawn_power = match scaling {
         NoiseScaling::Expected => 1.0,
-        NoiseScaling::Exact => {
-            noise.iter().map(|v| v * v).sum::<f64>() / noise.len() as f64
-        }
+        NoiseScaling::Exact => noise.iter().map(|v| v * v).sum::<f64>() / noise.len() as f64,
     };
     let scale = (noise_power / drawn_power).sqrt();
     for v in &mut noise {

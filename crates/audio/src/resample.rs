@@ -141,7 +141,11 @@ mod tests {
         }
         let out = resample_interleaved(&interleaved, 2, 44100, 16000).unwrap();
         assert_eq!(out.len(), 2 * output_len(frames, 44100, 16000));
-        let right_peak = out.iter().skip(1).step_by(2).fold(0.0f32, |m, s| m.max(s.abs()));
+        let right_peak = out
+            .iter()
+            .skip(1)
+            .step_by(2)
+            .fold(0.0f32, |m, s| m.max(s.abs()));
         let left_peak = out.iter().step_by(2).fold(0.0f32, |m, s| m.max(s.abs()));
         assert!(right_peak < 1e-6, "silent channel picked up {right_peak}");
         assert!((left_peak - 1.0).abs() < 0.01, "tone peak {left_peak}");

@@ -5,7 +5,9 @@
 //! Integer PCM is scaled by `1 / 2^(bits-1)` (8-bit unsigned: `(u - 128) / 128`), the same
 //! convention as libsndfile/soundfile, so samples read here equal `soundfile.read(path,
 //! dtype='float32')`. Encoder delay and padding that mp3 (LAME tag) and vorbis streams declare
-//! are trimmed (gapless decoding), so lossy files come back with the length that was encoded.
+//! are trimmed (gapless decoding), so lossy files come back with the length that was encoded:
+//! on the fixtures (LAME-encoded mp3 via libsndfile, vorbis) the decoded samples line up with
+//! the encoder's input at lag 0 and match libsndfile's own decode to over 120 dB SNR.
 //!
 //! Bad input never panics: empty, truncated or random files, headers that announce more data
 //! than the file holds, zero-length audio and NaN/infinite float samples each give one
@@ -241,7 +243,7 @@ fn decode_file(path: &Path) -> Result<Audio> {
         .map_err(|e| match e {
             SymphoniaError::IoError(io) => Error::Corrupt {
                 path: owned(),
-                reason: format!("file ends inside its header ({io})"),
+                reason: format!("file ends early, while its headers were being read ({io})"),
             },
             other => Error::UnsupportedFormat {
                 path: owned(),

@@ -216,10 +216,10 @@ fn kind_of(path: &Path) -> Result<Kind> {
 /// Recognises a file by its magic bytes.
 fn sniff(head: &[u8]) -> Option<Kind> {
     let starts = |magic: &[u8]| head.starts_with(magic);
-    if starts(b"RIFF") || starts(b"fLaC") || starts(b"OggS") || starts(b"ID3") {
+    // MPEG audio may start with a bare frame sync (11 set bits) instead of an ID3 tag.
+    let mpeg_sync = head.len() >= 2 && head[0] == 0xFF && head[1] & 0xE0 == 0xE0;
+    if starts(b"RIFF") || starts(b"fLaC") || starts(b"OggS") || starts(b"ID3") || mpeg_sync {
         Some(Kind::Audio)
-    } else if head.len() >= 2 && head[0] == 0xFF && head[1] & 0xE0 == 0xE0 {
-        Some(Kind::Audio) // MPEG audio frame sync
     } else if starts(b"\x93NUMPY") {
         Some(Kind::Npy)
     } else if starts(b"PK\x03\x04") || starts(b"PK\x05\x06") {

@@ -1,5 +1,7 @@
 //! Atomic file writes: write to a temporary file in the target's directory, then rename,
-//! so readers never see a half-written file.
+//! so readers (and a crash) never leave a half-written file under the final name.
+//!
+//! This is the project's one implementation; every crate that writes files calls it.
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -20,10 +22,12 @@ fn temp_path_for(path: &Path) -> PathBuf {
 }
 
 /// Writes `path` atomically; `write` receives a buffered writer on the temporary file.
-pub(crate) fn write_atomically(
+/// On any failure the temporary file is removed and the target is left untouched. The
+/// error is the plain I/O error: callers wrap it in their own error type with the path.
+pub fn write_atomically(
     path: &Path,
     write: impl FnOnce(&mut BufWriter<File>) -> std::io::Result<()>,
-) -> Result<()> {
+) -> std::io::Result<()> {
     let temp = temp_path_for(path);
     let result = (|| {
         let file = File::create(&temp)?;
@@ -33,9 +37,16 @@ pub(crate) fn write_atomically(
         writer.get_ref().sync_all()?;
         std::fs::rename(&temp, path)
     })();
-    if let Err(source) = result {
+    if result.is_err() {
         let _ = std::fs::remove_file(&temp);
-        return Err(Error::io(path, source));
     }
-    Ok(())
+    result
+}
+
+/// [`write_atomically`] with the error naming the file, for this crate's writers.
+pub(crate) fn write_file(
+    path: &Path,
+    write: impl FnOnce(&mut BufWriter<File>) -> std::io::Result<()>,
+) -> Result<()> {
+    write_atomically(path, write).map_err(|source| Error::io(path, source))
 }

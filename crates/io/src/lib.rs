@@ -5,7 +5,7 @@
 //! One array type, [`npy::NpyArray`], is shared by every format. Every error names the
 //! file it concerns ([`Error`]).
 
-mod atomic;
+pub mod atomic;
 mod error;
 pub mod npy;
 pub mod npz;

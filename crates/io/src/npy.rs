@@ -11,7 +11,7 @@ use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use crate::atomic::write_atomically;
+use crate::atomic::write_file;
 use crate::error::{Error, Result};
 
 const MAGIC: &[u8; 6] = b"\x93NUMPY";
@@ -623,7 +623,7 @@ impl NpyArray {
     pub fn write(&self, path: impl AsRef<Path>) -> Result<()> {
         let path = path.as_ref();
         let header = npy_header(self.dtype(), self.fortran_order, &self.shape);
-        write_atomically(path, |w| {
+        write_file(path, |w| {
             w.write_all(&header)?;
             self.data.write_le(w)
         })

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use zip::write::SimpleFileOptions;
 use zip::{CompressionMethod, ZipArchive, ZipWriter};
 
-use crate::atomic::write_atomically;
+use crate::atomic::write_file;
 use crate::error::{Error, Result};
 use crate::npy::{Header, NpyArray};
 
@@ -162,7 +162,7 @@ pub fn write<'a>(
         NpzCompression::Stored => CompressionMethod::Stored,
         NpzCompression::Deflated => CompressionMethod::Deflated,
     };
-    write_atomically(path, |w| {
+    write_file(path, |w| {
         let mut zip = ZipWriter::new(w);
         for (name, array) in &arrays {
             let bytes = array.to_npy_bytes();

@@ -6,7 +6,6 @@
 //! This crate knows nothing of models, audio or terminals. Every error that concerns a
 //! file names the file ([`MeshError`]).
 
-mod atomic;
 mod error;
 pub mod geometry;
 pub mod info;

@@ -13,9 +13,9 @@
 use std::io::Write;
 use std::path::Path;
 
-use crate::atomic::write_atomically;
 use crate::error::{MeshError, Result};
 use crate::{CornerAttribute, Mesh};
+use hava_io::atomic::write_atomically;
 
 /// Statements that do not affect a triangle mesh and are skipped.
 const IGNORED_STATEMENTS: &[&str] = &[
@@ -376,7 +376,7 @@ fn shorten(text: &str) -> String {
 /// gives back the same f32 values.
 pub fn write_obj(mesh: &Mesh, path: &Path) -> Result<()> {
     mesh.validate().map_err(|e| e.in_file(path))?;
-    write_atomically(path, |w| write_obj_to(mesh, w))
+    write_atomically(path, |w| write_obj_to(mesh, w)).map_err(|source| MeshError::io(path, source))
 }
 
 /// Writes `mesh` as OBJ text to `w` (no validation; see [`write_obj`]).

@@ -15,8 +15,8 @@ use std::io::Write;
 use std::path::Path;
 
 use crate::Mesh;
-use crate::atomic::write_atomically;
 use crate::error::{MeshError, Result};
+use hava_io::atomic::write_atomically;
 
 /// PLY body encodings.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -652,6 +652,7 @@ pub fn write_ply(mesh: &Mesh, path: &Path, encoding: PlyEncoding) -> Result<()> 
         ));
     }
     write_atomically(path, |w| write_ply_to(mesh, w, encoding))
+        .map_err(|source| MeshError::io(path, source))
 }
 
 /// Writes `mesh` as PLY to `w` (no validation; see [`write_ply`]).

@@ -14,7 +14,7 @@
 use std::io::Write;
 use std::path::Path;
 
-use crate::atomic::write_atomically;
+use crate::atomic::write_file;
 use crate::error::{Error, Result};
 use crate::npy::{DType, NpyArray};
 use crate::pickle::PyValue;
@@ -65,7 +65,7 @@ pub fn write(path: impl AsRef<Path>, value: &PyValue) -> Result<()> {
         path: path.to_path_buf(),
         message: e.to_string(),
     })?;
-    write_atomically(path, |w| w.write_all(&bytes))
+    write_file(path, |w| w.write_all(&bytes))
 }
 
 /// A dict with string keys (the common case: `templates.pkl`, region masks), in the order given.

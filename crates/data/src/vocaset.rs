@@ -1,0 +1,334 @@
+//! VOCASET as VOCA ships it (`training_data/`):
+//!
+//! ```text
+//! data_verts.npy        R x N x 3 float (VOCASET: 123341 x 5023 x 3, metres), memory-mapped
+//! raw_audio_fixed.pkl   {subject: {"sentenceNN": {"audio": int16 1-D, "sample_rate": 22000}}}
+//! templates.pkl         {subject: (N, 3) float array}
+//! subj_seq_to_idx.pkl   {subject: {"sentenceNN": {frame: row of data_verts}}}
+//! ```
+//!
+//! The pickles are Python 2 protocol-2 pickles (read as latin1). Frames are ordered by
+//! their frame number. A sequence in the index without audio (or the reverse), without a
+//! template, with a row past the end of `data_verts.npy`, or whose subject's template has
+//! the wrong vertex count or non-finite values is skipped with a [`Problem`].
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use hava_io::{NpyArray, NpyMmap, PyValue};
+
+use crate::error::{DataError, Result};
+use crate::problem::{Problem, ProblemKind};
+use crate::{AudioStore, Entry, FrameStore, Scan, first_non_finite, sequence_key, template_points};
+
+pub const VERTS_FILE: &str = "data_verts.npy";
+pub const AUDIO_FILE: &str = "raw_audio_fixed.pkl";
+pub const TEMPLATES_FILE: &str = "templates.pkl";
+pub const INDEX_FILE: &str = "subj_seq_to_idx.pkl";
+
+/// The folder holding VOCA's files: `dir` itself or `dir/training_data`.
+pub fn find_root(dir: &Path) -> Option<PathBuf> {
+    [dir.to_path_buf(), dir.join("training_data")]
+        .into_iter()
+        .find(|d| d.join(VERTS_FILE).is_file() && d.join(INDEX_FILE).is_file())
+}
+
+pub(crate) fn scan(root: &Path) -> Result<Scan> {
+    let verts_path = root.join(VERTS_FILE);
+    let verts = NpyMmap::open(&verts_path)?;
+    let vertices = match verts.shape() {
+        [_, n, 3] => *n,
+        [_, cols] if cols % 3 == 0 => cols / 3,
+        other => {
+            return Err(DataError::format(
+                &verts_path,
+                format!("shape {other:?}: expected rows x vertices x 3"),
+            ));
+        }
+    };
+    let rows = verts.len();
+    let mut problems = Vec::new();
+
+    let templates_path = root.join(TEMPLATES_FILE);
+    let templates_value = hava_io::pickle::read(&templates_path)?;
+    let mut templates = BTreeMap::new();
+    // Subjects whose sequences cannot be used, with the reason already reported.
+    let mut bad_subjects = BTreeMap::new();
+    for (subject, value) in dict_items(&templates_value, &templates_path, "templates")? {
+        let array = value.as_array().ok_or_else(|| {
+            DataError::format(
+                &templates_path,
+                format!(
+                    "template of {subject} is a {}, expected an array",
+                    value.type_name()
+                ),
+            )
+        })?;
+        let points = template_points(array, &templates_path, subject)?;
+        if points.len() != vertices {
+            problems.push(
+                Problem::new(
+                    ProblemKind::VertexCountMismatch,
+                    format!(
+                        "{}: template has {} vertices, data_verts.npy {vertices}; the subject's sequences are skipped",
+                        templates_path.display(),
+                        points.len()
+                    ),
+                )
+                .subject(subject)
+                .path(&templates_path),
+            );
+            bad_subjects.insert(subject.to_owned(), ());
+        } else if let Some(i) = first_non_finite(&points) {
+            problems.push(
+                Problem::new(
+                    ProblemKind::NonFinite,
+                    format!(
+                        "{}: template vertex {i} is {:?}; the subject's sequences are skipped",
+                        templates_path.display(),
+                        points[i]
+                    ),
+                )
+                .subject(subject)
+                .path(&templates_path),
+            );
+            bad_subjects.insert(subject.to_owned(), ());
+        }
+        templates.insert(subject.to_owned(), points);
+    }
+
+    let audio_path = root.join(AUDIO_FILE);
+    let audio_value = hava_io::pickle::read(&audio_path)?;
+    let index_path = root.join(INDEX_FILE);
+    let index_value = hava_io::pickle::read(&index_path)?;
+
+    let mut audio = BTreeMap::new();
+    for (subject, sentences) in dict_items(&audio_value, &audio_path, "audio")? {
+        for (sentence, clip) in dict_items(sentences, &audio_path, subject)? {
+            audio.insert((subject.to_owned(), sentence.to_owned()), clip);
+        }
+    }
+
+    let mut entries = Vec::new();
+    for (subject, sentences) in dict_items(&index_value, &index_path, "index")? {
+        for (sentence, frames) in dict_items(sentences, &index_path, subject)? {
+            let key = sequence_key(subject, sentence);
+            let clip = audio.remove(&(subject.to_owned(), sentence.to_owned()));
+            let Some(clip) = clip else {
+                problems.push(
+                    Problem::new(
+                        ProblemKind::MissingAudio,
+                        format!("in {INDEX_FILE} but not in {AUDIO_FILE}; skipped"),
+                    )
+                    .sequence(&key)
+                    .subject(subject),
+                );
+                continue;
+            };
+            if bad_subjects.contains_key(subject) {
+                continue;
+            }
+            if !templates.contains_key(subject) {
+                problems.push(
+                    Problem::new(
+                        ProblemKind::MissingTemplate,
+                        format!("subject {subject} has no template in {TEMPLATES_FILE}; skipped"),
+                    )
+                    .sequence(&key)
+                    .subject(subject),
+                );
+                continue;
+            }
+            let frame_rows = match frame_rows(frames, rows) {
+                Ok((frame_rows, gap)) => {
+                    if let Some(gap) = gap {
+                        problems.push(
+                            Problem::new(ProblemKind::FrameGap, gap)
+                                .sequence(&key)
+                                .subject(subject),
+                        );
+                    }
+                    frame_rows
+                }
+                Err(message) => {
+                    problems.push(
+                        Problem::new(
+                            ProblemKind::Unreadable,
+                            format!("{}: {message}; skipped", index_path.display()),
+                        )
+                        .sequence(&key)
+                        .subject(subject)
+                        .path(&index_path),
+                    );
+                    continue;
+                }
+            };
+            let (samples, sample_rate) = match audio_clip(clip) {
+                Ok(found) => found,
+                Err(message) => {
+                    problems.push(
+                        Problem::new(
+                            ProblemKind::Unreadable,
+                            format!("{}: {message}; skipped", audio_path.display()),
+                        )
+                        .sequence(&key)
+                        .subject(subject)
+                        .path(&audio_path),
+                    );
+                    continue;
+                }
+            };
+            entries.push(Entry {
+                subject: subject.to_owned(),
+                sentence: sentence.to_owned(),
+                source_frames: frame_rows.len(),
+                vertices,
+                audio_frames: samples.len(),
+                audio_sample_rate: sample_rate,
+                frames: FrameStore::Rows(frame_rows),
+                audio: AudioStore::InMemory {
+                    samples,
+                    sample_rate,
+                    origin: audio_path.clone(),
+                },
+                pose: None,
+            });
+        }
+    }
+    for (subject, sentence) in audio.keys() {
+        problems.push(
+            Problem::new(
+                ProblemKind::MissingVertices,
+                format!("in {AUDIO_FILE} but not in {INDEX_FILE}; skipped"),
+            )
+            .sequence(sequence_key(subject, sentence))
+            .subject(subject),
+        );
+    }
+    Ok(Scan {
+        entries,
+        templates,
+        verts: Some(verts),
+        problems,
+        ..Scan::default()
+    })
+}
+
+/// The string-keyed items of a dict, or an error naming what was expected.
+fn dict_items<'a>(
+    value: &'a PyValue,
+    path: &Path,
+    what: &str,
+) -> Result<Vec<(&'a str, &'a PyValue)>> {
+    let items = value.as_dict().ok_or_else(|| {
+        DataError::format(
+            path,
+            format!("{what}: expected a dict, found a {}", value.type_name()),
+        )
+    })?;
+    items
+        .iter()
+        .map(|(k, v)| match k.as_str() {
+            Some(k) => Ok((k, v)),
+            None => Err(DataError::format(
+                path,
+                format!(
+                    "{what}: expected string keys, found a {} key",
+                    k.type_name()
+                ),
+            )),
+        })
+        .collect()
+}
+
+/// Rows of `data_verts` in frame order, and a note if frame numbers have gaps.
+fn frame_rows(
+    frames: &PyValue,
+    rows: usize,
+) -> std::result::Result<(Vec<usize>, Option<String>), String> {
+    let items = frames
+        .as_dict()
+        .ok_or_else(|| format!("frame map is a {}, expected a dict", frames.type_name()))?;
+    let mut pairs = Vec::with_capacity(items.len());
+    for (frame, row) in items {
+        let frame = frame
+            .as_i64()
+            .ok_or_else(|| format!("frame number is a {}", frame.type_name()))?;
+        let row = row
+            .as_i64()
+            .ok_or_else(|| format!("row of frame {frame} is a {}", row.type_name()))?;
+        if row < 0 || row as u64 >= rows as u64 {
+            return Err(format!(
+                "frame {frame} maps to row {row}, but {VERTS_FILE} has {rows} rows"
+            ));
+        }
+        pairs.push((frame, row as usize));
+    }
+    if pairs.is_empty() {
+        return Err("no frames".into());
+    }
+    pairs.sort_unstable();
+    let contiguous = pairs.windows(2).all(|w| w[1].0 == w[0].0 + 1);
+    let gap = (!contiguous).then(|| {
+        format!(
+            "frame numbers {}..={} have gaps ({} frames present)",
+            pairs[0].0,
+            pairs[pairs.len() - 1].0,
+            pairs.len()
+        )
+    });
+    Ok((pairs.into_iter().map(|(_, row)| row).collect(), gap))
+}
+
+/// The samples array and rate of one `{"audio": ..., "sample_rate": ...}` entry.
+fn audio_clip(clip: &PyValue) -> std::result::Result<(NpyArray, u32), String> {
+    let samples = clip
+        .get("audio")
+        .and_then(PyValue::as_array)
+        .ok_or("entry has no 'audio' array")?;
+    if samples.shape().len() != 1 || samples.is_empty() {
+        return Err(format!(
+            "audio array of shape {:?}, expected non-empty 1-D",
+            samples.shape()
+        ));
+    }
+    let rate = clip
+        .get("sample_rate")
+        .and_then(PyValue::as_i64)
+        .ok_or("entry has no integer 'sample_rate'")?;
+    let rate = u32::try_from(rate)
+        .ok()
+        .filter(|&r| r > 0)
+        .ok_or_else(|| format!("sample rate {rate} is not a positive integer"))?;
+    Ok((samples.clone(), rate))
+}
+
+/// Audio samples as f32 in [-1, 1]: integer PCM scaled by 1 / 2^(bits-1) (as soundfile
+/// reads wavs), floats as they are.
+pub(crate) fn audio_samples(array: &NpyArray, origin: &Path) -> Result<Vec<f32>> {
+    use hava_io::DType;
+    let scale = match array.dtype() {
+        DType::Int16 => 1.0 / 32768.0,
+        DType::Int32 => 1.0 / 2_147_483_648.0,
+        DType::Int8 => 1.0 / 128.0,
+        DType::Float32 | DType::Float64 => 1.0,
+        other => {
+            return Err(DataError::format(
+                origin,
+                format!(
+                    "audio samples of dtype {}, expected int16 or float",
+                    other.name()
+                ),
+            ));
+        }
+    };
+    let values = array.to_f64_vec()?;
+    let samples: Vec<f32> = values.iter().map(|&v| (v * scale) as f32).collect();
+    if let Some(i) = samples.iter().position(|s| !s.is_finite()) {
+        return Err(DataError::format(
+            origin,
+            format!("audio sample {i} is not finite"),
+        ));
+    }
+    Ok(samples)
+}

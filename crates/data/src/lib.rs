@@ -29,6 +29,23 @@
 //!
 //! This crate knows nothing of models or terminals (the check report's `Display` is plain
 //! text).
+//!
+//! ```no_run
+//! use hava_data::{Dataset, OpenOptions, SplitSpec};
+//!
+//! let data = Dataset::open_with("vocaset/training_data", &OpenOptions::downsampled_60_to_30())?;
+//! let train = data.split(&SplitSpec::vocaset_standard(), "train")?;
+//! for &seq in &train {
+//!     let info = data.info(seq)?;
+//!     let audio = data.audio_16k(seq)?; // mono f32 at 16 kHz
+//!     let mut window = vec![0.0f32; 8 * info.vertices * 3];
+//!     data.read_frames(seq, 0..8.min(info.frames), &mut window[..8.min(info.frames) * info.vertices * 3])?;
+//!     let template = data.template(&info.subject).expect("every indexed subject has one");
+//!     let _ = (audio, template, data.mm_per_unit());
+//! }
+//! println!("{}", hava_data::check("vocaset/training_data"));
+//! # Ok::<(), hava_data::DataError>(())
+//! ```
 
 pub mod check;
 mod error;

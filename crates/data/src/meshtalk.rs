@@ -150,39 +150,67 @@ pub(crate) fn scan(root: &Path) -> Result<Scan> {
                 }
             },
         };
-        let template = match template_path.map(|p| (Mesh::load(&p), p)) {
-            Some((Ok(mesh), _)) => Some(mesh),
+        // Positions come from the file's `v` lines, so a template without faces (or with
+        // a NaN, which the mesh reader rejects) still reads; triangles when they are valid.
+        let template = match template_path.map(|p| (obj_points(&p), p)) {
+            Some((Ok(points), path)) => {
+                if faces.is_none()
+                    && let Ok(mesh) = Mesh::load(&path)
+                    && !mesh.faces.is_empty()
+                {
+                    faces = Some(mesh.faces);
+                }
+                Some((points, path))
+            }
             Some((Err(e), path)) => {
-                // A NaN in the OBJ fails validation; say so as a non-finite template.
-                let kind = if e.to_string().contains("non-finite") {
-                    ProblemKind::NonFinite
-                } else {
-                    ProblemKind::Unreadable
-                };
                 problems.push(
-                    Problem::new(kind, format!("{e}; the subject's sequences are skipped"))
-                        .subject(&subject)
-                        .path(&path),
+                    Problem::new(
+                        ProblemKind::Unreadable,
+                        format!("{e}; the subject's sequences are skipped"),
+                    )
+                    .subject(&subject)
+                    .path(&path),
                 );
                 None
             }
             None => None,
         };
-        if let Some(mesh) = &template {
-            if let Some(i) = first_non_finite(&mesh.vertices) {
-                problems.push(
-                    Problem::new(
-                        ProblemKind::NonFinite,
-                        format!("template vertex {i} is not finite"),
-                    )
-                    .subject(&subject),
-                );
+        let template = match template {
+            Some((points, path)) => {
+                if let Some(i) = first_non_finite(&points) {
+                    problems.push(
+                        Problem::new(
+                            ProblemKind::NonFinite,
+                            format!(
+                                "{}: template vertex {i} is {:?}; the subject's sequences are skipped",
+                                path.display(),
+                                points[i]
+                            ),
+                        )
+                        .subject(&subject)
+                        .path(&path),
+                    );
+                    None
+                } else if points.is_empty() {
+                    problems.push(
+                        Problem::new(
+                            ProblemKind::Unreadable,
+                            format!(
+                                "{}: template has no vertices; the subject's sequences are skipped",
+                                path.display()
+                            ),
+                        )
+                        .subject(&subject)
+                        .path(&path),
+                    );
+                    None
+                } else {
+                    templates.insert(subject.clone(), points.clone());
+                    Some(points)
+                }
             }
-            if faces.is_none() && !mesh.faces.is_empty() {
-                faces = Some(mesh.faces.clone());
-            }
-            templates.insert(subject.clone(), mesh.vertices.clone());
-        }
+            None => None,
+        };
 
         for wav_path in wavs {
             let sentence = file_stem(&wav_path);
@@ -202,8 +230,8 @@ pub(crate) fn scan(root: &Path) -> Result<Scan> {
                 );
                 continue;
             };
-            let Some(mesh) = &template else { continue };
-            let vertices = mesh.vertices.len();
+            let Some(points) = &template else { continue };
+            let vertices = points.len();
             let found = frame_files(&dir, vertices)
                 .and_then(|files| wav::probe(&wav_path).map(|length| (files, length)));
             match found {
@@ -312,11 +340,27 @@ pub(crate) fn read_frame_file(path: &Path, vertices: usize, out: &mut [f32]) -> 
     read_obj_vertices(path, vertices, out)
 }
 
-/// The `v` lines of an OBJ frame, in file order, into `out`. Frames need positions only,
-/// and tracked-mesh OBJs may or may not repeat the faces, so everything else is skipped.
+/// The `v` lines of an OBJ frame, in file order, into `out`.
 fn read_obj_vertices(path: &Path, vertices: usize, out: &mut [f32]) -> Result<()> {
+    let points = obj_points(path)?;
+    if points.len() != vertices {
+        return Err(DataError::format(
+            path,
+            format!("{} vertices, the template has {vertices}", points.len()),
+        ));
+    }
+    for (dst, p) in out.chunks_exact_mut(3).zip(&points) {
+        dst.copy_from_slice(p);
+    }
+    Ok(())
+}
+
+/// Vertex positions of an OBJ file (its `v` lines in order; extra components such as `w`
+/// or colours ignored). Frames need positions only, and tracked-mesh OBJs may or may not
+/// repeat the faces, so every other statement is skipped.
+fn obj_points(path: &Path) -> Result<Vec<[f32; 3]>> {
     let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
-    let mut count = 0usize;
+    let mut points = Vec::new();
     for (line_no, line) in text.lines().enumerate() {
         let mut tokens = line.split_whitespace();
         if tokens.next() != Some("v") {
@@ -326,29 +370,18 @@ fn read_obj_vertices(path: &Path, vertices: usize, out: &mut [f32]) -> Result<()
             path: path.to_path_buf(),
             message: format!("line {}: {message}", line_no + 1),
         };
-        if count == vertices {
-            return Err(DataError::format(
-                path,
-                format!("more than {vertices} vertices (the template's count)"),
-            ));
-        }
-        for k in 0..3 {
+        let mut p = [0.0f32; 3];
+        for c in &mut p {
             let token = tokens
                 .next()
                 .ok_or_else(|| bad("a vertex needs three coordinates".into()))?;
-            out[count * 3 + k] = token
+            *c = token
                 .parse()
                 .map_err(|_| bad(format!("{token:?} is not a number")))?;
         }
-        count += 1;
+        points.push(p);
     }
-    if count != vertices {
-        return Err(DataError::format(
-            path,
-            format!("{count} vertices, the template has {vertices}"),
-        ));
-    }
-    Ok(())
+    Ok(points)
 }
 
 /// Region masks (`*mask*.txt` / `*mask*.npy`) in the root, `masks/` or `assets/`.

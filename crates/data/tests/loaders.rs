@@ -381,3 +381,78 @@ fn corrupt_shared_vocaset_files_are_errors_naming_the_file() {
         assert!(err.to_string().contains(file), "{file}: {err}");
     }
 }
+
+/// Copies a fixture dataset (two levels deep) into a temporary folder.
+fn copy_fixture(name: &str) -> tempfile::TempDir {
+    let tmp = tempfile::tempdir().unwrap();
+    let src = fixture(name);
+    for entry in std::fs::read_dir(&src).unwrap() {
+        let path = entry.unwrap().path();
+        let dst = tmp.path().join(path.file_name().unwrap());
+        if path.is_dir() {
+            std::fs::create_dir(&dst).unwrap();
+            for inner in std::fs::read_dir(&path).unwrap() {
+                let inner = inner.unwrap().path();
+                std::fs::copy(&inner, dst.join(inner.file_name().unwrap())).unwrap();
+            }
+        } else {
+            std::fs::copy(&path, &dst).unwrap();
+        }
+    }
+    tmp
+}
+
+#[test]
+fn a_pose_track_of_the_wrong_length_is_ignored_and_reported() {
+    let tmp = copy_fixture("faceformer");
+    let plain = Dataset::open(tmp.path()).unwrap();
+    let seq = plain.sequences().iter().position(|i| !i.has_pose).unwrap();
+    let info = plain.info(seq).unwrap().clone();
+    let pose = tmp
+        .path()
+        .join("poses_npy")
+        .join(format!("{}.npy", info.key()));
+    let frames = info.frames + 3;
+    hava_io::npy::write_f32(&pose, &[frames, 3], &vec![0.01; frames * 3]).unwrap();
+    let dataset = Dataset::open(tmp.path()).unwrap();
+    assert!(!dataset.info(seq).unwrap().has_pose);
+    let problem = &dataset.problems()[0];
+    assert_eq!(dataset.problems().len(), 1);
+    assert_eq!(problem.kind, ProblemKind::PoseMismatch);
+    assert_eq!(problem.sequence.as_deref(), Some(info.key().as_str()));
+    assert!(
+        problem.message.contains(&format!("{frames} frames")),
+        "{}",
+        problem.message
+    );
+    // The right length is picked up.
+    hava_io::npy::write_f32(&pose, &[info.frames, 3], &vec![0.01; info.frames * 3]).unwrap();
+    let dataset = Dataset::open(tmp.path()).unwrap();
+    assert!(dataset.problems().is_empty());
+    let track = dataset.pose(seq).unwrap().unwrap();
+    assert_eq!(track.len(), info.frames);
+    assert!(
+        track
+            .rotvecs()
+            .iter()
+            .flatten()
+            .all(|&v| v == f64::from(0.01f32))
+    );
+}
+
+#[test]
+fn datasets_are_readable_from_several_threads() {
+    let dataset = Dataset::open(fixture("vocaset")).unwrap();
+    let expected: Vec<Vec<f32>> = (0..dataset.len())
+        .map(|s| dataset.read_vertices(s).unwrap())
+        .collect();
+    std::thread::scope(|scope| {
+        for _ in 0..4 {
+            scope.spawn(|| {
+                for (seq, want) in expected.iter().enumerate() {
+                    assert_eq!(&dataset.read_vertices(seq).unwrap(), want);
+                }
+            });
+        }
+    });
+}

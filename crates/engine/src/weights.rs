@@ -1,0 +1,164 @@
+//! Weight extraction: named candle tensors (a checkpoint's, or a training VarMap's) become
+//! contiguous f32 matrices laid out for the kernels, once, when an engine is built.
+
+use std::collections::HashMap;
+
+use candle_core::Tensor;
+
+use crate::error::{EngineError, Result};
+
+/// Named weights, looked up with shape checks.
+pub struct NamedWeights {
+    tensors: HashMap<String, Tensor>,
+}
+
+impl NamedWeights {
+    pub fn new(tensors: HashMap<String, Tensor>) -> Self {
+        Self { tensors }
+    }
+
+    /// The tensors of a VarMap (its current values).
+    pub fn from_varmap(varmap: &candle_nn::VarMap) -> Self {
+        Self::new(
+            hava_model::checkpoint::varmap_tensors(varmap)
+                .into_iter()
+                .collect(),
+        )
+    }
+
+    /// The values of `name`, which must have shape `dims`, row-major.
+    pub fn get(&self, name: &str, dims: &[usize]) -> Result<Vec<f32>> {
+        let t = self
+            .tensors
+            .get(name)
+            .ok_or_else(|| EngineError::Weights(format!("'{name}' is missing")))?;
+        if t.dims() != dims {
+            return Err(EngineError::Weights(format!(
+                "'{name}' has shape {:?}, the config needs {dims:?}",
+                t.dims()
+            )));
+        }
+        let values = t
+            .to_dtype(candle_core::DType::F32)?
+            .flatten_all()?
+            .to_vec1::<f32>()?;
+        if values.iter().any(|v| !v.is_finite()) {
+            return Err(EngineError::Weights(format!(
+                "'{name}' holds NaN or infinite values"
+            )));
+        }
+        Ok(values)
+    }
+}
+
+/// `(rows, cols)` row-major -> `(cols, rows)` row-major.
+pub fn transpose(a: &[f32], rows: usize, cols: usize) -> Vec<f32> {
+    let mut t = vec![0f32; a.len()];
+    for r in 0..rows {
+        for c in 0..cols {
+            t[c * rows + r] = a[r * cols + c];
+        }
+    }
+    t
+}
+
+/// A Linear layer as `y = x Wt + b` with `Wt (in, out)`.
+#[derive(Debug, Clone)]
+pub struct Dense {
+    pub wt: Vec<f32>,
+    pub bias: Vec<f32>,
+    pub in_dim: usize,
+    pub out_dim: usize,
+}
+
+impl Dense {
+    /// candle-nn Linear weights `{prefix}.weight (out, in)`, `{prefix}.bias (out)`.
+    pub fn load(w: &NamedWeights, prefix: &str, in_dim: usize, out_dim: usize) -> Result<Self> {
+        let weight = w.get(&format!("{prefix}.weight"), &[out_dim, in_dim])?;
+        Ok(Self {
+            wt: transpose(&weight, out_dim, in_dim),
+            bias: w.get(&format!("{prefix}.bias"), &[out_dim])?,
+            in_dim,
+            out_dim,
+        })
+    }
+}
+
+/// A Conv1d over time as one product of unfolded windows `(L_out, kernel * in)` with
+/// `w (kernel * in, out)`, kernel-major like hava-model's `TimeConv`.
+#[derive(Debug, Clone)]
+pub struct Conv {
+    pub w: Vec<f32>,
+    pub bias: Vec<f32>,
+    pub in_dim: usize,
+    pub out_dim: usize,
+    pub kernel: usize,
+    pub stride: usize,
+    pub padding: usize,
+}
+
+impl Conv {
+    /// PyTorch layout `{prefix}.weight (out, in, kernel)`, `{prefix}.bias (out)`.
+    pub fn load(
+        w: &NamedWeights,
+        prefix: &str,
+        (in_dim, out_dim, kernel): (usize, usize, usize),
+        stride: usize,
+        padding: usize,
+    ) -> Result<Self> {
+        let weight = w.get(&format!("{prefix}.weight"), &[out_dim, in_dim, kernel])?;
+        let mut unfolded = vec![0f32; weight.len()];
+        for o in 0..out_dim {
+            for c in 0..in_dim {
+                for j in 0..kernel {
+                    unfolded[(j * in_dim + c) * out_dim + o] =
+                        weight[(o * in_dim + c) * kernel + j];
+                }
+            }
+        }
+        Ok(Self {
+            w: unfolded,
+            bias: w.get(&format!("{prefix}.bias"), &[out_dim])?,
+            in_dim,
+            out_dim,
+            kernel,
+            stride,
+            padding,
+        })
+    }
+
+    /// Output frames for `len` input frames.
+    pub fn out_len(&self, len: usize) -> usize {
+        let padded = len + 2 * self.padding;
+        if padded < self.kernel {
+            0
+        } else {
+            (padded - self.kernel) / self.stride + 1
+        }
+    }
+
+    /// `x (len, in)` -> `y (out_len, out)`; `pad` is scratch for the zero-padded input.
+    pub fn forward(&self, x: &[f32], len: usize, pad: &mut Vec<f32>, y: &mut [f32]) {
+        use crate::kernels::{MatRef, add_row_bias, matmul};
+        let out_len = self.out_len(len);
+        let src: &[f32] = if self.padding > 0 {
+            pad.clear();
+            pad.resize((len + 2 * self.padding) * self.in_dim, 0.0);
+            pad[self.padding * self.in_dim..(self.padding + len) * self.in_dim]
+                .copy_from_slice(&x[..len * self.in_dim]);
+            pad
+        } else {
+            x
+        };
+        // Window t starts at frame t * stride: overlapping rows of one buffer.
+        let lhs = MatRef::strided(
+            src,
+            out_len,
+            self.kernel * self.in_dim,
+            self.stride * self.in_dim,
+        );
+        let rhs = MatRef::dense(&self.w, self.kernel * self.in_dim, self.out_dim);
+        matmul(y, self.out_dim, lhs, rhs, false, 1);
+        add_row_bias(y, out_len, self.out_dim, &self.bias);
+    }
+}

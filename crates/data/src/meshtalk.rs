@@ -400,8 +400,8 @@ fn read_masks(
             {
                 continue;
             }
-            let weights = match read_weights(&path) {
-                Ok(w) => w,
+            let weights = match hava_mesh::regions::read_weights(&path) {
+                Ok(w) => w.into_iter().map(|w| w as f32).collect::<Vec<f32>>(),
                 Err(e) => {
                     problems.push(
                         Problem::new(ProblemKind::Unreadable, format!("{e}; mask ignored"))
@@ -452,35 +452,6 @@ fn region_name(stem: &str) -> String {
     let name = name.strip_suffix("_mask").unwrap_or(name);
     let name = name.strip_prefix("mask_").unwrap_or(name);
     name.to_owned()
-}
-
-/// Per-vertex weights: whitespace-separated numbers (numpy.savetxt), or a 1-D npy.
-pub fn read_weights(path: &Path) -> Result<Vec<f32>> {
-    if has_extension(path, "npy") {
-        let array = hava_io::NpyArray::read(path)?;
-        if array.shape().len() != 1 {
-            return Err(DataError::format(
-                path,
-                format!("weights of shape {:?}, expected 1-D", array.shape()),
-            ));
-        }
-        return Ok(array.to_f32_vec()?);
-    }
-    let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
-    let mut weights = Vec::new();
-    for (line_no, line) in text.lines().enumerate() {
-        for token in line.split_whitespace() {
-            let value: f32 = token.parse().map_err(|_| DataError::Format {
-                path: path.to_path_buf(),
-                message: format!("line {}: {token:?} is not a number", line_no + 1),
-            })?;
-            weights.push(value);
-        }
-    }
-    if weights.is_empty() {
-        return Err(DataError::format(path, "no weights"));
-    }
-    Ok(weights)
 }
 
 #[cfg(test)]

@@ -285,20 +285,16 @@ pub fn read_index_list(path: impl AsRef<Path>, num_vertices: usize) -> Result<Ve
     Ok(indices)
 }
 
-/// Reads one weight per vertex, from a `.npy` of `num_vertices` floats (any shape with
-/// that many elements) or a text file with one number per line, and returns the vertices
-/// whose weight is `>= threshold`, sorted. The count must match `num_vertices`; NaN
-/// weights are an error.
-pub fn read_weight_mask(
-    path: impl AsRef<Path>,
-    num_vertices: usize,
-    threshold: f64,
-) -> Result<Vec<u32>> {
+/// Reads one weight per vertex, from a `.npy` (any shape; its elements in C order) or a
+/// text file of numbers separated by whitespace, commas or newlines (numpy.savetxt,
+/// MeshTalk's masks). NaN weights are an error naming the line (text) or the vertex
+/// (npy); the count is not checked here, callers compare it with their mesh.
+pub fn read_weights(path: impl AsRef<Path>) -> Result<Vec<f64>> {
     let path = path.as_ref();
     let is_npy = path
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("npy"));
-    let weights = if is_npy {
+    if is_npy {
         let array = hava_io::NpyArray::read(path).map_err(|e| io_error(path, e))?;
         let weights = array.to_f64_vec().map_err(|e| io_error(path, e))?;
         if let Some(i) = weights.iter().position(|w| w.is_nan()) {
@@ -307,10 +303,39 @@ pub fn read_weight_mask(
                 format!("weight of vertex {i} is NaN"),
             ));
         }
-        weights
-    } else {
-        read_text_weights(path)?
-    };
+        return Ok(weights);
+    }
+    let text = std::fs::read_to_string(path).map_err(|e| MeshError::io(path, e))?;
+    let mut weights = Vec::new();
+    for (line_index, line) in text.lines().enumerate() {
+        for token in line.split(|c: char| c == ',' || c.is_whitespace()) {
+            if token.is_empty() {
+                continue;
+            }
+            let weight: f64 = token.parse().map_err(|_| {
+                MeshError::parse(path, line_index + 1, format!("{token:?} is not a number"))
+            })?;
+            if weight.is_nan() {
+                return Err(MeshError::parse(path, line_index + 1, "weight is NaN"));
+            }
+            weights.push(weight);
+        }
+    }
+    if weights.is_empty() {
+        return Err(MeshError::format(path, "no weights in the file"));
+    }
+    Ok(weights)
+}
+
+/// Reads one weight per vertex ([`read_weights`]) and returns the vertices whose weight
+/// is `>= threshold`, sorted. The count must match `num_vertices`.
+pub fn read_weight_mask(
+    path: impl AsRef<Path>,
+    num_vertices: usize,
+    threshold: f64,
+) -> Result<Vec<u32>> {
+    let path = path.as_ref();
+    let weights = read_weights(path)?;
     if weights.len() != num_vertices {
         return Err(MeshError::format(
             path,
@@ -326,23 +351,4 @@ pub fn read_weight_mask(
         .filter(|&(_, &w)| w >= threshold)
         .map(|(i, _)| i as u32)
         .collect())
-}
-
-fn read_text_weights(path: &Path) -> Result<Vec<f64>> {
-    let text = std::fs::read_to_string(path).map_err(|e| MeshError::io(path, e))?;
-    let mut weights = Vec::new();
-    for (line_index, line) in text.lines().enumerate() {
-        let token = line.trim().trim_end_matches(',');
-        if token.is_empty() {
-            continue;
-        }
-        let weight: f64 = token.parse().map_err(|_| {
-            MeshError::parse(path, line_index + 1, format!("{token:?} is not a number"))
-        })?;
-        if weight.is_nan() {
-            return Err(MeshError::parse(path, line_index + 1, "weight is NaN"));
-        }
-        weights.push(weight);
-    }
-    Ok(weights)
 }

@@ -262,14 +262,14 @@ impl ColourBar {
         );
         let s = self.text_scale.max(1);
         let text_h = i64::from(font::CAP_HEIGHT * s);
-        let label_x = self.x + i64::from(self.width) + 6;
+        let label_x = self.x + i64::from(self.width) + 9;
         let mid = 0.5 * (f64::from(scale.min()) + f64::from(scale.max()));
         for (value, y_centre) in [
             (f64::from(scale.max()), self.y),
             (mid, self.y + i64::from(h) / 2),
             (f64::from(scale.min()), self.y + i64::from(h) - 1),
         ] {
-            image.fill_rect(label_x - 5, y_centre, 4, 1, self.text_colour);
+            image.fill_rect(label_x - 8, y_centre, 5, 1, self.text_colour);
             font::draw_text(
                 image,
                 label_x,

@@ -38,14 +38,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         )?;
         let _ = renderer.render(&mesh.vertices)?;
         let runs = 20;
+        let cpu_start = cpu_seconds();
         let start = Instant::now();
         let mut image = None;
         for _ in 0..runs {
             image = Some(renderer.render(&mesh.vertices)?);
         }
         let ms = start.elapsed().as_secs_f64() * 1000.0 / runs as f64;
+        let cpu_ms = (cpu_seconds() - cpu_start) * 1000.0 / runs as f64;
         println!(
-            "512x512 supersample {supersample}: {ms:.1} ms per frame ({} threads)",
+            "512x512 supersample {supersample}: {ms:.1} ms wall, {cpu_ms:.1} ms CPU per frame ({} threads)",
             rayon::current_num_threads()
         );
         image
@@ -111,4 +113,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .save_png(out_dir.join("pose_chart.png"))?;
     println!("wrote pictures to {}", out_dir.display());
     Ok(())
+}
+
+/// This process's user + system CPU time (Linux /proc), to tell rendering cost from the
+/// waiting a busy machine adds to wall time.
+fn cpu_seconds() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    let after_name = stat.rsplit_once(')').map_or("", |(_, rest)| rest);
+    let fields: Vec<&str> = after_name.split_whitespace().collect();
+    let ticks = |i: usize| {
+        fields
+            .get(i)
+            .and_then(|f| f.parse::<f64>().ok())
+            .unwrap_or(0.0)
+    };
+    // utime and stime are fields 14 and 15 of the full line (11 and 12 after the name);
+    // the kernel's USER_HZ is 100 on Linux.
+    (ticks(11) + ticks(12)) / 100.0
 }

@@ -23,4 +23,4 @@ pub use heatmap::{HeatmapOptions, HeatmapView, render_heatmap, save_heatmap};
 pub use image::{MAX_IMAGE_SIDE, RgbaImage};
 pub use plot::{Chart, Series, YScale};
 pub use raster::{Camera, CameraOptions, FrontFaces, RenderOptions, Renderer};
-pub use video::{PreviewOutcome, PreviewSettings, PreviewWriter};
+pub use video::{PreviewOutcome, PreviewSettings, PreviewWriter, write_preview};

@@ -490,19 +490,43 @@ fn render_band(pixels: &mut [u8], y0: u32, rows: u32, width: u32, bin: &[u32], s
     let mut depth = vec![0f32; n];
     let mut owner = vec![u32::MAX; n];
     let mut weights = vec![[0f32; 2]; n];
-    for &t in bin {
-        let tri = &shading.triangles[t as usize];
+    for &t_id in bin {
+        let tri = &shading.triangles[t_id as usize];
         let row0 = tri.rows.0.max(y0);
         let row1 = tri.rows.1.min(y0 + rows - 1);
         let [x0, x1, x2] = tri.x;
         let [ya, yb, yc] = tri.y;
+        // Barycentric derivatives along x: each l_i is linear in the pixel position.
+        let d0 = -(yc - yb) * tri.inv_area;
+        let d1 = -(ya - yc) * tri.inv_area;
+        let d2 = -d0 - d1;
         for row in row0..=row1 {
             let py = row as f32 + 0.5;
-            for col in tri.cols.0..=tri.cols.1 {
-                let px = col as f32 + 0.5;
-                // Edge functions opposite each vertex, normalised to barycentrics.
-                let l0 = ((x2 - x1) * (py - yb) - (yc - yb) * (px - x1)) * tri.inv_area;
-                let l1 = ((x0 - x2) * (py - yc) - (ya - yc) * (px - x2)) * tri.inv_area;
+            let px0 = tri.cols.0 as f32 + 0.5;
+            let l0_start = ((x2 - x1) * (py - yb) - (yc - yb) * (px0 - x1)) * tri.inv_area;
+            let l1_start = ((x0 - x2) * (py - yc) - (ya - yc) * (px0 - x2)) * tri.inv_area;
+            let l2_start = 1.0 - l0_start - l1_start;
+            // Columns where all three are >= 0, widened by a pixel against rounding;
+            // the exact test below decides.
+            let (mut lo, mut hi) = (0f32, (tri.cols.1 - tri.cols.0) as f32);
+            for (l, d) in [(l0_start, d0), (l1_start, d1), (l2_start, d2)] {
+                if d > 0.0 {
+                    lo = lo.max(-l / d - 1.0);
+                } else if d < 0.0 {
+                    hi = hi.min(-l / d + 1.0);
+                } else if l < 0.0 {
+                    hi = -1.0;
+                }
+            }
+            if lo > hi {
+                continue;
+            }
+            let (first, last) = (lo.ceil().max(0.0) as u32, hi.floor() as u32);
+            let row_base = ((row - y0) * width) as usize;
+            for step in first..=last {
+                let t = step as f32;
+                let l0 = l0_start + d0 * t;
+                let l1 = l1_start + d1 * t;
                 let l2 = 1.0 - l0 - l1;
                 if l0 < 0.0 || l1 < 0.0 || l2 < 0.0 {
                     continue;
@@ -513,10 +537,10 @@ fn render_band(pixels: &mut [u8], y0: u32, rows: u32, width: u32, bin: &[u32], s
                     l2 * tri.inv_depth[2],
                 ];
                 let inv_depth = w[0] + w[1] + w[2];
-                let i = ((row - y0) * width + col) as usize;
+                let i = row_base + (tri.cols.0 + step) as usize;
                 if inv_depth > depth[i] {
                     depth[i] = inv_depth;
-                    owner[i] = t;
+                    owner[i] = t_id;
                     weights[i] = [w[0] / inv_depth, w[1] / inv_depth];
                 }
             }
@@ -569,7 +593,8 @@ fn shade(tri: &ScreenTriangle, [w0, w1]: [f32; 2], shading: &Shading) -> [u8; 4]
         let specular = SPECULAR * dot(n, lights.half).max(0.0).powi(SHININESS) * 255.0;
         (base, light, specular)
     };
-    let rgb = base.map(|v| (v * light + specular).round().clamp(0.0, 255.0) as u8);
+    // `as u8` saturates, so adding 0.5 rounds without a libm call.
+    let rgb = base.map(|v| (v * light + specular + 0.5) as u8);
     [rgb[0], rgb[1], rgb[2], 255]
 }
 

@@ -14,6 +14,7 @@ use std::thread::JoinHandle;
 use crate::atomic::temp_path_for;
 use crate::error::{RenderError, Result};
 use crate::image::RgbaImage;
+use crate::raster::Renderer;
 
 /// How to encode a preview.
 #[derive(Debug, Clone, PartialEq)]
@@ -348,6 +349,26 @@ impl Drop for PreviewWriter {
             discard(sink);
         }
     }
+}
+
+/// Renders each frame's vertices with `renderer` and streams them into a preview at
+/// `output` (one frame in memory at a time, whatever the length).
+pub fn write_preview<I, V>(
+    renderer: &Renderer,
+    frames: I,
+    output: impl AsRef<Path>,
+    settings: &PreviewSettings,
+) -> Result<PreviewOutcome>
+where
+    I: IntoIterator<Item = V>,
+    V: AsRef<[[f32; 3]]>,
+{
+    let options = renderer.options();
+    let mut writer = PreviewWriter::create(output, options.width, options.height, settings)?;
+    for vertices in frames {
+        writer.push_frame(&renderer.render(vertices.as_ref())?)?;
+    }
+    writer.finish()
 }
 
 /// `true` when `program -version` runs and succeeds.

@@ -4,8 +4,12 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use hava_mesh::Mesh;
 use hava_render::video::{FallbackReason, ffmpeg_available};
-use hava_render::{PreviewOutcome, PreviewSettings, PreviewWriter, RgbaImage};
+use hava_render::{
+    PreviewOutcome, PreviewSettings, PreviewWriter, RenderOptions, Renderer, RgbaImage,
+    write_preview,
+};
 
 fn have_ffmpeg(test: &str) -> bool {
     let ok = ffmpeg_available(Path::new("ffmpeg")) && ffmpeg_available(Path::new("ffprobe"));
@@ -323,4 +327,47 @@ fn bad_settings_and_frames_are_errors() {
     writer.push_frame(&frame(32, 32, 0)).unwrap();
     drop(writer);
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+}
+
+#[test]
+fn a_rendered_mesh_sequence_streams_into_a_preview() {
+    let mesh = Mesh::new(
+        vec![[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [0.0, 1.0, 0.0]],
+        vec![[0, 1, 2]],
+    )
+    .unwrap();
+    let renderer = Renderer::new(
+        &mesh,
+        RenderOptions {
+            width: 48,
+            height: 32,
+            supersample: 1,
+            ..RenderOptions::default()
+        },
+    )
+    .unwrap();
+    let frames = (0..6).map(|i| {
+        let shift = 0.05 * i as f32;
+        mesh.vertices
+            .iter()
+            .map(|p| [p[0] + shift, p[1], p[2]])
+            .collect::<Vec<_>>()
+    });
+    let dir = tempfile::tempdir().unwrap();
+    let ffmpeg = ffmpeg_available(Path::new("ffmpeg"));
+    if !ffmpeg {
+        eprintln!(
+            "NOTE: ffmpeg not found; a_rendered_mesh_sequence_streams_into_a_preview tests the PNG path"
+        );
+    }
+    let settings = PreviewSettings {
+        force_png_frames: !ffmpeg,
+        ..PreviewSettings::new(30.0)
+    };
+    let outcome = write_preview(&renderer, frames, dir.path().join("seq.mp4"), &settings).unwrap();
+    match outcome {
+        PreviewOutcome::Video { frames, .. } | PreviewOutcome::PngFrames { frames, .. } => {
+            assert_eq!(frames, 6)
+        }
+    }
 }

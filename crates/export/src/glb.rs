@@ -138,7 +138,11 @@ pub fn write_glb(
                 format!("frame {t}: vertex {v} is not finite {:?}", vertices[v]),
             ));
         }
-        for ((o, p), rest) in out.chunks_exact_mut(3).zip(&vertices).zip(&template.vertices) {
+        for ((o, p), rest) in out
+            .chunks_exact_mut(3)
+            .zip(&vertices)
+            .zip(&template.vertices)
+        {
             for a in 0..3 {
                 o[a] = (f64::from(p[a] - rest[a]) * scale) as f32;
             }
@@ -483,7 +487,7 @@ impl Document {
         bytes: &[u8],
         target: Option<json::buffer::Target>,
     ) -> json::Index<json::buffer::View> {
-        while self.bin.len() % 4 != 0 {
+        while !self.bin.len().is_multiple_of(4) {
             self.bin.push(0);
         }
         let offset = self.bin.len();
@@ -611,7 +615,7 @@ impl Document {
     /// The GLB container: header, JSON chunk (padded with spaces), BIN chunk (padded with
     /// zeros).
     fn into_glb(mut self, path: &Path) -> Result<Vec<u8>> {
-        while self.bin.len() % 4 != 0 {
+        while !self.bin.len().is_multiple_of(4) {
             self.bin.push(0);
         }
         self.root.buffers = vec![json::Buffer {
@@ -625,7 +629,7 @@ impl Document {
             .root
             .to_vec()
             .map_err(|e| ExportError::output(path, format!("cannot encode the glTF JSON: {e}")))?;
-        while text.len() % 4 != 0 {
+        while !text.len().is_multiple_of(4) {
             text.push(b' ');
         }
         let total = 12 + 8 + text.len() + 8 + self.bin.len();

@@ -14,6 +14,23 @@
 //! file), so exporting a ten-minute animation never holds more than a few frames at once.
 //! This crate knows nothing of models, audio decoding or terminals; every error that
 //! concerns a file names it ([`ExportError`]).
+//!
+//! ```no_run
+//! use hava_export::{Animation, GlbOptions, HeadPose, InMemoryFrames, SequenceOptions};
+//! # fn demo(template: hava_mesh::Mesh, face: Vec<[f32; 3]>, pose: HeadPose) -> hava_export::Result<()> {
+//! let frames = InMemoryFrames::new(face, template.num_vertices())?; // T x N face motion
+//! let animation = Animation::new(&template, &frames, 60.0)?
+//!     .with_pose(&pose)?
+//!     .with_audio("speech.wav");
+//! let out = std::path::Path::new("out");
+//! hava_export::write_obj_sequence(&animation, &out.join("obj"), &SequenceOptions::default())?;
+//! hava_export::write_npy_arrays(&animation, out)?;
+//! let report = hava_export::write_glb(&animation, out.join("speech.glb"), &GlbOptions::default())?;
+//! if let Some(warning) = &report.warning {
+//!     eprintln!("warning: {warning}");
+//! }
+//! # Ok(()) }
+//! ```
 
 mod atomic;
 mod error;
@@ -54,7 +71,7 @@ pub struct InMemoryFrames {
 impl InMemoryFrames {
     /// `vertices` holds whole frames of `vertex_count` vertices each.
     pub fn new(vertices: Vec<[f32; 3]>, vertex_count: usize) -> Result<Self> {
-        if vertex_count == 0 || vertices.len() % vertex_count != 0 {
+        if vertex_count == 0 || !vertices.len().is_multiple_of(vertex_count) {
             return Err(ExportError::InvalidAnimation(format!(
                 "{} vertices are not whole frames of {vertex_count} vertices",
                 vertices.len()
@@ -115,7 +132,9 @@ impl NpyFrames {
             [t, n, 3] if *t > 0 && *n > 0 => Ok(Self { mmap }),
             shape => Err(ExportError::output(
                 path,
-                format!("expected a (frames, vertices, 3) array with frames and vertices > 0, got shape {shape:?}"),
+                format!(
+                    "expected a (frames, vertices, 3) array with frames and vertices > 0, got shape {shape:?}"
+                ),
             )),
         }
     }
@@ -316,10 +335,6 @@ pub(crate) fn first_non_finite(vertices: &[[f32; 3]]) -> Option<usize> {
 /// `work` items.
 pub(crate) fn thread_count(requested: usize, work: usize) -> usize {
     let available = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let threads = if requested == 0 {
-        available
-    } else {
-        requested
-    };
+    let threads = if requested == 0 { available } else { requested };
     threads.clamp(1, work.max(1))
 }

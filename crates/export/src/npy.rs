@@ -40,7 +40,11 @@ impl NpyStreamWriter {
         let frame_len = frame_shape
             .iter()
             .try_fold(1usize, |a, &d| a.checked_mul(d))
-            .filter(|len| len.checked_mul(frames).and_then(|n| n.checked_mul(4)).is_some())
+            .filter(|len| {
+                len.checked_mul(frames)
+                    .and_then(|n| n.checked_mul(4))
+                    .is_some()
+            })
             .ok_or_else(|| ExportError::output(path, format!("shape {shape:?} overflows")))?;
         let mut file = AtomicFile::create(path)?;
         file.write_all(&header(shape))?;

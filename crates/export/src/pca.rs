@@ -14,7 +14,7 @@
 //! subspace of face motion is well sampled by a few thousand frames.
 //!
 //! The error is then measured, not estimated: one pass over ALL frames projects each frame
-//! on the basis and records, for every `k` from 0 to the cap, the largest per-vertex
+//! on the basis (orthogonal projection) and records, for every `k` from 0 to the cap, the largest per-vertex
 //! Euclidean distance between the frame and its `k`-component reconstruction. `k` is the
 //! smallest count meeting the target; the reported error is exact for the returned basis
 //! and coefficients (up to float32 rounding).
@@ -93,7 +93,7 @@ pub fn fit(
     read: &ReadFrame,
     options: &PcaOptions,
 ) -> Result<PcaBasis> {
-    if frame_count == 0 || dim == 0 || dim % 3 != 0 {
+    if frame_count == 0 || dim == 0 || !dim.is_multiple_of(3) {
         return Err(ExportError::InvalidAnimation(format!(
             "PCA needs at least one frame of whole vertices, got {frame_count} frames of {dim} values"
         )));
@@ -205,6 +205,12 @@ fn subspace_iteration(
     Ok(v.iter().map(|&x| x as f32).collect())
 }
 
+/// Frames processed together, so each pass streams the basis through the cache once per
+/// batch rather than once per frame (the passes are memory-bound otherwise).
+const BATCH: usize = 16;
+/// Values (a multiple of 3: whole vertices) per cache tile of a row.
+const TILE: usize = 768;
+
 /// `Z = X^T X V` over the frames `indices`, as `width` rows of `dim` values: row `j` is
 /// `sum_t (v_j . x_t) x_t`. Frames are split across threads, each with its own accumulator.
 fn accumulate_gram_product(
@@ -223,16 +229,15 @@ fn accumulate_gram_product(
             .map(|mine| {
                 scope.spawn(move || {
                     let mut z = vec![0f32; width * dim];
-                    let mut x = vec![0f32; dim];
-                    let mut r = vec![0f32; width];
-                    for &t in mine {
-                        read(t, &mut x)?;
-                        for (j, rj) in r.iter_mut().enumerate() {
-                            *rj = dot(&v[j * dim..(j + 1) * dim], &x);
+                    let mut xs = vec![0f32; BATCH * dim];
+                    let mut r = vec![0f32; width * BATCH];
+                    for batch in mine.chunks(BATCH) {
+                        for (b, &t) in batch.iter().enumerate() {
+                            read(t, &mut xs[b * dim..(b + 1) * dim])?;
                         }
-                        for (j, &rj) in r.iter().enumerate() {
-                            axpy(&mut z[j * dim..(j + 1) * dim], rj, &x);
-                        }
+                        let xs = &xs[..batch.len() * dim];
+                        project_batch(v, width, xs, dim, &mut r);
+                        accumulate_batch(&mut z, width, xs, dim, &r);
                     }
                     Ok(z)
                 })
@@ -252,8 +257,45 @@ fn accumulate_gram_product(
     Ok(total)
 }
 
+/// `out[j * B + b] = rows_j . xs_b` for `count` rows and the `B = xs.len() / dim` frames in
+/// `xs`, tile by tile.
+fn project_batch(rows: &[f32], count: usize, xs: &[f32], dim: usize, out: &mut [f32]) {
+    let frames = xs.len() / dim;
+    out[..count * frames].fill(0.0);
+    for start in (0..dim).step_by(TILE) {
+        let end = (start + TILE).min(dim);
+        for j in 0..count {
+            let row = &rows[j * dim + start..j * dim + end];
+            for b in 0..frames {
+                out[j * frames + b] += dot(row, &xs[b * dim + start..b * dim + end]);
+            }
+        }
+    }
+}
+
+/// `z_j += sum_b coefficients[j * B + b] xs_b`, tile by tile.
+fn accumulate_batch(z: &mut [f32], count: usize, xs: &[f32], dim: usize, coefficients: &[f32]) {
+    let frames = xs.len() / dim;
+    for start in (0..dim).step_by(TILE) {
+        let end = (start + TILE).min(dim);
+        for j in 0..count {
+            let row = &mut z[j * dim + start..j * dim + end];
+            for b in 0..frames {
+                axpy(
+                    row,
+                    coefficients[j * frames + b],
+                    &xs[b * dim + start..b * dim + end],
+                );
+            }
+        }
+    }
+}
+
 /// One pass over all frames: coefficients on the first `cap` rows of `basis` (frames x
-/// cap) and, for each count `k` in `0..=cap`, the largest squared per-vertex residual.
+/// cap, orthogonal projections) and, for each count `k` in `0..=cap`, the largest squared
+/// per-vertex residual of `x - sum_{j<k} c_j b_j`. The per-vertex maximum splits over
+/// vertex tiles, so each batch of frames is measured tile by tile with the basis tile in
+/// cache.
 fn measure(
     frames: usize,
     dim: usize,
@@ -265,7 +307,6 @@ fn measure(
     let threads = thread_count(options.threads, frames);
     let chunk = frames.div_ceil(threads);
     let mut coefficients = vec![0f32; frames * cap];
-    let stride = cap.max(1);
     let mut dummy = vec![0f32; frames];
     let coefficient_chunks: Vec<&mut [f32]> = if cap == 0 {
         dummy.chunks_mut(chunk).collect()
@@ -278,26 +319,43 @@ fn measure(
             .enumerate()
             .map(|(c, out)| {
                 scope.spawn(move || {
-                    let mut worst = vec![0f64; cap + 1];
-                    let mut x = vec![0f32; dim];
-                    let mut residual = vec![0f32; dim];
-                    for (local, t) in (c * chunk..((c + 1) * chunk).min(frames)).enumerate() {
-                        read(t, &mut x)?;
-                        residual.copy_from_slice(&x);
-                        worst[0] = worst[0].max(f64::from(max_vertex_norm_sq(&residual)));
-                        for j in 0..cap {
-                            let row = &basis[j * dim..(j + 1) * dim];
-                            // Projecting the running residual (modified Gram-Schmidt) is
-                            // the same as projecting x for an orthonormal basis, with less
-                            // rounding.
-                            let coefficient = dot(row, &residual);
-                            out[local * stride + j] = coefficient;
-                            axpy(&mut residual, -coefficient, row);
-                            let e = f64::from(max_vertex_norm_sq(&residual));
-                            worst[j + 1] = worst[j + 1].max(e);
+                    let mut worst = vec![0f32; cap + 1];
+                    let mut xs = vec![0f32; BATCH * dim];
+                    let mut projections = vec![0f32; cap * BATCH];
+                    let mut residual = [0f32; TILE];
+                    let mine = c * chunk..((c + 1) * chunk).min(frames);
+                    for first in mine.clone().step_by(BATCH) {
+                        let count = BATCH.min(mine.end - first);
+                        for b in 0..count {
+                            read(first + b, &mut xs[b * dim..(b + 1) * dim])?;
+                        }
+                        let xs = &xs[..count * dim];
+                        project_batch(basis, cap, xs, dim, &mut projections);
+                        for b in 0..count {
+                            let row = (first - mine.start + b) * cap;
+                            for j in 0..cap {
+                                out[row + j] = projections[j * count + b];
+                            }
+                        }
+                        for start in (0..dim).step_by(TILE) {
+                            let end = (start + TILE).min(dim);
+                            let residual = &mut residual[..end - start];
+                            for b in 0..count {
+                                residual.copy_from_slice(&xs[b * dim + start..b * dim + end]);
+                                worst[0] = worst[0].max(max_vertex_norm_sq(residual));
+                                for j in 0..cap {
+                                    let coefficient = projections[j * count + b];
+                                    axpy(
+                                        residual,
+                                        -coefficient,
+                                        &basis[j * dim + start..j * dim + end],
+                                    );
+                                    worst[j + 1] = worst[j + 1].max(max_vertex_norm_sq(residual));
+                                }
+                            }
                         }
                     }
-                    Ok(worst)
+                    Ok(worst.into_iter().map(f64::from).collect())
                 })
             })
             .collect();
@@ -519,7 +577,11 @@ mod tests {
                 worst = worst.max(e.sqrt());
             }
         }
-        assert!(worst <= basis.max_error + 1e-6, "{worst} vs {}", basis.max_error);
+        assert!(
+            worst <= basis.max_error + 1e-6,
+            "{worst} vs {}",
+            basis.max_error
+        );
     }
 
     #[test]
@@ -538,8 +600,16 @@ mod tests {
         };
         let basis = fit(frames, dim, &read, &options).unwrap();
         assert!(!basis.target_met);
-        assert_eq!(basis.count, 3);
+        // Short of the target, the count with the smallest error wins (the per-vertex
+        // maximum need not fall with every component).
         assert_eq!(basis.max_error_by_count.len(), 4);
-        assert!(basis.max_error > 1e-6);
+        let best = basis
+            .max_error_by_count
+            .iter()
+            .copied()
+            .fold(f64::INFINITY, f64::min);
+        assert_eq!(basis.max_error, best);
+        assert_eq!(basis.max_error_by_count[basis.count], best);
+        assert!(basis.count >= 1 && best > 1e-6);
     }
 }

@@ -53,7 +53,10 @@ pub fn frame_file_name(index: usize, frame_count: usize, extension: &str) -> Str
 
 fn number_width(frame_count: usize) -> usize {
     let largest = frame_count.saturating_sub(1);
-    largest.checked_ilog10().map_or(1, |d| d as usize + 1).max(5)
+    largest
+        .checked_ilog10()
+        .map_or(1, |d| d as usize + 1)
+        .max(5)
 }
 
 /// Writes the animation's posed frames as `dir/00000.obj`, ... (creating `dir`).
@@ -180,7 +183,10 @@ fn write_sequence(
                             if let Some(v) = first_non_finite(&vertices) {
                                 return Err(ExportError::output(
                                     &path,
-                                    format!("frame {i}: vertex {v} is not finite {:?}", vertices[v]),
+                                    format!(
+                                        "frame {i}: vertex {v} is not finite {:?}",
+                                        vertices[v]
+                                    ),
                                 ));
                             }
                             bytes.clear();

@@ -42,7 +42,10 @@ fn reconstruction_error(glb: &Glb, animation: &Animation, scale: f64) -> f64 {
     }
     for (g, &s) in source.iter().enumerate().take(template.num_vertices()) {
         if s != u32::MAX {
-            assert_eq!(s as usize, g, "the first N glTF vertices are the template's");
+            assert_eq!(
+                s as usize, g,
+                "the first N glTF vertices are the template's"
+            );
         }
     }
 
@@ -57,14 +60,16 @@ fn reconstruction_error(glb: &Glb, animation: &Animation, scale: f64) -> f64 {
     };
     let (tp, th) = (translation(pivot_node), translation(head_node));
     let frames = animation.frame_count();
-    let weights = glb.channel_output(head_index, "weights").map(|(input, output)| {
-        let times = glb.floats(input);
-        assert_eq!(times.len(), frames);
-        for (i, &t) in times.iter().enumerate() {
-            assert_eq!(t, (i as f64 / animation.fps()) as f32);
-        }
-        glb.floats(output)
-    });
+    let weights = glb
+        .channel_output(head_index, "weights")
+        .map(|(input, output)| {
+            let times = glb.floats(input);
+            assert_eq!(times.len(), frames);
+            for (i, &t) in times.iter().enumerate() {
+                assert_eq!(t, (i as f64 / animation.fps()) as f32);
+            }
+            glb.floats(output)
+        });
     let rotations = glb
         .channel_output(pivot_index, "rotation")
         .map(|(_, output)| glb.floats(output));
@@ -72,7 +77,10 @@ fn reconstruction_error(glb: &Glb, animation: &Animation, scale: f64) -> f64 {
     assert_eq!(rotations.is_some(), animation.pose().is_some());
     if let Some(w) = &weights {
         assert_eq!(w.len(), frames * k);
-        assert!(w.iter().all(|w| (0.0..=1.0).contains(w)), "weights in [0, 1]");
+        assert!(
+            w.iter().all(|w| (0.0..=1.0).contains(w)),
+            "weights in [0, 1]"
+        );
     }
 
     let mut posed = vec![[0f32; 3]; animation.vertex_count()];
@@ -132,15 +140,22 @@ fn weighted_pose_and_face_motion_reconstruct_within_the_reported_error() {
         .unwrap()
         .with_audio("speech.wav");
     let dir = temp_dir();
-    let (report, glb) = export(&animation, &dir.path().join("a.glb"), &GlbOptions::default());
+    let (report, glb) = export(
+        &animation,
+        &dir.path().join("a.glb"),
+        &GlbOptions::default(),
+    );
     eprintln!("{report:#?}");
     assert!(report.target_met);
     assert!(report.max_error_mm <= 0.1);
     let k = report.morph_targets;
-    assert!(k >= 3 && k <= 64, "{k} components");
+    assert!((3..=64).contains(&k), "{k} components");
     // The target is tight enough that one fewer component would not meet it.
     assert!(report.max_error_mm_by_count[k - 1] > 0.1);
-    assert!(report.max_error_mm_by_count[0] > 5.0, "the motion is not trivial");
+    assert!(
+        report.max_error_mm_by_count[0] > 5.0,
+        "the motion is not trivial"
+    );
     assert!(report.pose_animated);
     assert!(report.vertices > template.num_vertices(), "UV seam split");
     let measured = reconstruction_error(&glb, &animation, 1.0);
@@ -158,7 +173,11 @@ fn rigid_pose_keeps_pure_face_motion_in_the_morph_targets() {
         .with_pose(&pose)
         .unwrap();
     let dir = temp_dir();
-    let (report, glb) = export(&animation, &dir.path().join("r.glb"), &GlbOptions::default());
+    let (report, glb) = export(
+        &animation,
+        &dir.path().join("r.glb"),
+        &GlbOptions::default(),
+    );
     assert_report_matches(&report, reconstruction_error(&glb, &animation, 1.0));
 
     // Without the pose, the same face motion gives the same morph-target error: the
@@ -167,7 +186,10 @@ fn rigid_pose_keeps_pure_face_motion_in_the_morph_targets() {
     let (report2, glb2) = export(&unposed, &dir.path().join("u.glb"), &GlbOptions::default());
     assert_eq!(report2.morph_targets, report.morph_targets);
     assert!((report2.max_error_mm - report.max_error_mm).abs() < 1e-6);
-    assert!(glb2.channel_output(glb2.node("head_pivot").0, "rotation").is_none());
+    assert!(
+        glb2.channel_output(glb2.node("head_pivot").0, "rotation")
+            .is_none()
+    );
     assert_report_matches(&report2, reconstruction_error(&glb2, &unposed, 1.0));
 }
 
@@ -177,7 +199,11 @@ fn rest_weights_give_back_the_template_and_uvs_follow_the_corners() {
     let frames = face_motion(&template, 60, 1e-4, 3);
     let animation = Animation::new(&template, &frames, FPS).unwrap();
     let dir = temp_dir();
-    let (_, glb) = export(&animation, &dir.path().join("w.glb"), &GlbOptions::default());
+    let (_, glb) = export(
+        &animation,
+        &dir.path().join("w.glb"),
+        &GlbOptions::default(),
+    );
     let mesh = &glb.json["meshes"][0];
     let primitive = &mesh["primitives"][0];
     let base = glb.floats(primitive["attributes"]["POSITION"].as_u64().unwrap() as usize);
@@ -227,9 +253,16 @@ fn the_file_records_fps_audio_and_generator_and_scales_units() {
         .unwrap()
         .with_audio("speech.wav");
     let dir = temp_dir();
-    let (report, glb) = export(&animation, &dir.path().join("m.glb"), &GlbOptions::default());
+    let (report, glb) = export(
+        &animation,
+        &dir.path().join("m.glb"),
+        &GlbOptions::default(),
+    );
     let scene = glb.json["scene"].as_u64().unwrap() as usize;
-    for extras in [&glb.json["scenes"][scene]["extras"], &glb.json["asset"]["extras"]] {
+    for extras in [
+        &glb.json["scenes"][scene]["extras"],
+        &glb.json["asset"]["extras"],
+    ] {
         assert_eq!(extras["fps"], 25.0);
         assert_eq!(extras["audio"], "speech.wav");
         assert_eq!(extras["generator"], "hava");
@@ -258,7 +291,10 @@ fn the_file_records_fps_audio_and_generator_and_scales_units() {
     for i in 0..3 {
         assert!((a[i].as_f64().unwrap() - b[i].as_f64().unwrap()).abs() < 1e-6);
     }
-    assert_report_matches(&report_mm, reconstruction_error(&glb_mm, &animation_mm, 0.001));
+    assert_report_matches(
+        &report_mm,
+        reconstruction_error(&glb_mm, &animation_mm, 0.001),
+    );
 }
 
 #[test]
@@ -326,7 +362,10 @@ fn errors_name_the_file() {
     let message = write_glb(&animation, &path, &GlbOptions::default())
         .unwrap_err()
         .to_string();
-    assert!(message.contains("nan.glb") && message.contains("frame 0"), "{message}");
+    assert!(
+        message.contains("nan.glb") && message.contains("frame 0"),
+        "{message}"
+    );
     assert!(!path.exists());
 
     let good = face_motion(&template, 3, 0.0, 7);
@@ -344,7 +383,11 @@ fn errors_name_the_file() {
         .unwrap_err()
         .to_string();
     assert!(message.contains("u.glb") && message.contains("metres per unit"));
-    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0, "no temporary files");
+    assert_eq!(
+        std::fs::read_dir(dir.path()).unwrap().count(),
+        0,
+        "no temporary files"
+    );
 }
 
 /// The validator's package folder, or `None` (with the reason) when node or the package is
@@ -371,7 +414,10 @@ fn validator() -> Result<(), String> {
 /// when it is not installed.
 fn validate_or_skip(path: &Path) {
     if let Err(why) = validator() {
-        eprintln!("SKIPPED: Khronos glTF validation of {}: {why}", path.display());
+        eprintln!(
+            "SKIPPED: Khronos glTF validation of {}: {why}",
+            path.display()
+        );
         return;
     }
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts/validate_gltf.mjs");
@@ -384,7 +430,11 @@ fn validate_or_skip(path: &Path) {
     let text = String::from_utf8_lossy(&output.stdout).into_owned()
         + &String::from_utf8_lossy(&output.stderr);
     eprintln!("{text}");
-    assert!(output.status.success(), "validator rejected {}: {text}", path.display());
+    assert!(
+        output.status.success(),
+        "validator rejected {}: {text}",
+        path.display()
+    );
     assert!(text.contains(" 0 errors, 0 warnings"), "{text}");
 }
 
@@ -414,8 +464,8 @@ fn the_khronos_validator_accepts_the_files_with_no_errors_or_warnings() {
 /// The real FLAME template (5023 vertices) with synthetic motion: the realistic size case.
 #[test]
 fn flame_template_animation_validates_and_meets_the_bound() {
-    let asset = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/assets/flame/FLAME_sample.ply");
+    let asset =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/assets/flame/FLAME_sample.ply");
     if !asset.exists() {
         eprintln!("SKIPPED: {} not found", asset.display());
         return;

@@ -50,7 +50,12 @@ pub fn sphere(rings: usize, segments: usize, with_uvs: bool) -> Mesh {
     }
     for r in 1..rings {
         for s in 0..segments {
-            let (a, b, c, d) = (ring(r, s), ring(r, s + 1), ring(r + 1, s), ring(r + 1, s + 1));
+            let (a, b, c, d) = (
+                ring(r, s),
+                ring(r, s + 1),
+                ring(r + 1, s),
+                ring(r + 1, s + 1),
+            );
             faces.push([a, b, d]);
             faces.push([a, d, c]);
             let (ta, tb, tc, td) = (

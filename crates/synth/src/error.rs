@@ -1,0 +1,55 @@
+//! The crate's error type; errors about a file name the file.
+
+use std::path::PathBuf;
+
+use crate::espeak::DEBIAN_PACKAGES;
+
+#[derive(Debug, thiserror::Error)]
+pub enum SynthError {
+    /// libespeak-ng could not be loaded or initialised.
+    #[error(
+        "espeak-ng is not available ({reason}); install the Debian/Ubuntu packages {DEBIAN_PACKAGES}, or point HAVA_ESPEAK_LIB at libespeak-ng.so.1"
+    )]
+    EspeakUnavailable { reason: String },
+    #[error("espeak-ng: {0}")]
+    EspeakFailed(String),
+    /// A rig file is malformed or its rules cannot be resolved on the template.
+    #[error("{}: rig: {message}", path.display())]
+    Rig { path: PathBuf, message: String },
+    #[error("{}: corpus: {message}", path.display())]
+    Corpus { path: PathBuf, message: String },
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{}: cannot write wav: {message}", path.display())]
+    Wav { path: PathBuf, message: String },
+    #[error(transparent)]
+    Mesh(#[from] hava_mesh::MeshError),
+    #[error(transparent)]
+    Data(#[from] hava_io::Error),
+    #[error("pose: {0}")]
+    Pose(#[from] hava_pose::PoseError),
+    #[error("invalid synthesis options: {0}")]
+    InvalidOptions(String),
+}
+
+impl SynthError {
+    pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        SynthError::Io {
+            path: path.into(),
+            source,
+        }
+    }
+
+    pub(crate) fn rig(path: impl Into<PathBuf>, message: impl Into<String>) -> Self {
+        SynthError::Rig {
+            path: path.into(),
+            message: message.into(),
+        }
+    }
+}
+
+pub type Result<T, E = SynthError> = std::result::Result<T, E>;

@@ -1,0 +1,566 @@
+//! Writing a synthetic corpus in the FaceFormer layout:
+//!
+//! ```text
+//! OUT/wav/<subj>_sentenceNN.wav            16-bit mono, espeak-ng's rate (22050 Hz)
+//! OUT/vertices_npy/<subj>_sentenceNN.npy   float32 (T, N*3) at `fps` (60), face motion only
+//! OUT/poses_npy/<subj>_sentenceNN.npy      float32 (T, 3) axis-angle (radians) vs frame 0
+//! OUT/phonemes/<subj>_sentenceNN.json      phoneme timings and classes (debugging)
+//! OUT/templates.pkl                        dict subject -> float32 (N, 3) rest template
+//! OUT/synth.json                           options, seed, voices, sentences, counts
+//! ```
+//!
+//! A subject is a (voice, identity) pair: its own espeak-ng voice and prosody settings and
+//! its own template (the base under a smooth seeded deformation, [`crate::identity`]).
+//! Vertices hold no head rotation unless [`SynthOptions::apply_pose`] is set, as in VOCASET,
+//! where the paper's pose stage learns the head track separately (`poses_npy`).
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use hava_mesh::Mesh;
+use hava_pose::{HeightFalloff, PoseRig, PoseTrack};
+use serde::Serialize;
+
+use crate::corpus;
+use crate::error::{Result, SynthError};
+use crate::espeak::{self, Utterance, Voice};
+use crate::identity::identity_template;
+use crate::motion::{Deformer, FaceControls};
+use crate::prosody;
+use crate::rig::{ResolvedRig, Rig};
+use crate::rng::Rng;
+use crate::viseme::{self, PhonemeClass, Segment, Viseme};
+
+/// The voices used when none are given: several English accents and variants, and French,
+/// German, Spanish and Japanese.
+pub const DEFAULT_VOICES: [&str; 10] = [
+    "en-us",
+    "en-us+f3",
+    "en-gb+m3",
+    "en-gb-x-rp+f2",
+    "en-us+m7",
+    "en-gb-scotland+f4",
+    "fr-fr+m1",
+    "de+f2",
+    "es+m2",
+    "ja+f1",
+];
+
+/// What to generate.
+#[derive(Debug, Clone, Serialize)]
+pub struct SynthOptions {
+    /// Base template mesh (OBJ or PLY).
+    pub template: PathBuf,
+    /// Rig TOML for the template's topology.
+    pub rig: PathBuf,
+    /// Regions file overriding the rig's `regions_file`.
+    pub regions: Option<PathBuf>,
+    pub out_dir: PathBuf,
+    /// espeak-ng voice names (`en-us`, `fr-fr+m3`); empty: [`DEFAULT_VOICES`].
+    pub voices: Vec<String>,
+    /// Subjects (identities) per voice.
+    pub subjects_per_voice: usize,
+    /// Sentences per subject.
+    pub sentences: usize,
+    pub seed: u64,
+    /// Mesh frame rate.
+    pub fps: f64,
+    /// Typical displacement of each subject's template from the base, in mm.
+    pub identity_mm: f64,
+    /// Bake the head pose into `vertices_npy` too (default: face motion only).
+    pub apply_pose: bool,
+    /// Directory of `<lang>.txt` corpora replacing the built-in ones.
+    pub corpus_dir: Option<PathBuf>,
+}
+
+impl SynthOptions {
+    /// Defaults for everything but the paths: default voices, 1 subject per voice, 40
+    /// sentences each (as VOCASET), seed 0, 60 fps, 3 mm identities.
+    pub fn new(
+        template: impl Into<PathBuf>,
+        rig: impl Into<PathBuf>,
+        out_dir: impl Into<PathBuf>,
+    ) -> Self {
+        SynthOptions {
+            template: template.into(),
+            rig: rig.into(),
+            regions: None,
+            out_dir: out_dir.into(),
+            voices: Vec::new(),
+            subjects_per_voice: 1,
+            sentences: 40,
+            seed: 0,
+            fps: 60.0,
+            identity_mm: 3.0,
+            apply_pose: false,
+            corpus_dir: None,
+        }
+    }
+}
+
+/// Progress after each written sequence.
+#[derive(Debug, Clone, Copy)]
+pub struct Progress<'a> {
+    pub done: usize,
+    pub total: usize,
+    /// The sequence just written (`<subj>_sentenceNN`).
+    pub item: &'a str,
+}
+
+/// One subject as written to the manifest.
+#[derive(Debug, Clone, Serialize)]
+pub struct SubjectInfo {
+    pub name: String,
+    pub voice: Voice,
+    pub language: String,
+    pub identity_index: usize,
+    pub sequences: Vec<SequenceInfo>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct SequenceInfo {
+    pub id: String,
+    pub text: String,
+    pub frames: usize,
+    pub duration_s: f64,
+    pub rate_wpm: u32,
+    pub pitch: u32,
+}
+
+/// What [`generate`] wrote.
+#[derive(Debug, Clone, Serialize)]
+pub struct SynthSummary {
+    pub subjects: Vec<SubjectInfo>,
+    pub sequences: usize,
+    pub frames: usize,
+    pub audio_seconds: f64,
+    pub elapsed_seconds: f64,
+    /// Of the elapsed time, spent inside espeak-ng.
+    pub speech_seconds: f64,
+    pub sample_rate: u32,
+}
+
+impl SynthSummary {
+    /// Seconds of corpus produced per second of generation.
+    pub fn realtime_factor(&self) -> f64 {
+        self.audio_seconds / self.elapsed_seconds.max(1e-9)
+    }
+}
+
+/// One animated utterance.
+#[derive(Debug, Clone)]
+pub struct Animation {
+    pub fps: f64,
+    pub num_vertices: usize,
+    /// `frames * num_vertices` positions, frame after frame.
+    pub vertices: Vec<[f32; 3]>,
+    pub visemes: Vec<Viseme>,
+    pub blink: Vec<f64>,
+    pub brow: Vec<f64>,
+    pub pose: PoseTrack,
+    pub segments: Vec<Segment>,
+    pub energy_db: Vec<f64>,
+}
+
+impl Animation {
+    pub fn frames(&self) -> usize {
+        self.visemes.len()
+    }
+
+    pub fn frame(&self, i: usize) -> &[[f32; 3]] {
+        &self.vertices[i * self.num_vertices..(i + 1) * self.num_vertices]
+    }
+}
+
+/// Animates `utterance` on `rest` (a subject template) through `deformer` (its rig);
+/// `rng` drives blinks, brows and the head track. With `pose_rig` the head pose is also
+/// applied to the vertices.
+pub fn animate(
+    utterance: &Utterance,
+    deformer: &Deformer,
+    rest: &[[f32; 3]],
+    fps: f64,
+    rng: &mut Rng,
+    pose_rig: Option<&PoseRig>,
+) -> Result<Animation> {
+    if !(fps.is_finite() && fps > 0.0 && fps <= 1000.0) {
+        return Err(SynthError::InvalidOptions(format!(
+            "fps {fps} must be in (0, 1000]"
+        )));
+    }
+    let n = rest.len();
+    if n != deformer.rig().num_vertices {
+        return Err(SynthError::InvalidOptions(format!(
+            "template has {n} vertices, the rig was resolved for {}",
+            deformer.rig().num_vertices
+        )));
+    }
+    let frames = ((utterance.duration_s() * fps).round() as usize).max(1);
+    let segments = viseme::segments(&utterance.phonemes);
+    let visemes = viseme::blend(&segments, fps, frames);
+    let energy = prosody::frame_energy_db(&utterance.samples, utterance.sample_rate, fps, frames);
+    let pitch = prosody::frame_pitch_hz(&utterance.samples, utterance.sample_rate, fps, frames);
+    let accents = prosody::accents(&segments, &energy, fps);
+    let blink = prosody::blinks(rng, fps, frames);
+    let brow = prosody::brows(rng, &pitch, &accents, fps);
+    let pose = prosody::head_pose(rng, &accents, &energy, fps)?;
+    let mut vertices = vec![[0.0f32; 3]; frames * n];
+    for (i, frame) in vertices.chunks_exact_mut(n).enumerate() {
+        let controls = FaceControls {
+            viseme: visemes[i],
+            blink: blink[i],
+            brow: brow[i],
+        };
+        deformer.deform(rest, &controls, frame);
+    }
+    if let Some(rig) = pose_rig {
+        rig.apply_sequence(&mut vertices, n, &pose)?;
+    }
+    Ok(Animation {
+        fps,
+        num_vertices: n,
+        vertices,
+        visemes,
+        blink,
+        brow,
+        pose,
+        segments,
+        energy_db: energy,
+    })
+}
+
+/// A rig and base template loaded and resolved, ready to make subjects.
+#[derive(Debug, Clone)]
+pub struct Setup {
+    pub rig: Rig,
+    pub base: Mesh,
+    pub regions: hava_mesh::regions::Regions,
+}
+
+impl Setup {
+    pub fn load(template: &Path, rig: &Path, regions: Option<&Path>) -> Result<Setup> {
+        let base = Mesh::load(template)?;
+        let rig = Rig::load(rig)?;
+        let regions = rig.load_regions(regions, base.num_vertices())?;
+        Ok(Setup { rig, base, regions })
+    }
+
+    /// Subject `index`'s template (the base for `identity_mm == 0`) and its resolved rig.
+    pub fn subject(
+        &self,
+        seed: u64,
+        index: usize,
+        identity_mm: f64,
+    ) -> Result<(Vec<[f32; 3]>, Deformer)> {
+        let template = identity_template(
+            &self.base.vertices,
+            identity_mm,
+            self.rig.spec.units_per_mm,
+            seed,
+            index,
+        );
+        let resolved: ResolvedRig = self.rig.resolve(&template, &self.regions)?;
+        Ok((template, Deformer::new(resolved)))
+    }
+
+    /// The head-pose rig for a subject template: the rig's pivot (or hava-pose's default)
+    /// with the default height falloff.
+    pub fn pose_rig(&self, deformer: &Deformer, template: &[[f32; 3]]) -> Result<PoseRig> {
+        let rig = deformer.rig();
+        let pivot = match rig.spec.pose.as_ref().and_then(|p| p.pivot.as_ref()) {
+            Some(name) => rig.point(name).map(|c| c as f32),
+            None => hava_pose::default_pivot(template)?,
+        };
+        let weights = HeightFalloff::for_mesh(template, pivot)?.weights(template)?;
+        Ok(PoseRig::new(pivot, Some(&weights))?)
+    }
+}
+
+fn sanitize(voice: &str) -> String {
+    voice
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' {
+                c
+            } else {
+                '-'
+            }
+        })
+        .collect()
+}
+
+/// Writes `path` atomically with `write` on a temporary file next to it.
+fn atomic_write(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let temp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
+    let result = write(&temp)
+        .and_then(|()| std::fs::rename(&temp, path).map_err(|e| SynthError::io(path, e)));
+    if result.is_err() {
+        let _ = std::fs::remove_file(&temp);
+    }
+    result
+}
+
+/// Writes 16-bit mono PCM with hound, atomically.
+pub fn write_wav(path: &Path, samples: &[i16], sample_rate: u32) -> Result<()> {
+    atomic_write(path, |temp| {
+        let spec = hound::WavSpec {
+            channels: 1,
+            sample_rate,
+            bits_per_sample: 16,
+            sample_format: hound::SampleFormat::Int,
+        };
+        let wav_err = |e: hound::Error| SynthError::Wav {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        };
+        let mut writer = hound::WavWriter::create(temp, spec).map_err(wav_err)?;
+        for &s in samples {
+            writer.write_sample(s).map_err(wav_err)?;
+        }
+        writer.finalize().map_err(wav_err)
+    })
+}
+
+fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
+    let text = serde_json::to_string_pretty(value)
+        .map_err(|e| SynthError::InvalidOptions(e.to_string()))?;
+    atomic_write(path, |temp| {
+        std::fs::write(temp, text.as_bytes()).map_err(|e| SynthError::io(path, e))
+    })
+}
+
+#[derive(Serialize)]
+struct PhonemeRecord<'a> {
+    name: &'a str,
+    start_s: f64,
+    end_s: f64,
+    class: PhonemeClass,
+}
+
+#[derive(Serialize)]
+struct PhonemeFile<'a> {
+    text: &'a str,
+    voice: &'a Voice,
+    sample_rate: u32,
+    fps: f64,
+    phonemes: Vec<PhonemeRecord<'a>>,
+    word_starts_s: &'a [f64],
+}
+
+#[derive(Serialize)]
+struct Manifest<'a> {
+    format: &'static str,
+    options: &'a SynthOptions,
+    seed: u64,
+    fps: f64,
+    sample_rate: u32,
+    num_vertices: usize,
+    espeak_library: &'static str,
+    subjects: &'a [SubjectInfo],
+    counts: Counts,
+    generation_seconds: f64,
+}
+
+#[derive(Serialize)]
+struct Counts {
+    subjects: usize,
+    sequences: usize,
+    frames: usize,
+    audio_seconds: f64,
+}
+
+/// The subjects' voices: each voice name with seeded prosody settings.
+fn subject_voice(name: &str, seed: u64, index: usize) -> Voice {
+    let mut rng = Rng::derive(seed, "voice", index as u64);
+    Voice {
+        name: name.to_string(),
+        rate_wpm: rng.range(145.0, 205.0) as u32,
+        pitch: rng.range(30.0, 70.0) as u32,
+        range: rng.range(35.0, 85.0) as u32,
+    }
+}
+
+/// Generates the corpus described by `options` into `options.out_dir`, calling `progress`
+/// after each sequence. Errors name the file concerned; espeak-ng missing gives
+/// [`SynthError::EspeakUnavailable`] before anything is written.
+pub fn generate(
+    options: &SynthOptions,
+    progress: &mut dyn FnMut(Progress<'_>),
+) -> Result<SynthSummary> {
+    let started = Instant::now();
+    if options.sentences == 0 || options.subjects_per_voice == 0 {
+        return Err(SynthError::InvalidOptions(
+            "sentences and subjects per voice must be at least 1".into(),
+        ));
+    }
+    if !(options.identity_mm.is_finite() && options.identity_mm >= 0.0) {
+        return Err(SynthError::InvalidOptions(format!(
+            "identity_mm {} must be >= 0",
+            options.identity_mm
+        )));
+    }
+    let sample_rate = espeak::sample_rate()?;
+    let voices: Vec<String> = if options.voices.is_empty() {
+        DEFAULT_VOICES.iter().map(|s| s.to_string()).collect()
+    } else {
+        options.voices.clone()
+    };
+    // Resolve every corpus first so a missing language fails before any work.
+    let corpora: Vec<(String, Vec<String>)> = voices
+        .iter()
+        .map(|v| {
+            let lang = corpus::language_of_voice(v);
+            corpus::sentences(&lang, options.corpus_dir.as_deref()).map(|s| (lang, s))
+        })
+        .collect::<Result<_>>()?;
+    let setup = Setup::load(&options.template, &options.rig, options.regions.as_deref())?;
+    let out = &options.out_dir;
+    for sub in ["wav", "vertices_npy", "poses_npy", "phonemes"] {
+        let dir = out.join(sub);
+        std::fs::create_dir_all(&dir).map_err(|e| SynthError::io(&dir, e))?;
+    }
+    let total = voices.len() * options.subjects_per_voice * options.sentences;
+    let mut done = 0usize;
+    let mut subjects = Vec::new();
+    let mut templates = Vec::new();
+    let (mut frames_total, mut audio_total, mut speech_seconds) = (0usize, 0.0f64, 0.0f64);
+    for (v, (voice_name, (language, sentences))) in voices.iter().zip(&corpora).enumerate() {
+        for k in 0..options.subjects_per_voice {
+            let index = v * options.subjects_per_voice + k;
+            let name = format!("Synth_{:02}_{}", index + 1, sanitize(voice_name));
+            let voice = subject_voice(voice_name, options.seed, index);
+            let (template, deformer) = setup.subject(options.seed, index, options.identity_mm)?;
+            let pose_rig = if options.apply_pose {
+                Some(setup.pose_rig(&deformer, &template)?)
+            } else {
+                None
+            };
+            let mut order: Vec<usize> = (0..sentences.len()).collect();
+            let mut pick = Rng::derive(options.seed, "sentences", index as u64);
+            pick.shuffle(&mut order);
+            let mut sequences = Vec::new();
+            for s in 0..options.sentences {
+                let text = &sentences[order[s % order.len()]];
+                let id = format!("{name}_sentence{:02}", s + 1);
+                let mut rng = Rng::derive(options.seed, &id, 0);
+                let this_voice = Voice {
+                    rate_wpm: ((f64::from(voice.rate_wpm) * rng.range(0.92, 1.08)) as u32)
+                        .clamp(80, 450),
+                    pitch: (voice.pitch as i64 + rng.range(-4.0, 4.0) as i64).clamp(0, 99) as u32,
+                    ..voice.clone()
+                };
+                let t0 = Instant::now();
+                let utterance = espeak::synthesize(text, &this_voice)?;
+                speech_seconds += t0.elapsed().as_secs_f64();
+                let anim = animate(
+                    &utterance,
+                    &deformer,
+                    &template,
+                    options.fps,
+                    &mut rng,
+                    pose_rig.as_ref(),
+                )?;
+                let frames = anim.frames();
+                write_wav(
+                    &out.join("wav").join(format!("{id}.wav")),
+                    &utterance.samples,
+                    utterance.sample_rate,
+                )?;
+                hava_io::npy::write_f32(
+                    out.join("vertices_npy").join(format!("{id}.npy")),
+                    &[frames, template.len() * 3],
+                    anim.vertices.as_flattened(),
+                )?;
+                let pose: Vec<f32> = anim.pose.rotvecs_f32().as_flattened().to_vec();
+                hava_io::npy::write_f32(
+                    out.join("poses_npy").join(format!("{id}.npy")),
+                    &[frames, 3],
+                    &pose,
+                )?;
+                let record = PhonemeFile {
+                    text,
+                    voice: &this_voice,
+                    sample_rate: utterance.sample_rate,
+                    fps: options.fps,
+                    phonemes: utterance
+                        .phonemes
+                        .iter()
+                        .map(|p| PhonemeRecord {
+                            name: &p.name,
+                            start_s: p.start_s,
+                            end_s: p.end_s,
+                            class: viseme::classify(&p.name),
+                        })
+                        .collect(),
+                    word_starts_s: &utterance.word_starts_s,
+                };
+                write_json(&out.join("phonemes").join(format!("{id}.json")), &record)?;
+                frames_total += frames;
+                audio_total += utterance.duration_s();
+                sequences.push(SequenceInfo {
+                    id: id.clone(),
+                    text: text.clone(),
+                    frames,
+                    duration_s: utterance.duration_s(),
+                    rate_wpm: this_voice.rate_wpm,
+                    pitch: this_voice.pitch,
+                });
+                done += 1;
+                progress(Progress {
+                    done,
+                    total,
+                    item: &id,
+                });
+            }
+            let array = hava_io::NpyArray::new(
+                vec![template.len(), 3],
+                hava_io::ArrayData::Float32(template.as_flattened().to_vec()),
+                false,
+            )?;
+            templates.push((name.clone(), hava_io::PyValue::Array(array)));
+            subjects.push(SubjectInfo {
+                name,
+                voice,
+                language: language.clone(),
+                identity_index: index,
+                sequences,
+            });
+        }
+    }
+    hava_io::pickle_writer::write(
+        out.join("templates.pkl"),
+        &hava_io::pickle_writer::str_dict(templates),
+    )?;
+    let elapsed = started.elapsed().as_secs_f64();
+    let manifest = Manifest {
+        format: "hava-synth/1 (FaceFormer layout)",
+        options,
+        seed: options.seed,
+        fps: options.fps,
+        sample_rate,
+        num_vertices: setup.base.num_vertices(),
+        espeak_library: espeak::library_name(),
+        subjects: &subjects,
+        counts: Counts {
+            subjects: subjects.len(),
+            sequences: done,
+            frames: frames_total,
+            audio_seconds: audio_total,
+        },
+        generation_seconds: elapsed,
+    };
+    write_json(&out.join("synth.json"), &manifest)?;
+    Ok(SynthSummary {
+        subjects,
+        sequences: done,
+        frames: frames_total,
+        audio_seconds: audio_total,
+        elapsed_seconds: elapsed,
+        speech_seconds,
+        sample_rate,
+    })
+}

@@ -1,0 +1,31 @@
+//! hava's synthetic talking-head corpus: how the project trains and tests without VOCASET.
+//!
+//! Speech comes from espeak-ng (loaded at run time, [`espeak`]) in many voices and
+//! languages reading the project's own sentence corpora ([`corpus`]). Its phoneme timings
+//! become mouth targets by articulatory class, blended with coarticulation ([`viseme`]),
+//! and move a template through a rig described in TOML ([`rig`], [`motion`]); blinks, brows
+//! and a prosody-driven head pose are added ([`prosody`]); every subject gets its own
+//! template shape ([`identity`]). [`generate()`] writes the result in the FaceFormer layout
+//! (wav, vertices_npy, templates.pkl) plus poses, phoneme timings and a manifest.
+//!
+//! Everything is seeded and reproducible. This crate knows nothing of models or terminals:
+//! progress is a callback.
+
+pub mod corpus;
+pub mod error;
+pub mod espeak;
+pub mod generate;
+pub mod identity;
+pub mod motion;
+pub mod prosody;
+pub mod rig;
+pub mod rng;
+pub mod viseme;
+
+pub use error::{Result, SynthError};
+pub use generate::{
+    Animation, DEFAULT_VOICES, Progress, SequenceInfo, Setup, SubjectInfo, SynthOptions,
+    SynthSummary, animate, generate,
+};
+pub use rig::Rig;
+pub use viseme::{PhonemeClass, Viseme};

@@ -1,0 +1,575 @@
+//! Rig descriptions: how the mouth, eyelids and brows of one template topology move.
+//!
+//! A rig is a small TOML file per topology (`rigs/flame.toml`). It names *points* (region
+//! centroids, extreme vertices of a region along a direction, explicit vertices or
+//! coordinates, each with an optional offset in mm) and vertex *groups* with weights in
+//! `[0, 1]`. A group is a set of vertices (named regions of a regions file, explicit index
+//! lists, or all vertices, minus excluded regions) whose weights are the product of smooth
+//! geometric falloffs: a `plane` ramp (signed distance from a point along a normal, from
+//! `from_mm` to `to_mm`) or a `sphere` (1 within `from_mm` of a point, 0 beyond `to_mm`).
+//! Rules are resolved at run time on the actual template, so a rig for a licensed topology
+//! (FLAME) stores no vertex data of it: only region names and geometry.
+//!
+//! ```toml
+//! name = "example"
+//! units_per_mm = 0.001          # mesh units per millimetre (metres here)
+//! regions_file = "masks.pkl"    # relative to the rig file; optional
+//! up = [0.0, 1.0, 0.0]
+//! forward = [0.0, 0.0, 1.0]
+//! [points]
+//! mouth = { centroid = ["lips"] }
+//! jaw_pivot = { centroid = ["left_ear", "right_ear"], offset_mm = [0.0, -10.0, 25.0] }
+//! [groups.lower_lip]
+//! regions = ["lips"]
+//! falloff = [{ kind = "plane", point = "mouth", normal = [0.0, -1.0, 0.0], from_mm = -0.5, to_mm = 1.5 }]
+//! [jaw]
+//! pivot = "jaw_pivot"
+//! axis = [1.0, 0.0, 0.0]
+//! max_deg = 13.0
+//! group = "jaw"
+//! ```
+//! (`[lips]`, `[[eyes]]`, `[blink]`, `[brows]`, `[pose]`: see [`RigSpec`] and `rigs/flame.toml`.)
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use hava_mesh::regions::Regions;
+use serde::Deserialize;
+
+use crate::error::{Result, SynthError};
+
+/// A rig file as written.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RigSpec {
+    pub name: String,
+    /// Expected vertex count of the topology (checked when given).
+    pub vertices: Option<usize>,
+    /// Mesh units per millimetre (0.001 for metres, 0.1 for centimetres).
+    pub units_per_mm: f64,
+    /// Regions file (FLAME_masks.pkl style pickle of name -> indices), relative to the rig.
+    pub regions_file: Option<String>,
+    pub up: [f64; 3],
+    pub forward: [f64; 3],
+    #[serde(default)]
+    pub points: BTreeMap<String, PointSpec>,
+    #[serde(default)]
+    pub groups: BTreeMap<String, GroupSpec>,
+    pub jaw: JawSpec,
+    pub lips: LipsSpec,
+    #[serde(default)]
+    pub eyes: Vec<EyeSpec>,
+    pub blink: Option<BlinkSpec>,
+    pub brows: Option<BrowSpec>,
+    pub pose: Option<PoseSpec>,
+}
+
+/// A named point: exactly one of `centroid`, `extreme`, `vertex`, `at`; plus `offset_mm`.
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct PointSpec {
+    /// Centroid of the union of these regions.
+    pub centroid: Option<Vec<String>>,
+    /// The vertex of this region furthest along `direction`.
+    pub extreme: Option<String>,
+    pub direction: Option<[f64; 3]>,
+    /// An explicit vertex (for topologies whose indices may be committed).
+    pub vertex: Option<u32>,
+    /// Explicit coordinates in mesh units.
+    pub at: Option<[f64; 3]>,
+    /// Offset in mm along the mesh axes.
+    pub offset_mm: Option<[f64; 3]>,
+}
+
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct GroupSpec {
+    /// Union of these named regions.
+    #[serde(default)]
+    pub regions: Vec<String>,
+    /// Explicit vertex indices, added to the union.
+    #[serde(default)]
+    pub indices: Vec<u32>,
+    /// Start from every vertex.
+    #[serde(default)]
+    pub all: bool,
+    /// Regions removed from the union.
+    #[serde(default)]
+    pub exclude: Vec<String>,
+    /// Weight factors, multiplied.
+    #[serde(default)]
+    pub falloff: Vec<Falloff>,
+}
+
+/// A smooth weight factor (smoothstep ramps).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Falloff {
+    /// Signed distance `s = (p - point) . normal` in mm: 0 at `from_mm`, 1 at `to_mm`
+    /// (either order).
+    Plane {
+        point: String,
+        normal: [f64; 3],
+        from_mm: f64,
+        to_mm: f64,
+    },
+    /// Distance from `point` in mm: 1 within `from_mm`, 0 beyond `to_mm`.
+    Sphere {
+        point: String,
+        from_mm: f64,
+        to_mm: f64,
+    },
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JawSpec {
+    pub pivot: String,
+    /// Rotation axis; a positive angle opens the mouth.
+    pub axis: [f64; 3],
+    pub max_deg: f64,
+    pub group: String,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LipsSpec {
+    /// Mouth centre (lateral direction is measured from here).
+    pub centre: String,
+    pub upper: String,
+    pub lower: String,
+    /// Lips and surrounding skin that protrude when rounding.
+    pub area: String,
+    /// Corner groups, combined by maximum (the side is taken from each vertex's position).
+    pub corners: Vec<String>,
+    pub protrude_mm: f64,
+    pub narrow_mm: f64,
+    pub spread_mm: f64,
+    pub bite_up_mm: f64,
+    pub bite_back_mm: f64,
+    pub press_mm: f64,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EyeSpec {
+    /// Eyeball centre: the lids rotate about it.
+    pub centre: String,
+    pub upper_lid: String,
+    pub lower_lid: String,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BlinkSpec {
+    /// Upper-lid rotation at a full blink (degrees).
+    pub upper_deg: f64,
+    /// Lower-lid rotation at a full blink (degrees, raising it).
+    pub lower_deg: f64,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BrowSpec {
+    pub group: String,
+    pub raise_mm: f64,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PoseSpec {
+    /// Head rotation pivot (point name); default: hava-pose's default pivot.
+    pub pivot: Option<String>,
+}
+
+/// Sparse weights of one group.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Group {
+    pub vertices: Vec<u32>,
+    pub weights: Vec<f32>,
+}
+
+impl Group {
+    /// Dense weights (0 outside the group).
+    pub fn dense(&self, n: usize) -> Vec<f32> {
+        let mut w = vec![0.0; n];
+        for (&v, &x) in self.vertices.iter().zip(&self.weights) {
+            w[v as usize] = x;
+        }
+        w
+    }
+
+    /// Weighted centroid of the group's vertices in `positions`.
+    pub fn centroid(&self, positions: &[[f32; 3]]) -> [f64; 3] {
+        let mut sum = [0.0; 3];
+        let mut total = 0.0;
+        for (&v, &w) in self.vertices.iter().zip(&self.weights) {
+            let p = positions[v as usize];
+            for c in 0..3 {
+                sum[c] += f64::from(w) * f64::from(p[c]);
+            }
+            total += f64::from(w);
+        }
+        sum.map(|s| s / total.max(1e-12))
+    }
+}
+
+/// A rig resolved on one template: points in mesh units, unit axes, weighted groups.
+#[derive(Debug, Clone)]
+pub struct ResolvedRig {
+    pub spec: RigSpec,
+    pub num_vertices: usize,
+    pub points: BTreeMap<String, [f64; 3]>,
+    pub groups: BTreeMap<String, Group>,
+    pub up: [f64; 3],
+    pub forward: [f64; 3],
+    /// `up x forward`.
+    pub right: [f64; 3],
+}
+
+/// A rig file read from disk, with its directory for relative paths.
+#[derive(Debug, Clone)]
+pub struct Rig {
+    pub path: PathBuf,
+    pub spec: RigSpec,
+}
+
+pub(crate) fn normalize(v: [f64; 3]) -> Option<[f64; 3]> {
+    let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    (n > 1e-12 && n.is_finite()).then(|| v.map(|c| c / n))
+}
+
+pub(crate) fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+pub(crate) fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+fn smoothstep(x: f64) -> f64 {
+    let x = x.clamp(0.0, 1.0);
+    x * x * (3.0 - 2.0 * x)
+}
+
+impl Rig {
+    /// Reads and checks a rig file (syntax, names used by the motion sections exist).
+    pub fn load(path: impl AsRef<Path>) -> Result<Rig> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|e| SynthError::io(path, e))?;
+        Rig::from_toml(&text, path)
+    }
+
+    /// Parses rig TOML; `path` is used for messages and relative paths.
+    pub fn from_toml(text: &str, path: &Path) -> Result<Rig> {
+        let spec: RigSpec = toml::from_str(text)
+            .map_err(|e| SynthError::rig(path, e.to_string().replace('\n', " ")))?;
+        let rig = Rig {
+            path: path.to_path_buf(),
+            spec,
+        };
+        rig.check_names()?;
+        Ok(rig)
+    }
+
+    fn check_names(&self) -> Result<()> {
+        let s = &self.spec;
+        let err = |m: String| SynthError::rig(&self.path, m);
+        if !(s.units_per_mm.is_finite() && s.units_per_mm > 0.0) {
+            return Err(err(format!("units_per_mm {} must be > 0", s.units_per_mm)));
+        }
+        let group = |name: &str, what: &str| {
+            if s.groups.contains_key(name) {
+                Ok(())
+            } else {
+                Err(err(format!(
+                    "{what} refers to group {name:?}, which is not defined"
+                )))
+            }
+        };
+        let point = |name: &str, what: &str| {
+            if s.points.contains_key(name) {
+                Ok(())
+            } else {
+                Err(err(format!(
+                    "{what} refers to point {name:?}, which is not defined"
+                )))
+            }
+        };
+        group(&s.jaw.group, "jaw.group")?;
+        point(&s.jaw.pivot, "jaw.pivot")?;
+        point(&s.lips.centre, "lips.centre")?;
+        for (g, what) in [
+            (&s.lips.upper, "lips.upper"),
+            (&s.lips.lower, "lips.lower"),
+            (&s.lips.area, "lips.area"),
+        ] {
+            group(g, what)?;
+        }
+        for g in &s.lips.corners {
+            group(g, "lips.corners")?;
+        }
+        for eye in &s.eyes {
+            point(&eye.centre, "eyes.centre")?;
+            group(&eye.upper_lid, "eyes.upper_lid")?;
+            group(&eye.lower_lid, "eyes.lower_lid")?;
+        }
+        if let Some(b) = &s.brows {
+            group(&b.group, "brows.group")?;
+        }
+        if let Some(Some(p)) = s.pose.as_ref().map(|p| p.pivot.as_ref()) {
+            point(p, "pose.pivot")?;
+        }
+        for (name, g) in &s.groups {
+            for f in &g.falloff {
+                let (Falloff::Plane { point: p, .. } | Falloff::Sphere { point: p, .. }) = f;
+                point(p, &format!("group {name:?} falloff"))?;
+            }
+        }
+        if normalize(s.up).is_none() || normalize(s.forward).is_none() {
+            return Err(err("up and forward must be non-zero".into()));
+        }
+        Ok(())
+    }
+
+    /// The regions file to use: `override_path`, else the rig's `regions_file` relative to
+    /// the rig. `None` when neither is set.
+    pub fn regions_path(&self, override_path: Option<&Path>) -> Option<PathBuf> {
+        override_path.map(Path::to_path_buf).or_else(|| {
+            self.spec.regions_file.as_ref().map(|f| {
+                let f = Path::new(f);
+                if f.is_absolute() {
+                    f.to_path_buf()
+                } else {
+                    self.path.parent().unwrap_or(Path::new(".")).join(f)
+                }
+            })
+        })
+    }
+
+    /// Loads the regions (if the rig uses any) for a template of `num_vertices` vertices.
+    pub fn load_regions(
+        &self,
+        override_path: Option<&Path>,
+        num_vertices: usize,
+    ) -> Result<Regions> {
+        let uses_regions = self
+            .spec
+            .groups
+            .values()
+            .any(|g| !g.regions.is_empty() || !g.exclude.is_empty())
+            || self
+                .spec
+                .points
+                .values()
+                .any(|p| p.centroid.is_some() || p.extreme.is_some());
+        if !uses_regions {
+            return Ok(Regions::new(num_vertices));
+        }
+        let path = self.regions_path(override_path).ok_or_else(|| {
+            SynthError::rig(
+                &self.path,
+                "the rig refers to named regions but names no regions_file; pass a regions file",
+            )
+        })?;
+        if !path.exists() {
+            return Err(SynthError::rig(
+                &self.path,
+                format!(
+                    "regions file {} not found (pass the regions file explicitly, e.g. FLAME_masks.pkl)",
+                    path.display()
+                ),
+            ));
+        }
+        Ok(Regions::from_pickle(&path, num_vertices)?)
+    }
+
+    /// Resolves points and groups on `template`.
+    pub fn resolve(&self, template: &[[f32; 3]], regions: &Regions) -> Result<ResolvedRig> {
+        let s = &self.spec;
+        let n = template.len();
+        let err = |m: String| SynthError::rig(&self.path, m);
+        if let Some(expected) = s.vertices
+            && expected != n
+        {
+            return Err(err(format!(
+                "rig is for meshes of {expected} vertices, the template has {n}"
+            )));
+        }
+        let region = |name: &str| {
+            regions.get(name).ok_or_else(|| {
+                err(format!(
+                    "region {name:?} is not in the regions file (it has: {})",
+                    regions.names().collect::<Vec<_>>().join(", ")
+                ))
+            })
+        };
+        let pos = |v: u32| template[v as usize].map(f64::from);
+        let mm = s.units_per_mm;
+        let mut points = BTreeMap::new();
+        for (name, p) in &s.points {
+            let chosen = [
+                p.centroid.is_some(),
+                p.extreme.is_some(),
+                p.vertex.is_some(),
+                p.at.is_some(),
+            ]
+            .iter()
+            .filter(|&&b| b)
+            .count();
+            if chosen != 1 {
+                return Err(err(format!(
+                    "point {name:?} needs exactly one of centroid, extreme, vertex, at"
+                )));
+            }
+            let mut at = if let Some(names) = &p.centroid {
+                let mut set: Vec<u32> = Vec::new();
+                for r in names {
+                    set.extend_from_slice(region(r)?);
+                }
+                set.sort_unstable();
+                set.dedup();
+                if set.is_empty() {
+                    return Err(err(format!("point {name:?}: its regions are empty")));
+                }
+                let mut sum = [0.0; 3];
+                for &v in &set {
+                    let q = pos(v);
+                    for c in 0..3 {
+                        sum[c] += q[c];
+                    }
+                }
+                sum.map(|x| x / set.len() as f64)
+            } else if let Some(r) = &p.extreme {
+                let dir = p.direction.and_then(normalize).ok_or_else(|| {
+                    err(format!(
+                        "point {name:?}: extreme needs a non-zero direction"
+                    ))
+                })?;
+                let best = region(r)?
+                    .iter()
+                    .copied()
+                    .max_by(|&a, &b| dot(pos(a), dir).total_cmp(&dot(pos(b), dir)))
+                    .ok_or_else(|| err(format!("point {name:?}: region {r:?} is empty")))?;
+                pos(best)
+            } else if let Some(v) = p.vertex {
+                if v as usize >= n {
+                    return Err(err(format!(
+                        "point {name:?}: vertex {v} is out of range for {n} vertices"
+                    )));
+                }
+                pos(v)
+            } else {
+                p.at.expect("one of the four is set")
+            };
+            if let Some(o) = p.offset_mm {
+                for c in 0..3 {
+                    at[c] += o[c] * mm;
+                }
+            }
+            points.insert(name.clone(), at);
+        }
+        let mut groups = BTreeMap::new();
+        for (name, g) in &s.groups {
+            let mut member = vec![g.all; n];
+            for r in &g.regions {
+                for &v in region(r)? {
+                    member[v as usize] = true;
+                }
+            }
+            for &v in &g.indices {
+                if v as usize >= n {
+                    return Err(err(format!(
+                        "group {name:?}: vertex {v} is out of range for {n} vertices"
+                    )));
+                }
+                member[v as usize] = true;
+            }
+            for r in &g.exclude {
+                for &v in region(r)? {
+                    member[v as usize] = false;
+                }
+            }
+            let mut group = Group::default();
+            for (v, _) in member.iter().enumerate().filter(|(_, m)| **m) {
+                let p = template[v].map(f64::from);
+                let mut w = 1.0f64;
+                for f in &g.falloff {
+                    w *= match f {
+                        Falloff::Plane {
+                            point,
+                            normal,
+                            from_mm,
+                            to_mm,
+                        } => {
+                            let nrm = normalize(*normal).ok_or_else(|| {
+                                err(format!("group {name:?}: plane normal must be non-zero"))
+                            })?;
+                            let c = points[point];
+                            let d = dot([p[0] - c[0], p[1] - c[1], p[2] - c[2]], nrm) / mm;
+                            if from_mm == to_mm {
+                                f64::from(u8::from(d >= *to_mm))
+                            } else {
+                                smoothstep((d - from_mm) / (to_mm - from_mm))
+                            }
+                        }
+                        Falloff::Sphere {
+                            point,
+                            from_mm,
+                            to_mm,
+                        } => {
+                            let c = points[point];
+                            let d = ((p[0] - c[0]).powi(2)
+                                + (p[1] - c[1]).powi(2)
+                                + (p[2] - c[2]).powi(2))
+                            .sqrt()
+                                / mm;
+                            if to_mm <= from_mm {
+                                f64::from(u8::from(d <= *from_mm))
+                            } else {
+                                1.0 - smoothstep((d - from_mm) / (to_mm - from_mm))
+                            }
+                        }
+                    };
+                }
+                if w > 1e-4 {
+                    group.vertices.push(v as u32);
+                    group.weights.push(w as f32);
+                }
+            }
+            if group.vertices.is_empty() {
+                return Err(err(format!(
+                    "group {name:?} resolves to no vertices on this template (check its regions and falloffs)"
+                )));
+            }
+            groups.insert(name.clone(), group);
+        }
+        let up = normalize(s.up).expect("checked on load");
+        let forward = normalize(s.forward).expect("checked on load");
+        let right = normalize(cross(up, forward))
+            .ok_or_else(|| err("up and forward must not be parallel".into()))?;
+        Ok(ResolvedRig {
+            spec: s.clone(),
+            num_vertices: n,
+            points,
+            groups,
+            up,
+            forward,
+            right,
+        })
+    }
+}
+
+impl ResolvedRig {
+    pub fn group(&self, name: &str) -> &Group {
+        &self.groups[name]
+    }
+
+    pub fn point(&self, name: &str) -> [f64; 3] {
+        self.points[name]
+    }
+}

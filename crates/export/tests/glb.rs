@@ -459,6 +459,18 @@ fn the_khronos_validator_accepts_the_files_with_no_errors_or_warnings() {
     let path = dir.path().join("plain.glb");
     write_glb(&plain, &path, &GlbOptions::default()).unwrap();
     validate_or_skip(&path);
+
+    // One frame: a single keyframe per channel.
+    let one_frame = face_motion(&plain_template, 1, 0.0, 10);
+    let one_pose = head_pose(&plain_template, 1, 30.0, true);
+    let single = Animation::new(&plain_template, &one_frame, 30.0)
+        .unwrap()
+        .with_pose(&one_pose)
+        .unwrap();
+    let path = dir.path().join("single.glb");
+    let (report, glb) = export(&single, &path, &GlbOptions::default());
+    assert_report_matches(&report, reconstruction_error(&glb, &single, 1.0));
+    validate_or_skip(&path);
 }
 
 /// The real FLAME template (5023 vertices) with synthetic motion: the realistic size case.

@@ -414,6 +414,10 @@ fn validator() -> Result<(), String> {
 /// when it is not installed.
 fn validate_or_skip(path: &Path) {
     if let Err(why) = validator() {
+        // `.ci/run` installs the validator and sets this, so CI cannot pass by skipping.
+        if std::env::var_os("HAVA_REQUIRE_TOOLS").is_some() {
+            panic!("HAVA_REQUIRE_TOOLS is set but the glTF validator is unavailable: {why}");
+        }
         eprintln!(
             "SKIPPED: Khronos glTF validation of {}: {why}",
             path.display()

@@ -1,0 +1,263 @@
+//! Network inputs per sequence, computed once per run and aligned to the mesh frame rate
+//! (one row per mesh frame): stage 1's speech-content features (through hava-features'
+//! [`SpeechFeatures`] backend named by the config) and stage 2's log-mel frames.
+//!
+//! The rows of all sequences are kept in memory when they fit the run's budget; otherwise
+//! each sequence's rows go to `RUN/cache/<kind>/<sequence>.npy` and are read back through
+//! a memory map, so a Whisper-sized feature set over VOCASET never sits in memory.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use hava_audio::FrameMatrix;
+use hava_audio::mel::MelConfig;
+use hava_data::Dataset;
+use hava_features::SpeechFeatures;
+use hava_features::backends::LogMel;
+use hava_io::NpyMmap;
+use hava_model::ModelConfig;
+
+use crate::error::{Result, TrainError};
+
+/// Where a dataset keeps features `hava features` precomputed for backend `backend`.
+pub fn dataset_feature_dir(data: &Path, backend: &str) -> PathBuf {
+    data.join("features").join(backend)
+}
+
+/// The stage-1 feature backend for `cfg`; when the dataset has `features/<backend>/` and
+/// the settings name no folder of their own, that folder is read (precomputed backends)
+/// or used as a cache (computing backends). The folder is not written into the config
+/// that checkpoints store: it is a property of this machine, not of the model.
+pub fn stage1_backend(
+    cfg: &ModelConfig,
+    data: &Path,
+    cache_dir: Option<&Path>,
+) -> Result<Box<dyn SpeechFeatures>> {
+    let mut features = cfg.features.clone();
+    let dir = dataset_feature_dir(data, &features.backend);
+    let settings = &mut features.settings;
+    if dir.is_dir() {
+        let key = match features.backend.as_str() {
+            "precomputed" | "deepspeech" => "dir",
+            _ => "features_dir",
+        };
+        if !settings.contains_key("dir") && !settings.contains_key("features_dir") {
+            settings.insert(
+                key.into(),
+                toml::Value::String(dir.to_string_lossy().into_owned()),
+            );
+        }
+    }
+    hava_features::open_from_config(&features, cache_dir).map_err(|e| TrainError::Features {
+        backend: cfg.features.backend.clone(),
+        message: e.to_string(),
+    })
+}
+
+/// PsM's input definition: librosa-exact log-mel (`ln(max(S, 1e-10))`, 16 kHz, n_fft 512,
+/// hop 160, window 400, `mels` bands), linearly interpolated to the mesh frame rate.
+pub fn psm_mel_backend(mels: usize) -> Result<LogMel> {
+    LogMel::new(MelConfig {
+        n_mels: mels,
+        ..MelConfig::default()
+    })
+    .map_err(|e| TrainError::Features {
+        backend: "log-mel (stage 2 input)".into(),
+        message: e.to_string(),
+    })
+}
+
+/// Features of sequence `seq` from `backend`, interpolated to one row per mesh frame.
+pub fn aligned_rows(
+    dataset: &Dataset,
+    seq: usize,
+    backend: &dyn SpeechFeatures,
+) -> Result<FrameMatrix> {
+    let info = dataset.info(seq)?;
+    let key = info.key();
+    let mut audio = || -> hava_features::Result<Vec<f32>> {
+        dataset
+            .audio_16k(seq)
+            .map(|a| a.samples)
+            .map_err(|e| hava_features::Error::Input(e.to_string()))
+    };
+    let features = backend
+        .sequence(&key, &mut audio)
+        .map_err(|e| TrainError::Features {
+            backend: backend.backend().to_string(),
+            message: format!("{key}: {e}"),
+        })?;
+    Ok(hava_audio::align::interpolate_features(
+        &features,
+        backend.fps(),
+        info.fps,
+        Some(info.frames),
+    )?)
+}
+
+enum Rows {
+    Memory(FrameMatrix),
+    Disk(NpyMmap),
+}
+
+/// Per-sequence rows (`frames x dim`), in memory or memory-mapped from the run's cache.
+pub struct RowStore {
+    dim: usize,
+    rows: BTreeMap<usize, Rows>,
+}
+
+impl RowStore {
+    /// Computes rows for every sequence in `seqs` with `compute`. `cache` is the folder
+    /// for on-disk rows, used when `frames * dim * 4` summed over `seqs` exceeds
+    /// `memory_budget` bytes; files already there with the right shape are reused (a
+    /// resumed run does not recompute them). `tick` is called after each sequence.
+    pub fn build(
+        dataset: &Dataset,
+        seqs: &[usize],
+        dim: usize,
+        cache: &Path,
+        memory_budget: usize,
+        compute: &mut dyn FnMut(usize) -> Result<FrameMatrix>,
+        tick: &mut dyn FnMut(),
+    ) -> Result<Self> {
+        let total: usize = seqs
+            .iter()
+            .map(|&s| dataset.info(s).map(|i| i.frames * dim * 4))
+            .sum::<Result<usize, _>>()?;
+        let on_disk = total > memory_budget;
+        if on_disk {
+            std::fs::create_dir_all(cache)
+                .map_err(|e| TrainError::io(cache, "cannot create feature cache folder", e))?;
+            tracing::info!(
+                "inputs of {} sequences take {} MiB, more than the {} MiB budget: cached in {}",
+                seqs.len(),
+                total >> 20,
+                memory_budget >> 20,
+                cache.display()
+            );
+        }
+        let mut rows = BTreeMap::new();
+        for &seq in seqs {
+            let info = dataset.info(seq)?;
+            let entry = if on_disk {
+                let path = cache.join(format!("{}.npy", info.key()));
+                let reusable = path.is_file()
+                    && NpyMmap::open(&path).is_ok_and(|m| m.shape() == [info.frames, dim]);
+                if !reusable {
+                    let m = checked(compute(seq)?, info.frames, dim, &info.key())?;
+                    hava_io::npy::write_f32(&path, &[info.frames, dim], m.as_slice())?;
+                }
+                Rows::Disk(NpyMmap::open(&path)?)
+            } else {
+                Rows::Memory(checked(compute(seq)?, info.frames, dim, &info.key())?)
+            };
+            rows.insert(seq, entry);
+            tick();
+        }
+        Ok(Self { dim, rows })
+    }
+
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+
+    /// Whether the rows live on disk.
+    pub fn on_disk(&self) -> bool {
+        self.rows.values().any(|r| matches!(r, Rows::Disk(_)))
+    }
+
+    /// Rows `range` of sequence `seq` into `out` (`range.len() * dim` values).
+    pub fn read(&self, seq: usize, range: std::ops::Range<usize>, out: &mut [f32]) -> Result<()> {
+        let missing = || TrainError::Options(format!("no inputs were computed for sequence {seq}"));
+        match self.rows.get(&seq).ok_or_else(missing)? {
+            Rows::Memory(m) => {
+                let values = m
+                    .as_slice()
+                    .get(range.start * self.dim..range.end * self.dim)
+                    .ok_or_else(|| {
+                        TrainError::Options(format!(
+                            "rows {range:?} of sequence {seq} are beyond its {} rows",
+                            m.frames()
+                        ))
+                    })?;
+                out.copy_from_slice(values);
+                Ok(())
+            }
+            Rows::Disk(mmap) => Ok(mmap.read_rows_f32(range, out)?),
+        }
+    }
+
+    /// Stage 1's input for frames `start..start + len` of `seq`: for each frame a window of
+    /// `window` rows centred on it (rows `i - window/2 .. i - window/2 + window`, zeros
+    /// beyond the sequence, as `hava_audio::align::centred_windows` cuts them), packed
+    /// `len x window x dim`.
+    pub fn windows(
+        &self,
+        seq: usize,
+        frames: usize,
+        start: usize,
+        len: usize,
+        window: usize,
+    ) -> Result<Vec<f32>> {
+        let half = window / 2;
+        let dim = self.dim;
+        // Every row any window of the span touches, read once.
+        let first = start.saturating_sub(half);
+        let end = (start + len + window - half).min(frames).max(first);
+        let mut rows = vec![0f32; (end - first) * dim];
+        self.read(seq, first..end, &mut rows)?;
+        let mut out = vec![0f32; len * window * dim];
+        for i in 0..len {
+            let frame = start + i;
+            for r in 0..window {
+                let Some(src) = (frame + r).checked_sub(half) else {
+                    continue;
+                };
+                if src < first || src >= end {
+                    continue;
+                }
+                let from = (src - first) * dim;
+                let to = (i * window + r) * dim;
+                out[to..to + dim].copy_from_slice(&rows[from..from + dim]);
+            }
+        }
+        Ok(out)
+    }
+}
+
+fn checked(m: FrameMatrix, frames: usize, dim: usize, key: &str) -> Result<FrameMatrix> {
+    if m.shape() != (frames, dim) {
+        return Err(TrainError::Options(format!(
+            "{key}: inputs are {:?}, expected ({frames}, {dim})",
+            m.shape()
+        )));
+    }
+    Ok(m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn windows_match_hava_audios_centred_windows() {
+        // One sequence of 11 rows; compare every span's windows with the reference cut.
+        let (frames, dim, window) = (11usize, 2usize, 4usize);
+        let values: Vec<f32> = (0..frames * dim).map(|v| v as f32 + 1.0).collect();
+        let matrix = FrameMatrix::from_vec(frames, dim, values).unwrap();
+        let reference = hava_audio::align::centred_windows(&matrix, window).unwrap();
+        let store = RowStore {
+            dim,
+            rows: BTreeMap::from([(0, Rows::Memory(matrix))]),
+        };
+        for start in 0..frames {
+            for len in 1..=frames - start {
+                let got = store.windows(0, frames, start, len, window).unwrap();
+                for i in 0..len {
+                    let w = &got[i * window * dim..(i + 1) * window * dim];
+                    assert_eq!(w, reference[start + i].as_slice(), "start {start} len {len}");
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,468 @@
+//! The training loop both stages share: epochs of planned batches, Adam, validation each
+//! epoch, best/last checkpoints, resume state, metrics and progress. Each stage supplies
+//! a [`Task`]: its batches, its step and its validation.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use candle_core::Tensor;
+use candle_nn::VarMap;
+use hava_data::{Dataset, SplitSpec};
+use hava_model::checkpoint::{self, CheckpointMeta};
+use hava_model::ModelConfig;
+use serde_json::json;
+
+use crate::adam::{Adam, AdamParams};
+use crate::error::{Result, TrainError};
+use crate::options::{Losses, RunSummary, SplitChoice, Stage, TrainOptions};
+use crate::plan::{Purpose, rng_for};
+use crate::progress::Progress;
+use crate::state::{
+    Accum, BEST_FILE, LAST_FILE, METRICS_FILE, MetricsLog, PLOT_FILE, Position, STATE_FILE,
+    load_state, plot_losses, save_state,
+};
+
+/// One stage's part of the loop.
+pub(crate) trait Task {
+    type Batch;
+    /// The batches of `epoch`, in order (a function of the seed and epoch only).
+    fn plan(&self, epoch: u64) -> Vec<Self::Batch>;
+    /// Mesh frames in a batch (for throughput).
+    fn frames(&self, batch: &Self::Batch) -> usize;
+    /// Loss of `batch` before the update, its parts, and the update.
+    fn step(&mut self, batch: &Self::Batch, adam: &mut Adam) -> Result<Losses>;
+    /// Losses over the validation sequences.
+    fn validate(&self) -> Result<Losses>;
+    /// The same losses for the trivial prediction.
+    fn baseline(&self) -> Result<Losses>;
+}
+
+/// The sequences a run trains and validates on.
+pub(crate) struct Split {
+    pub train: Vec<usize>,
+    pub val: Vec<usize>,
+    pub description: String,
+}
+
+/// Resolves the split choice on `dataset`.
+pub(crate) fn split_dataset(dataset: &Dataset, options: &TrainOptions, seed: u64) -> Result<Split> {
+    let named = |spec: &SplitSpec, what: &str| -> Result<(Vec<usize>, Vec<usize>)> {
+        let _ = what;
+        Ok((
+            dataset.split(spec, &options.train_split)?,
+            dataset.split(spec, &options.val_split)?,
+        ))
+    };
+    match &options.split {
+        SplitChoice::File(path) => {
+            let spec = SplitSpec::from_file(path)?;
+            let (train, val) = named(&spec, "file")?;
+            for (name, list) in [(&options.train_split, &train), (&options.val_split, &val)] {
+                if list.is_empty() {
+                    return Err(TrainError::Dataset {
+                        path: path.clone(),
+                        message: format!(
+                            "split '{name}' selects no sequence of {}",
+                            options.data.display()
+                        ),
+                    });
+                }
+            }
+            Ok(Split {
+                train,
+                val,
+                description: format!("split file {}", path.display()),
+            })
+        }
+        SplitChoice::Auto => {
+            let (train, val) = named(&SplitSpec::vocaset_standard(), "standard")?;
+            if !train.is_empty() && !val.is_empty() {
+                return Ok(Split {
+                    train,
+                    val,
+                    description: "vocaset standard".into(),
+                });
+            }
+            tracing::warn!(
+                "{}: the subjects are not VOCASET's standard split; holding out {:.0}% of the sequences (seed {seed}) for validation",
+                options.data.display(),
+                options.holdout_fraction * 100.0
+            );
+            holdout(dataset, options, seed)
+        }
+        SplitChoice::Holdout => holdout(dataset, options, seed),
+    }
+}
+
+fn holdout(dataset: &Dataset, options: &TrainOptions, seed: u64) -> Result<Split> {
+    let n = dataset.len();
+    let f = options.holdout_fraction;
+    if !(f.is_finite() && f > 0.0 && f < 1.0) {
+        return Err(TrainError::Options(format!(
+            "hold-out fraction {f} must be between 0 and 1"
+        )));
+    }
+    if n < 2 {
+        return Err(TrainError::Dataset {
+            path: options.data.clone(),
+            message: format!("{n} usable sequence(s): need at least 2 to hold one out"),
+        });
+    }
+    let held = ((n as f64 * f).round() as usize).clamp(1, n - 1);
+    let mut order: Vec<usize> = (0..n).collect();
+    rng_for(seed, Purpose::Holdout, 0).shuffle(&mut order);
+    let mut val = order[..held].to_vec();
+    let mut train = order[held..].to_vec();
+    val.sort_unstable();
+    train.sort_unstable();
+    Ok(Split {
+        train,
+        val,
+        description: format!("held out {held} of {n} sequences (seed {seed})"),
+    })
+}
+
+/// The git revision of the source tree this crate was built from, if git can tell.
+fn git_revision() -> Option<String> {
+    let out = std::process::Command::new("git")
+        .args(["rev-parse", "HEAD"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stderr(std::process::Stdio::null())
+        .output()
+        .ok()?;
+    out.status
+        .success()
+        .then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
+        .filter(|s| !s.is_empty())
+}
+
+/// The effective config with the epoch count zeroed: what a resumed run must match.
+fn resumable_config(cfg: &ModelConfig) -> String {
+    let mut c = cfg.clone();
+    c.train.stage1.epochs = 1;
+    c.train.stage2.epochs = 1;
+    c.to_toml_string()
+}
+
+pub(crate) fn losses_json(l: &Losses) -> serde_json::Value {
+    let mut m = serde_json::Map::new();
+    m.insert("total".into(), json!(l.total));
+    for (k, v) in &l.parts {
+        m.insert(k.clone(), json!(v));
+    }
+    serde_json::Value::Object(m)
+}
+
+/// Everything the loop needs besides the task.
+pub(crate) struct Loop<'a> {
+    pub options: &'a TrainOptions,
+    pub cfg: ModelConfig,
+    pub seed: u64,
+    pub epochs: u64,
+    pub lr: f64,
+    pub varmap: VarMap,
+    pub split: Split,
+    pub train_frames: usize,
+    /// What checkpoints record about the mesh: vertex count and topology hash.
+    pub vertex_count: usize,
+    pub topology_hash: u64,
+    /// Extra provenance of the stage (input definitions, topology source, ...).
+    pub provenance_extra: serde_json::Value,
+}
+
+impl Loop<'_> {
+    fn provenance(&self) -> serde_json::Value {
+        let data = std::fs::canonicalize(&self.options.data).unwrap_or(self.options.data.clone());
+        let git = self.options.git_revision.clone().or_else(git_revision);
+        json!({
+            "tool": format!("hava-train {}", env!("CARGO_PKG_VERSION")),
+            "stage": self.options.stage.name(),
+            "command_line": self.options.command_line,
+            "data_dir": data,
+            "config_origin": self.options.config_origin,
+            "epochs": self.epochs,
+            "seed": self.seed,
+            "lr": self.lr,
+            "split": self.split.description,
+            "git_revision": git,
+            "extra": self.provenance_extra,
+        })
+    }
+
+    fn save_checkpoint(&self, path: &Path, extra: serde_json::Value) -> Result<()> {
+        let mut provenance = self.provenance();
+        provenance["checkpoint"] = extra;
+        let meta = CheckpointMeta {
+            config: self.cfg.clone(),
+            vertex_count: self.vertex_count,
+            topology_hash: self.topology_hash,
+            provenance,
+        };
+        checkpoint::save(path, &meta, &checkpoint::varmap_tensors(&self.varmap))?;
+        Ok(())
+    }
+
+    /// Runs (or resumes) the loop to the end or to `stop_after`.
+    pub fn run<T: Task>(self, task: &mut T, progress: &Progress) -> Result<RunSummary> {
+        let out = &self.options.out;
+        let stage = self.options.stage;
+        let state_path = out.join(STATE_FILE);
+        let metrics_path = out.join(METRICS_FILE);
+        let best_path = out.join(BEST_FILE);
+        let last_path = out.join(LAST_FILE);
+        let plot_path = out.join(PLOT_FILE);
+        let config_key = resumable_config(&self.cfg);
+
+        let mut adam = Adam::new(&self.varmap, AdamParams::with_lr(self.lr))?;
+        let baseline = task.baseline()?;
+        let (mut pos, mut log) = if self.options.resume {
+            let saved = load_state(&state_path, &self.options.device)?;
+            let p = saved.position;
+            let resume_err = |message: String| TrainError::Resume {
+                path: state_path.clone(),
+                message,
+            };
+            if p.stage != stage.name() {
+                return Err(resume_err(format!(
+                    "the run in this folder is {}, not {}",
+                    p.stage,
+                    stage.name()
+                )));
+            }
+            if p.config != config_key {
+                return Err(resume_err(
+                    "the model or training config differs from the one the run started with \
+                     (only the epoch count may change on resume)"
+                        .into(),
+                ));
+            }
+            let vars = self.varmap.data().lock().unwrap_or_else(|e| e.into_inner());
+            for (name, var) in vars.iter() {
+                let w = saved
+                    .weights
+                    .get(name)
+                    .ok_or_else(|| resume_err(format!("weights lack '{name}'")))?;
+                if w.dims() != var.as_tensor().dims() {
+                    return Err(resume_err(format!(
+                        "'{name}' is {:?}, the model's is {:?}",
+                        w.dims(),
+                        var.as_tensor().dims()
+                    )));
+                }
+                var.set(w)?;
+            }
+            drop(vars);
+            adam.load_state(&saved.optimizer, p.adam_step)
+                .map_err(|e| resume_err(e.to_string()))?;
+            let mut log = MetricsLog::reopen(&metrics_path, p.metrics_lines)?;
+            log.append(&json!({"kind": "resume", "stage": stage.name(), "step": p.step,
+                "epoch": p.epoch, "batch": p.batch, "time_s": p.elapsed_s}))?;
+            (p, log)
+        } else {
+            std::fs::create_dir_all(out)
+                .map_err(|e| TrainError::io(out, "cannot create run folder", e))?;
+            if state_path.exists() {
+                return Err(TrainError::Options(format!(
+                    "{} already holds a run: pass --resume to continue it, or choose another folder",
+                    out.display()
+                )));
+            }
+            let cfg_path = out.join("config.toml");
+            std::fs::write(&cfg_path, self.cfg.to_toml_string())
+                .map_err(|e| TrainError::io(&cfg_path, "cannot write run config", e))?;
+            let mut log = MetricsLog::create(&metrics_path)?;
+            log.append(&json!({"kind": "start", "provenance": self.provenance(),
+                "train_sequences": self.split.train.len(), "val_sequences": self.split.val.len(),
+                "train_frames": self.train_frames, "baseline_val": losses_json(&baseline)}))?;
+            let p = Position {
+                stage: stage.name().into(),
+                seed: self.seed,
+                config: config_key.clone(),
+                epoch: 0,
+                batch: 0,
+                step: 0,
+                adam_step: 0,
+                best_val: None,
+                best_epoch: None,
+                last_val: None,
+                epoch_accum: Accum::default(),
+                log_accum: Accum::default(),
+                elapsed_s: 0.0,
+                metrics_lines: log.lines(),
+            };
+            (p, log)
+        };
+
+        let session = Instant::now();
+        let elapsed_before = pos.elapsed_s;
+        let now = |pos_elapsed: f64| pos_elapsed + session.elapsed().as_secs_f64();
+        let (mut step_seconds, mut step_frames) = (0f64, 0u64);
+        let mut finished = true;
+        let save = |pos: &mut Position, log: &MetricsLog, adam: &Adam| -> Result<()> {
+            pos.adam_step = adam.step_count();
+            pos.metrics_lines = log.lines();
+            pos.elapsed_s = now(elapsed_before);
+            save_state(
+                &state_path,
+                pos,
+                &checkpoint::varmap_tensors(&self.varmap),
+                &adam.state_tensors(),
+            )
+        };
+
+        'epochs: while pos.epoch < self.epochs {
+            let epoch = pos.epoch;
+            let plan = task.plan(epoch);
+            let bar = progress.bar(
+                plan.len() as u64,
+                &format!("{} epoch {}/{}", stage.name(), epoch + 1, self.epochs),
+            );
+            bar.set_position(pos.batch);
+            for (k, batch) in plan.iter().enumerate().skip(pos.batch as usize) {
+                if self.options.stop_after.is_some_and(|n| pos.step >= n) {
+                    pos.batch = k as u64;
+                    save(&mut pos, &log, &adam)?;
+                    bar.abandon_with_message(format!("stopped at step {}", pos.step));
+                    finished = false;
+                    break 'epochs;
+                }
+                let frames = task.frames(batch);
+                let t0 = Instant::now();
+                let losses = task.step(batch, &mut adam)?;
+                step_seconds += t0.elapsed().as_secs_f64();
+                step_frames += frames as u64;
+                pos.step += 1;
+                if !losses.total.is_finite() {
+                    return Err(TrainError::Diverged {
+                        step: pos.step,
+                        loss: losses.total as f32,
+                    });
+                }
+                pos.epoch_accum.add(losses.total, &losses.parts, frames);
+                pos.log_accum.add(losses.total, &losses.parts, frames);
+                let fps = step_frames as f64 / step_seconds.max(1e-9);
+                bar.set_message(format!("loss {:.5} | {fps:.1} frames/s", losses.total));
+                bar.inc(1);
+                if pos.step % self.options.log_every.max(1) == 0 {
+                    log.append(&json!({"kind": "step", "stage": stage.name(), "step": pos.step,
+                        "epoch": epoch, "batch": k + 1, "train": losses_json(&pos.log_accum.mean()),
+                        "lr": adam.params().lr, "frames_per_s": fps, "time_s": now(elapsed_before)}))?;
+                    pos.log_accum = Accum::default();
+                }
+                if pos.step % self.options.save_every.max(1) == 0 && k + 1 < plan.len() {
+                    pos.batch = k as u64 + 1;
+                    save(&mut pos, &log, &adam)?;
+                }
+            }
+            bar.finish_and_clear();
+
+            let val = task.validate()?;
+            let improved = pos.best_val.as_ref().is_none_or(|b| val.total < b.total);
+            log.append(&json!({"kind": "epoch", "stage": stage.name(), "epoch": epoch,
+                "step": pos.step, "train": losses_json(&pos.epoch_accum.mean()),
+                "val": losses_json(&val), "best": improved, "lr": adam.params().lr,
+                "time_s": now(elapsed_before)}))?;
+            progress.line(&format!(
+                "{} epoch {}/{}: train {:.6}, val {:.6}{}",
+                stage.name(),
+                epoch + 1,
+                self.epochs,
+                pos.epoch_accum.mean().total,
+                val.total,
+                if improved { " (best)" } else { "" }
+            ));
+            let info = json!({"epoch": epoch, "step": pos.step, "val": losses_json(&val)});
+            if improved {
+                self.save_checkpoint(&best_path, info.clone())?;
+                pos.best_val = Some(val.clone());
+                pos.best_epoch = Some(epoch);
+            }
+            self.save_checkpoint(&last_path, info)?;
+            pos.last_val = Some(val);
+            pos.epoch += 1;
+            pos.batch = 0;
+            pos.epoch_accum = Accum::default();
+            save(&mut pos, &log, &adam)?;
+            if let Err(e) = plot_losses(&plot_path, &log.records()?, &format!("hava {}", stage.name())) {
+                tracing::warn!("{e}");
+            }
+        }
+
+        Ok(RunSummary {
+            stage,
+            run_dir: out.clone(),
+            finished,
+            steps: pos.step,
+            epochs_completed: pos.epoch,
+            epochs: self.epochs,
+            seed: self.seed,
+            split: self.split.description.clone(),
+            train_sequences: self.split.train.len(),
+            val_sequences: self.split.val.len(),
+            train_frames: self.train_frames,
+            baseline_val: baseline,
+            best_val: pos.best_val,
+            best_epoch: pos.best_epoch,
+            last_val: pos.last_val,
+            frames_per_second: step_frames as f64 / step_seconds.max(1e-9),
+            best_checkpoint: best_path,
+            last_checkpoint: last_path,
+            metrics: metrics_path,
+            loss_plot: plot_path.is_file().then_some(plot_path),
+        })
+    }
+}
+
+/// A `(len, ...)` f32 tensor from values.
+pub(crate) fn tensor(values: Vec<f32>, shape: &[usize], device: &candle_core::Device) -> Result<Tensor> {
+    Ok(Tensor::from_vec(values, shape, device)?)
+}
+
+/// `(seq, frames)` pairs for sequence indices.
+pub(crate) fn with_frames(dataset: &Dataset, seqs: &[usize]) -> Result<Vec<(usize, usize)>> {
+    seqs.iter()
+        .map(|&s| Ok((s, dataset.info(s)?.frames)))
+        .collect()
+}
+
+/// The cache folder for inputs of `kind` in the run folder.
+pub(crate) fn cache_dir(out: &Path, kind: &str) -> PathBuf {
+    out.join("cache").join(kind)
+}
+
+/// Validates numbers the loop relies on.
+pub(crate) fn check_options(options: &TrainOptions) -> Result<()> {
+    if options.log_every == 0 || options.save_every == 0 {
+        return Err(TrainError::Options(
+            "log and save intervals must be at least 1 step".into(),
+        ));
+    }
+    options
+        .effective_config()
+        .validate()
+        .map_err(TrainError::Options)?;
+    if options.stage == Stage::Stage1 && options.effective_config().train.stage1.batch < 1 {
+        return Err(TrainError::Options("stage-1 batch must be at least 1 frame".into()));
+    }
+    Ok(())
+}
+
+/// Per-part sums over elements, turned into means at the end (validation).
+#[derive(Default)]
+pub(crate) struct Sums {
+    sums: BTreeMap<&'static str, (f64, f64)>,
+}
+
+impl Sums {
+    pub fn add(&mut self, name: &'static str, sum: f64, count: f64) {
+        let e = self.sums.entry(name).or_default();
+        e.0 += sum;
+        e.1 += count;
+    }
+    pub fn mean(&self, name: &str) -> f64 {
+        self.sums
+            .get(name)
+            .map_or(0.0, |&(s, c)| if c > 0.0 { s / c } else { 0.0 })
+    }
+}

@@ -1,0 +1,377 @@
+//! Stage 1: speech-feature windows -> vertices, trained on chunks of consecutive frames of
+//! one sequence (so the velocity term compares true neighbours), loss
+//! `L1(y, y^) + lambda * L1(velocity)` exactly as `hava_model::train::stage1_loss`.
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::Path;
+
+use candle_core::{Device, Tensor};
+use candle_nn::VarMap;
+use hava_data::Dataset;
+use hava_mesh::{Csr, Mesh};
+use hava_model::checkpoint::{Checkpoint, Expected};
+use hava_model::init::seeded_var_builder;
+use hava_model::{ModelConfig, Stage1};
+use serde_json::json;
+
+use crate::adam::Adam;
+use crate::error::{Result, TrainError};
+use crate::inputs::{RowStore, aligned_rows, stage1_backend};
+use crate::options::{Losses, RunSummary, TrainOptions};
+use crate::plan::{Span, sequential_chunks, stage1_epoch};
+use crate::progress::Progress;
+use crate::run::{Loop, Split, Sums, Task, cache_dir, split_dataset, tensor, with_frames};
+
+/// The graph stage 1 convolves over: neighbour lists, topology hash, where it came from.
+pub struct Topology {
+    pub csr: Csr,
+    pub hash: u64,
+    pub source: String,
+}
+
+/// The faces from `options.topology`, else the dataset's own; checked against the
+/// dataset's vertex count.
+pub fn topology(options: &TrainOptions, dataset: &Dataset, vertices: usize) -> Result<Topology> {
+    let (faces, source, path) = match &options.topology {
+        Some(path) => {
+            let mesh = Mesh::load(path)?;
+            if mesh.vertices.len() != vertices {
+                return Err(TrainError::Dataset {
+                    path: path.clone(),
+                    message: format!(
+                        "topology mesh has {} vertices, the dataset's meshes {vertices}",
+                        mesh.vertices.len()
+                    ),
+                });
+            }
+            (mesh.faces, path.display().to_string(), path.clone())
+        }
+        None => match dataset.faces() {
+            Some(f) => (f.to_vec(), "dataset".to_string(), options.data.clone()),
+            None => {
+                return Err(TrainError::Dataset {
+                    path: options.data.clone(),
+                    message: "the dataset stores no faces: pass the template mesh whose \
+                              faces give the graph (--topology, e.g. FLAME's template PLY)"
+                        .into(),
+                });
+            }
+        },
+    };
+    let csr = Csr::from_faces(vertices, &faces).map_err(|e| TrainError::Dataset {
+        path,
+        message: e.to_string(),
+    })?;
+    Ok(Topology {
+        csr,
+        hash: hava_mesh::topology::topology_hash(vertices, &faces),
+        source,
+    })
+}
+
+/// The common vertex count of `seqs`; an error if they disagree.
+fn vertex_count(dataset: &Dataset, seqs: &[usize], data: &Path) -> Result<usize> {
+    let mut n = None;
+    for &s in seqs {
+        let info = dataset.info(s)?;
+        match n {
+            None => n = Some(info.vertices),
+            Some(v) if v != info.vertices => {
+                return Err(TrainError::Dataset {
+                    path: data.to_path_buf(),
+                    message: format!(
+                        "{} has {} vertices, other sequences {v}: stage 1 trains one topology",
+                        info.key(),
+                        info.vertices
+                    ),
+                });
+            }
+            _ => {}
+        }
+    }
+    n.ok_or_else(|| TrainError::Dataset {
+        path: data.to_path_buf(),
+        message: "no sequences to train on".into(),
+    })
+}
+
+pub(crate) struct Stage1Task<'a> {
+    dataset: &'a Dataset,
+    model: Stage1,
+    inputs: RowStore,
+    templates: HashMap<String, Tensor>,
+    train: Vec<(usize, usize)>,
+    val: Vec<(usize, usize)>,
+    batch: usize,
+    window: usize,
+    vertices: usize,
+    velocity_weight: f64,
+    seed: u64,
+    mm_per_unit: f64,
+    device: Device,
+}
+
+/// `(total, reconstruction, velocity)`; the total is `hava_model::train::stage1_loss`'s.
+pub(crate) fn loss_parts(
+    pred: &Tensor,
+    target: &Tensor,
+    velocity_weight: f64,
+) -> Result<(Tensor, Tensor, Option<Tensor>)> {
+    let diff = (pred - target)?;
+    let reconstruction = diff.abs()?.mean_all()?;
+    let b = diff.dim(0)?;
+    if b < 2 {
+        return Ok((reconstruction.clone(), reconstruction, None));
+    }
+    let velocity = (diff.narrow(0, 1, b - 1)? - diff.narrow(0, 0, b - 1)?)?
+        .abs()?
+        .mean_all()?;
+    if velocity_weight == 0.0 {
+        return Ok((reconstruction.clone(), reconstruction, Some(velocity)));
+    }
+    let total = (&reconstruction + (&velocity * velocity_weight)?)?;
+    Ok((total, reconstruction, Some(velocity)))
+}
+
+impl Stage1Task<'_> {
+    fn features(&self, span: &Span) -> Result<Tensor> {
+        let frames = self.dataset.info(span.seq)?.frames;
+        let values = self
+            .inputs
+            .windows(span.seq, frames, span.start, span.len, self.window)?;
+        tensor(
+            values,
+            &[span.len, self.window, self.inputs.dim()],
+            &self.device,
+        )
+    }
+
+    fn target(&self, span: &Span) -> Result<Tensor> {
+        let mut values = vec![0f32; span.len * self.vertices * 3];
+        self.dataset
+            .read_frames(span.seq, span.start..span.start + span.len, &mut values)?;
+        tensor(values, &[span.len, self.vertices, 3], &self.device)
+    }
+
+    fn template(&self, seq: usize) -> Result<&Tensor> {
+        let subject = &self.dataset.info(seq)?.subject;
+        self.templates.get(subject).ok_or_else(|| {
+            TrainError::Options(format!("no template was loaded for subject {subject}"))
+        })
+    }
+
+    /// Validation sums for predictions from `predict`.
+    fn evaluate(&self, predict: &dyn Fn(&Span) -> Result<Tensor>) -> Result<Losses> {
+        let mut sums = Sums::default();
+        for span in sequential_chunks(&self.val, self.batch) {
+            let pred = predict(&span)?;
+            let target = self.target(&span)?;
+            let diff = (pred - target)?;
+            let elems = (span.len * self.vertices * 3) as f64;
+            sums.add("reconstruction", diff.abs()?.sum_all()?.to_scalar::<f32>()? as f64, elems);
+            let dist = diff.sqr()?.sum_keepdim(2)?.sqrt()?.sum_all()?;
+            sums.add(
+                "mve",
+                dist.to_scalar::<f32>()? as f64,
+                (span.len * self.vertices) as f64,
+            );
+            if span.len >= 2 {
+                let b = span.len;
+                let v = (diff.narrow(0, 1, b - 1)? - diff.narrow(0, 0, b - 1)?)?.abs()?;
+                sums.add(
+                    "velocity",
+                    v.sum_all()?.to_scalar::<f32>()? as f64,
+                    ((b - 1) * self.vertices * 3) as f64,
+                );
+            }
+        }
+        let reconstruction = sums.mean("reconstruction");
+        let velocity = sums.mean("velocity");
+        Ok(Losses {
+            total: reconstruction + self.velocity_weight * velocity,
+            parts: BTreeMap::from([
+                ("reconstruction".to_string(), reconstruction),
+                ("velocity".to_string(), velocity),
+                ("mve_mm".to_string(), sums.mean("mve") * self.mm_per_unit),
+            ]),
+        })
+    }
+}
+
+impl Task for Stage1Task<'_> {
+    type Batch = Span;
+
+    fn plan(&self, epoch: u64) -> Vec<Span> {
+        stage1_epoch(&self.train, self.batch, self.seed, epoch)
+    }
+
+    fn frames(&self, batch: &Span) -> usize {
+        batch.len
+    }
+
+    fn step(&mut self, span: &Span, adam: &mut Adam) -> Result<Losses> {
+        let features = self.features(span)?;
+        let target = self.target(span)?;
+        let pred = self.model.forward(&features, self.template(span.seq)?)?;
+        let (total, reconstruction, velocity) = loss_parts(&pred, &target, self.velocity_weight)?;
+        adam.backward_step(&total)?;
+        let mut parts = BTreeMap::from([(
+            "reconstruction".to_string(),
+            reconstruction.to_scalar::<f32>()? as f64,
+        )]);
+        if let Some(v) = velocity {
+            parts.insert("velocity".into(), v.to_scalar::<f32>()? as f64);
+        }
+        Ok(Losses {
+            total: total.to_scalar::<f32>()? as f64,
+            parts,
+        })
+    }
+
+    fn validate(&self) -> Result<Losses> {
+        self.evaluate(&|span| {
+            let features = self.features(span)?;
+            Ok(self.model.forward(&features, self.template(span.seq)?)?)
+        })
+    }
+
+    fn baseline(&self) -> Result<Losses> {
+        self.evaluate(&|span| {
+            let t = self.template(span.seq)?;
+            Ok(t.unsqueeze(0)?
+                .broadcast_as((span.len, self.vertices, 3))?
+                .contiguous()?)
+        })
+    }
+}
+
+/// Everything built from the options before the loop: dataset, split, inputs, graph.
+struct Prepared {
+    dataset: Dataset,
+    split: Split,
+    cfg: ModelConfig,
+    topology: Topology,
+    vertices: usize,
+    inputs: RowStore,
+    backend_settings: serde_json::Value,
+}
+
+fn prepare(options: &TrainOptions, seed: u64, progress: &Progress) -> Result<Prepared> {
+    crate::run::check_options(options)?;
+    let cfg = options.effective_config();
+    let dataset = Dataset::open_with(&options.data, &options.data_options)?;
+    let split = split_dataset(&dataset, options, seed)?;
+    let mut all: Vec<usize> = split.train.iter().chain(&split.val).copied().collect();
+    all.sort_unstable();
+    all.dedup();
+    let vertices = vertex_count(&dataset, &all, &options.data)?;
+    let topology = topology(options, &dataset, vertices)?;
+    let backend = stage1_backend(&cfg, &options.data, options.cache_dir.as_deref())?;
+    let bar = progress.bar(all.len() as u64, "stage1 speech features");
+    let inputs = RowStore::build(
+        &dataset,
+        &all,
+        cfg.features.dim,
+        &cache_dir(&options.out, &format!("features-{}", cfg.features.backend)),
+        options.memory_budget,
+        &mut |seq| aligned_rows(&dataset, seq, backend.as_ref()),
+        &mut || bar.inc(1),
+    )?;
+    bar.finish_and_clear();
+    let backend_settings = json!({"backend": backend.backend(), "fps": backend.fps(),
+        "settings": backend.settings()});
+    Ok(Prepared {
+        dataset,
+        split,
+        cfg,
+        topology,
+        vertices,
+        inputs,
+        backend_settings,
+    })
+}
+
+fn templates(dataset: &Dataset, seqs: &[usize], device: &Device) -> Result<HashMap<String, Tensor>> {
+    let mut out = HashMap::new();
+    for &s in seqs {
+        let subject = dataset.info(s)?.subject.clone();
+        if out.contains_key(&subject) {
+            continue;
+        }
+        let t = dataset.template(&subject).ok_or_else(|| TrainError::Dataset {
+            path: dataset.root().to_path_buf(),
+            message: format!("no template for subject {subject}"),
+        })?;
+        let values: Vec<f32> = t.iter().flatten().copied().collect();
+        out.insert(subject, tensor(values, &[t.len(), 3], device)?);
+    }
+    Ok(out)
+}
+
+fn task<'a>(
+    dataset: &'a Dataset,
+    split: &Split,
+    cfg: &ModelConfig,
+    inputs: RowStore,
+    model: Stage1,
+    seed: u64,
+    options: &TrainOptions,
+) -> Result<Stage1Task<'a>> {
+    let all: Vec<usize> = split.train.iter().chain(&split.val).copied().collect();
+    Ok(Stage1Task {
+        dataset,
+        vertices: model.vertex_count(),
+        model,
+        templates: templates(dataset, &all, &options.device)?,
+        inputs,
+        train: with_frames(dataset, &split.train)?,
+        val: with_frames(dataset, &split.val)?,
+        batch: cfg.train.stage1.batch,
+        window: cfg.features.window,
+        velocity_weight: cfg.train.stage1.velocity_weight,
+        seed,
+        mm_per_unit: dataset.mm_per_unit(),
+        device: options.device.clone(),
+    })
+}
+
+/// Trains (or resumes) stage 1 as `options` say.
+pub fn train(options: &TrainOptions, seed: u64, progress: &Progress) -> Result<RunSummary> {
+    let p = prepare(options, seed, progress)?;
+    let varmap = VarMap::new();
+    let vb = seeded_var_builder(&varmap, seed, &options.device);
+    let model = Stage1::new(&p.cfg, &p.topology.csr.offsets, &p.topology.csr.indices, vb)?;
+    let provenance_extra = json!({"topology": p.topology.source, "features": p.backend_settings,
+        "inputs_on_disk": p.inputs.on_disk()});
+    let mut task = task(&p.dataset, &p.split, &p.cfg, p.inputs, model, seed, options)?;
+    let train_frames = task.train.iter().map(|t| t.1).sum();
+    let lp = Loop {
+        options,
+        cfg: p.cfg.clone(),
+        seed,
+        epochs: p.cfg.train.stage1.epochs as u64,
+        lr: p.cfg.train.stage1.lr,
+        varmap,
+        split: p.split,
+        train_frames,
+        vertex_count: p.vertices,
+        topology_hash: p.topology.hash,
+        provenance_extra,
+    };
+    lp.run(&mut task, progress)
+}
+
+/// The validation losses of a stage-1 checkpoint on the validation split `options`
+/// select (the same numbers a run reports for its epochs).
+pub fn evaluate(options: &TrainOptions, seed: u64, checkpoint: &Path, progress: &Progress) -> Result<Losses> {
+    let p = prepare(options, seed, progress)?;
+    let expected = Expected {
+        vertex_count: Some(p.vertices),
+        topology_hash: Some(p.topology.hash),
+        feature_backend: Some(p.cfg.features.backend.clone()),
+        feature_dim: Some(p.cfg.features.dim),
+    };
+    let ck = Checkpoint::load(checkpoint, &expected, &options.device)?;
+    let model = ck.stage1(&p.topology.csr.offsets, &p.topology.csr.indices)?;
+    task(&p.dataset, &p.split, &p.cfg, p.inputs, model, seed, options)?.validate()
+}

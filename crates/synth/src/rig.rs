@@ -573,3 +573,114 @@ impl ResolvedRig {
         self.points[name]
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SMALL: &str = r#"
+name = "tiny"
+units_per_mm = 1.0
+up = [0.0, 1.0, 0.0]
+forward = [0.0, 0.0, 1.0]
+[points]
+mouth = { at = [0.0, 0.0, 0.0] }
+pivot = { vertex = 0, offset_mm = [0.0, 0.0, -10.0] }
+[groups.below]
+all = true
+falloff = [{ kind = "plane", point = "mouth", normal = [0.0, -1.0, 0.0], from_mm = 0.0, to_mm = 2.0 }]
+[groups.above]
+indices = [2]
+[groups.near]
+all = true
+falloff = [{ kind = "sphere", point = "mouth", from_mm = 1.0, to_mm = 3.0 }]
+[jaw]
+pivot = "pivot"
+axis = [1.0, 0.0, 0.0]
+max_deg = 10.0
+group = "below"
+[lips]
+centre = "mouth"
+upper = "above"
+lower = "below"
+area = "near"
+corners = ["near"]
+protrude_mm = 1.0
+narrow_mm = 1.0
+spread_mm = 1.0
+bite_up_mm = 1.0
+bite_back_mm = 1.0
+press_mm = 0.5
+"#;
+
+    #[test]
+    fn explicit_indices_and_geometric_rules_resolve_to_smooth_weights() {
+        let rig = Rig::from_toml(SMALL, Path::new("tiny.toml")).unwrap();
+        let verts = [
+            [0.0f32, 0.0, 0.0],
+            [0.0, -1.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, -5.0, 0.0],
+        ];
+        let r = rig.resolve(&verts, &Regions::new(4)).unwrap();
+        assert_eq!(r.point("pivot"), [0.0, 0.0, -10.0]);
+        let below = r.group("below").dense(4);
+        assert_eq!(below[0], 0.0);
+        assert!(
+            (below[1] - 0.5).abs() < 1e-6,
+            "smoothstep midpoint: {below:?}"
+        );
+        assert_eq!(below[3], 1.0);
+        assert_eq!(r.group("above").vertices, vec![2]);
+        let near = r.group("near").dense(4);
+        assert_eq!((near[0], near[1], near[3]), (1.0, 1.0, 0.0));
+        assert_eq!(r.right, [1.0, 0.0, 0.0]);
+    }
+
+    #[test]
+    fn bad_rigs_give_one_line_errors_naming_the_file() {
+        let cases = [
+            (
+                SMALL.replace("group = \"below\"", "group = \"nope\""),
+                "nope",
+            ),
+            (
+                SMALL.replace("max_deg = 10.0", "max_deg = \"x\""),
+                "max_deg",
+            ),
+            (
+                SMALL.replace("units_per_mm = 1.0", "units_per_mm = 0.0"),
+                "units_per_mm",
+            ),
+            (SMALL.replace("[lips]", "[lipz]"), "lipz"),
+        ];
+        for (text, needle) in cases {
+            let e = Rig::from_toml(&text, Path::new("dir/bad.toml"))
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.starts_with("dir/bad.toml: rig:") && e.contains(needle) && !e.contains('\n'),
+                "{e}"
+            );
+        }
+        let rig = Rig::from_toml(SMALL, Path::new("tiny.toml")).unwrap();
+        let e = rig
+            .resolve(&[[0.0; 3]; 1], &Regions::new(1))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("group"),
+            "out-of-range index or empty group: {e}"
+        );
+        let regions_rig = SMALL.replace("indices = [2]", "regions = [\"lips\"]");
+        let rig = Rig::from_toml(&regions_rig, Path::new("r.toml")).unwrap();
+        let e = rig.load_regions(None, 4).unwrap_err().to_string();
+        assert!(e.contains("r.toml") && e.contains("regions_file"), "{e}");
+        let verts = [[0.0f32; 3]; 4];
+        let e = rig
+            .resolve(&verts, &Regions::new(4))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("\"lips\""), "{e}");
+    }
+}

@@ -445,6 +445,7 @@ fn writes_a_faceformer_layout_dataset_reproducibly() {
             assert!(phon["phonemes"].as_array().unwrap().len() > 3);
         }
     }
+    python_reads_the_layout(&out, &summary.subjects[0].sequences[0].id);
     let manifest: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("synth.json")).unwrap()).unwrap();
     assert_eq!(manifest["counts"]["sequences"], 6);
@@ -492,6 +493,49 @@ fn writes_a_faceformer_layout_dataset_reproducibly() {
     assert!(
         pkl(&first) != pkl(&other),
         "another seed gives the same templates"
+    );
+}
+
+/// A FaceFormer-style Python loader reads what we wrote: `pickle.load` gives numpy arrays,
+/// `np.load` the vertex and pose sequences, the wav is 16-bit mono.
+fn python_reads_the_layout(root: &Path, id: &str) {
+    let has_numpy = std::process::Command::new("python3")
+        .args(["-c", "import numpy"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !has_numpy {
+        eprintln!("SKIPPED: python3 with numpy not found; layout not checked from Python");
+        return;
+    }
+    let script = r#"
+import pickle, sys, wave, numpy as np
+root, id = sys.argv[1], sys.argv[2]
+t = pickle.load(open(root + "/templates.pkl", "rb"), encoding="latin1")
+subj = "_".join(id.split("_")[:-1])
+assert t[subj].shape == (5023, 3) and t[subj].dtype == np.float32, t[subj].shape
+v = np.load(root + "/vertices_npy/" + id + ".npy")
+assert v.ndim == 2 and v.shape[1] == 15069 and v.dtype == np.float32
+p = np.load(root + "/poses_npy/" + id + ".npy")
+assert p.shape == (v.shape[0], 3)
+w = wave.open(root + "/wav/" + id + ".wav")
+assert w.getnchannels() == 1 and w.getsampwidth() == 2
+assert abs(w.getnframes() / w.getframerate() * 60 - v.shape[0]) <= 1
+# Faces move around the template, by millimetres, not metres.
+d = np.abs(v.reshape(v.shape[0], -1, 3) - t[subj][None]).max()
+assert 1e-3 < d < 0.05, d
+print("python ok", v.shape)
+"#;
+    let output = std::process::Command::new("python3")
+        .args(["-c", script])
+        .arg(root)
+        .arg(id)
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&output.stdout),
+        String::from_utf8_lossy(&output.stderr)
     );
 }
 

@@ -1,1 +1,448 @@
+//! The side-by-side benchmark behind `hava bench`: in one run it measures the machine's
+//! GEMM rate (the same gemm crate, a large f32 product), the fast stage-1 path, the
+//! generic candle path it is tested against, the GFLOP/s reached inside the GraphConv
+//! layers, time and memory from 1 s to 60 s of audio, and, when PyTorch is importable,
+//! the identical network in PyTorch eager (scripts/bench/torch_stage1.py) on the same
+//! weights and input. The machine is shared and its speed drifts, so every comparison is
+//! reported as a ratio of figures taken in this one run.
 
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use candle_core::{Device, Tensor};
+use hava_model::ModelConfig;
+
+use crate::error::{EngineError, Result};
+use crate::kernels::{MatRef, cpu_features, matmul};
+use crate::mesh::{self, Template};
+use crate::stage1::{Stage1Engine, Workspace};
+use crate::testing::{max_abs_diff, random_features, reference_forward, reference_stage1};
+
+/// What to measure.
+#[derive(Debug, Clone)]
+pub struct BenchOptions {
+    /// Mesh frame rate (frames per second of audio).
+    pub fps: usize,
+    /// Audio lengths for the scaling table, seconds.
+    pub seconds: Vec<f64>,
+    /// Frames the (slow) candle reference runs; its time is scaled to one second.
+    pub candle_frames: usize,
+    /// Frames per chunk of the fast path.
+    pub chunk_frames: usize,
+    /// Run the PyTorch twin when `python -c "import torch"` works.
+    pub torch: bool,
+    /// The Python interpreter for the twin.
+    pub python: String,
+    /// The twin script; default `scripts/bench/torch_stage1.py` of this repository.
+    pub torch_script: PathBuf,
+    /// Meshes: `(label, template)`; default FLAME (the asset, or a generated grid of its
+    /// size) and a 468-vertex face-sized grid.
+    pub meshes: Vec<(String, Template)>,
+}
+
+impl BenchOptions {
+    /// The setup: 60 fps, 1/10/60 s, FLAME size and the default face size.
+    pub fn standard() -> Result<Self> {
+        Ok(Self {
+            fps: 60,
+            seconds: vec![1.0, 10.0, 60.0],
+            candle_frames: 8,
+            chunk_frames: crate::stage1::DEFAULT_CHUNK_FRAMES,
+            torch: true,
+            python: "python3".into(),
+            torch_script: PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+                .join("../../scripts/bench/torch_stage1.py"),
+            meshes: vec![
+                ("flame".into(), mesh::flame_or_grid()?),
+                ("face".into(), Template::grid(mesh::FACE_VERTICES)?),
+            ],
+        })
+    }
+}
+
+/// One audio length of the scaling table.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScalePoint {
+    pub audio_seconds: f64,
+    pub wall: Duration,
+    /// Seconds of compute per second of audio.
+    pub real_time_factor: f64,
+    /// Bytes the engine's buffers hold after the run (streamed chunk by chunk).
+    pub workspace_bytes: usize,
+    /// The process's peak resident memory after the run (VmHWM), when readable.
+    pub peak_rss_bytes: Option<u64>,
+}
+
+/// The PyTorch twin's result.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TorchResult {
+    pub version: String,
+    /// Max |torch - fast path| on the same input.
+    pub max_abs_diff: f64,
+    /// Stage 1 seconds per second of audio with 2 threads.
+    pub rtf_2_threads: f64,
+    /// The best over the thread settings tried, and which it was.
+    pub rtf_best: f64,
+    pub best_threads: usize,
+}
+
+/// Results for one mesh.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MeshBench {
+    pub label: String,
+    pub source: String,
+    pub vertices: usize,
+    /// Fast path, stage 1 seconds per second of audio (from the 1 s run).
+    pub fast_rtf: f64,
+    pub fast_fps: f64,
+    /// candle reference, seconds per second of audio (scaled from `candle_frames`).
+    pub candle_rtf: f64,
+    pub max_abs_diff_vs_candle: f64,
+    /// FLOP rate of the products inside GraphConv layers k >= 1 (their whole time:
+    /// product, epilogue, neighbour sum).
+    pub graph_conv_gflops: f64,
+    /// Share of all stage-1 time spent in GraphConv layers k >= 1.
+    pub graph_conv_time_share: f64,
+    pub scaling: Vec<ScalePoint>,
+    /// `Ok` with the twin's result, or `Err` with why it was skipped or failed.
+    pub torch: std::result::Result<TorchResult, String>,
+}
+
+/// Everything one benchmark run measured.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BenchReport {
+    pub cpu_features: &'static str,
+    pub threads: usize,
+    pub fps: usize,
+    /// The same gemm crate on a large square f32 product, all threads, best of 3.
+    pub gemm_gflops: f64,
+    pub gemm_size: usize,
+    pub meshes: Vec<MeshBench>,
+}
+
+/// The machine's f32 GEMM rate: best of 3 products of two `size x size` matrices.
+pub fn gemm_rate(size: usize, threads: usize) -> f64 {
+    let a = crate::testing::pseudo_random(size * size, 1);
+    let b = crate::testing::pseudo_random(size * size, 2);
+    let mut c = vec![0f32; size * size];
+    let mut best = f64::INFINITY;
+    for _ in 0..3 {
+        let t = Instant::now();
+        matmul(
+            &mut c,
+            size,
+            MatRef::dense(&a, size, size),
+            MatRef::dense(&b, size, size),
+            false,
+            threads,
+        );
+        best = best.min(t.elapsed().as_secs_f64());
+    }
+    2.0 * (size as f64).powi(3) / best / 1e9
+}
+
+/// Peak resident memory of this process (Linux VmHWM), if readable.
+pub fn peak_rss_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+/// Runs the whole benchmark.
+pub fn run(opts: &BenchOptions) -> Result<BenchReport> {
+    let threads = rayon::current_num_threads();
+    let gemm_size = 1536;
+    let gemm_gflops = gemm_rate(gemm_size, threads);
+    let meshes = opts
+        .meshes
+        .iter()
+        .map(|(label, t)| bench_mesh(opts, label, t))
+        .collect::<Result<Vec<_>>>()?;
+    Ok(BenchReport {
+        cpu_features: cpu_features(),
+        threads,
+        fps: opts.fps,
+        gemm_gflops,
+        gemm_size,
+        meshes,
+    })
+}
+
+fn bench_mesh(opts: &BenchOptions, label: &str, template: &Template) -> Result<MeshBench> {
+    let cfg = ModelConfig::default();
+    let (model, varmap) = reference_stage1(&cfg, template, 7)?;
+    let engine = Stage1Engine::from_varmap(&cfg, &template.offsets, &template.indices, &varmap)?;
+    let n = template.vertex_count();
+    let fps = opts.fps.max(1);
+    let frame_values = n * 3;
+
+    // Reference: a few frames, checked against the fast path, time scaled to 1 s.
+    let candle_frames = opts.candle_frames.max(1);
+    let features = random_features(&cfg, candle_frames, 3);
+    let t = Instant::now();
+    let expected = reference_forward(&model, &cfg, template, &features)?;
+    let candle_rtf = t.elapsed().as_secs_f64() * fps as f64 / candle_frames as f64;
+    let mut ws = Workspace::new(opts.chunk_frames);
+    let got = engine.forward(&mut ws, &features, Some(&template.vertices))?;
+    let max_abs_diff_vs_candle = max_abs_diff(&got, &expected) as f64;
+
+    // Fast path: one second (after a warm-up second), then the scaling table, streaming
+    // chunk by chunk into one reused chunk buffer as a consumer writing frames out would.
+    let one_second = random_features(&cfg, fps, 4);
+    let mut out = vec![0f32; fps * frame_values];
+    engine.forward_into(&mut ws, &one_second, Some(&template.vertices), &mut out)?;
+    ws.reset_timings();
+    let t = Instant::now();
+    engine.forward_into(&mut ws, &one_second, Some(&template.vertices), &mut out)?;
+    let fast = t.elapsed().as_secs_f64();
+    let timings = ws.timings();
+    let gc_wall = timings.graph_conv_thread.as_secs_f64() / timings.threads.max(1) as f64;
+    let graph_conv_gflops = engine.graph_conv_flops_per_frame() * fps as f64 / gc_wall / 1e9;
+
+    let chunk = opts.chunk_frames.max(1);
+    let fl = engine.feature_len();
+    let chunk_features = random_features(&cfg, chunk, 9);
+    let mut chunk_out = vec![0f32; chunk * frame_values];
+    let mut scaling = Vec::with_capacity(opts.seconds.len());
+    for &secs in &opts.seconds {
+        let frames = (secs * fps as f64).round() as usize;
+        let t = Instant::now();
+        let mut done = 0;
+        while done < frames {
+            let len = chunk.min(frames - done);
+            engine.forward_into(
+                &mut ws,
+                &chunk_features[..len * fl],
+                Some(&template.vertices),
+                &mut chunk_out[..len * frame_values],
+            )?;
+            done += len;
+        }
+        let wall = t.elapsed();
+        scaling.push(ScalePoint {
+            audio_seconds: secs,
+            wall,
+            real_time_factor: wall.as_secs_f64() / secs,
+            workspace_bytes: ws.allocated_bytes(),
+            peak_rss_bytes: peak_rss_bytes(),
+        });
+    }
+
+    let torch = if opts.torch {
+        run_torch_twin(opts, &cfg, template, &varmap, &one_second, &out)
+    } else {
+        Err("switched off".into())
+    };
+    Ok(MeshBench {
+        label: label.to_string(),
+        source: template.source.clone(),
+        vertices: n,
+        fast_rtf: fast,
+        fast_fps: fps as f64 / fast,
+        candle_rtf,
+        max_abs_diff_vs_candle,
+        graph_conv_gflops,
+        graph_conv_time_share: gc_wall / fast,
+        scaling,
+        torch,
+    })
+}
+
+/// Writes weights, graph, input and the fast path's output into a temporary folder, runs
+/// the twin script on it, and reads its JSON verdict. `Err` says why there is no result.
+fn run_torch_twin(
+    opts: &BenchOptions,
+    cfg: &ModelConfig,
+    template: &Template,
+    varmap: &candle_nn::VarMap,
+    features: &[f32],
+    fast_out: &[f32],
+) -> std::result::Result<TorchResult, String> {
+    let probe = Command::new(&opts.python)
+        .args(["-c", "import torch"])
+        .output();
+    match probe {
+        Ok(o) if o.status.success() => {}
+        Ok(_) => {
+            return Err(format!(
+                "skipped: `{} -c \"import torch\"` fails",
+                opts.python
+            ));
+        }
+        Err(e) => return Err(format!("skipped: cannot run {}: {e}", opts.python)),
+    }
+    if !opts.torch_script.exists() {
+        return Err(format!(
+            "skipped: {} not found",
+            opts.torch_script.display()
+        ));
+    }
+    let dir = tempfile::tempdir().map_err(|e| format!("cannot make a temporary folder: {e}"))?;
+    write_twin_inputs(dir.path(), cfg, template, varmap, features, fast_out)
+        .map_err(|e| format!("cannot write the twin's inputs: {e}"))?;
+    let out = Command::new(&opts.python)
+        .arg(&opts.torch_script)
+        .arg(dir.path())
+        .output()
+        .map_err(|e| format!("cannot run {}: {e}", opts.torch_script.display()))?;
+    if !out.status.success() {
+        let err = String::from_utf8_lossy(&out.stderr);
+        let last = err.lines().last().unwrap_or("").to_string();
+        return Err(format!("{} failed: {last}", opts.torch_script.display()));
+    }
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout)
+        .map_err(|e| format!("{} printed no JSON: {e}", opts.torch_script.display()))?;
+    let num = |k: &str| {
+        v[k].as_f64()
+            .ok_or_else(|| format!("{}: JSON lacks '{k}'", opts.torch_script.display()))
+    };
+    let seconds_per_frame = |s: f64| {
+        s * opts.fps as f64 / (features.len() / (cfg.features.window * cfg.features.dim)) as f64
+    };
+    Ok(TorchResult {
+        version: v["torch_version"].as_str().unwrap_or("?").to_string(),
+        max_abs_diff: num("max_abs_diff")?,
+        rtf_2_threads: seconds_per_frame(num("seconds_2_threads")?),
+        rtf_best: seconds_per_frame(num("seconds_best")?),
+        best_threads: num("best_threads")? as usize,
+    })
+}
+
+fn write_twin_inputs(
+    dir: &Path,
+    cfg: &ModelConfig,
+    template: &Template,
+    varmap: &candle_nn::VarMap,
+    features: &[f32],
+    fast_out: &[f32],
+) -> Result<()> {
+    let dev = Device::Cpu;
+    let weights = hava_model::checkpoint::varmap_tensors(varmap);
+    let wpath = dir.join("weights.safetensors");
+    candle_core::safetensors::save(&weights.into_iter().collect(), &wpath)?;
+    let (w, d) = (cfg.features.window, cfg.features.dim);
+    let frames = features.len() / (w * d);
+    let n = template.vertex_count();
+    let as_i64 = |v: &[u32]| v.iter().map(|&x| x as i64).collect::<Vec<i64>>();
+    let io: std::collections::HashMap<String, Tensor> = [
+        (
+            "features",
+            Tensor::from_slice(features, (frames, w, d), &dev)?,
+        ),
+        (
+            "template",
+            Tensor::from_slice(&template.vertices, (n, 3), &dev)?,
+        ),
+        (
+            "offsets",
+            Tensor::new(as_i64(&template.offsets).as_slice(), &dev)?,
+        ),
+        (
+            "indices",
+            Tensor::new(as_i64(&template.indices).as_slice(), &dev)?,
+        ),
+        (
+            "reference",
+            Tensor::from_slice(fast_out, (frames, n, 3), &dev)?,
+        ),
+    ]
+    .into_iter()
+    .map(|(k, t)| (k.to_string(), t))
+    .collect();
+    candle_core::safetensors::save(&io, dir.join("io.safetensors"))?;
+    std::fs::write(dir.join("config.json"), twin_config_json(cfg)).map_err(|err| EngineError::Io {
+        path: dir.join("config.json"),
+        what: "cannot write the twin's config",
+        err,
+    })
+}
+
+/// The widths the twin needs, as JSON.
+fn twin_config_json(cfg: &ModelConfig) -> String {
+    serde_json::json!({
+        "variant": cfg.variant.name(),
+        "alm_conv_layers": cfg.alm.conv_layers,
+        "alm_linear_layers": cfg.alm.linear_layers,
+        "alm_c_local": cfg.alm.c_local,
+        "agm_convs": cfg.agm.conv_filters.len(),
+        "agm_stride": cfg.agm.stride,
+        "agm_padding": cfg.agm_padding(),
+        "mlm_frequencies": cfg.mlm.frequencies,
+        "fsm_layers": cfg.fsm.layers,
+        "leaky_slope": cfg.fsm.leaky_slope,
+    })
+    .to_string()
+}
+
+fn mib(b: u64) -> f64 {
+    b as f64 / (1024.0 * 1024.0)
+}
+
+impl fmt::Display for BenchReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
+            f,
+            "CPU: {} dispatch, {} threads; GEMM (gemm crate, {n}x{n}x{n} f32): {:.1} GFLOP/s",
+            self.cpu_features,
+            self.threads,
+            self.gemm_gflops,
+            n = self.gemm_size
+        )?;
+        for m in &self.meshes {
+            writeln!(
+                f,
+                "\n[{}] {} vertices ({}), {} fps, stage 1",
+                m.label, m.vertices, m.source, self.fps
+            )?;
+            writeln!(
+                f,
+                "  fast path     RTF {:.4}  ({:.1} frames/s)",
+                m.fast_rtf, m.fast_fps
+            )?;
+            writeln!(
+                f,
+                "  candle graph  RTF {:.4}  -> fast path is {:.1}x faster (max |diff| {:.2e})",
+                m.candle_rtf,
+                m.candle_rtf / m.fast_rtf,
+                m.max_abs_diff_vs_candle
+            )?;
+            writeln!(
+                f,
+                "  GraphConv layers: {:.1} GFLOP/s = {:.0}% of the GEMM rate; {:.0}% of stage-1 time",
+                m.graph_conv_gflops,
+                100.0 * m.graph_conv_gflops / self.gemm_gflops,
+                100.0 * m.graph_conv_time_share
+            )?;
+            match &m.torch {
+                Ok(t) => writeln!(
+                    f,
+                    "  PyTorch {} eager: RTF {:.4} (2 threads), {:.4} (best: {} threads) -> fast path is {:.1}x / {:.1}x faster (max |diff| {:.2e})",
+                    t.version,
+                    t.rtf_2_threads,
+                    t.rtf_best,
+                    t.best_threads,
+                    t.rtf_2_threads / m.fast_rtf,
+                    t.rtf_best / m.fast_rtf,
+                    t.max_abs_diff
+                )?,
+                Err(why) => writeln!(f, "  PyTorch twin: {why}")?,
+            }
+            for s in &m.scaling {
+                writeln!(
+                    f,
+                    "  {:>5.0} s audio: {:>8.3} s (RTF {:.4}), engine buffers {:.1} MiB, process peak {}",
+                    s.audio_seconds,
+                    s.wall.as_secs_f64(),
+                    s.real_time_factor,
+                    mib(s.workspace_bytes as u64),
+                    s.peak_rss_bytes
+                        .map_or("?".to_string(), |b| format!("{:.0} MiB", mib(b)))
+                )?;
+            }
+        }
+        Ok(())
+    }
+}

@@ -438,7 +438,7 @@ impl Stage1Engine {
     ) -> Result<()> {
         let fl = self.feature_len();
         let n = self.vertex_count();
-        if features.len() % fl != 0 {
+        if !features.len().is_multiple_of(fl) {
             return Err(EngineError::Input(format!(
                 "speech features hold {} values, not a whole number of ({}, {}) windows",
                 features.len(),
@@ -503,6 +503,22 @@ impl Stage1Engine {
         let n = self.vertex_count();
         let h = self.cfg.fsm.hidden;
         let t0 = Instant::now();
+        // Every thread's buffers at full size up front, so memory does not depend on
+        // which threads happened to get work.
+        let conv_cap = self.conv_scratch_len();
+        let local_width = 2 * self.cfg.alm.c_local;
+        for s in &ws.scratch {
+            let mut guard = s.lock().unwrap_or_else(|p| p.into_inner());
+            let s = &mut *guard;
+            s.a.resize(n * 2 * h, 0.0);
+            s.b.resize(n * 2 * h, 0.0);
+            if self.alm.is_some() {
+                s.local.resize(n * local_width, 0.0);
+            }
+            for buf in [&mut s.conv_x, &mut s.conv_y, &mut s.conv_pad] {
+                buf.reserve(conv_cap.saturating_sub(buf.len()));
+            }
+        }
         let Workspace {
             scratch,
             local,
@@ -599,6 +615,14 @@ impl Stage1Engine {
         }
         timings.graph_conv_thread = gc;
         timings.other_thread = other;
+    }
+
+    /// Values the largest time-window buffer of the audio convolutions holds.
+    fn conv_scratch_len(&self) -> usize {
+        let f = &self.cfg.features;
+        let mut widest = f.dim.max(self.cfg.alm.conv_channels);
+        widest = widest.max(self.cfg.agm.conv_filters.iter().copied().max().unwrap_or(0));
+        (f.window + 2 * self.cfg.agm_padding()) * widest
     }
 
     /// FsM for one frame: layer 0 from the split input, layers 1.. fused, output layer.

@@ -1,0 +1,206 @@
+//! Long audio in fixed windows: windows of `window_frames` encoder frames start every
+//! `window_frames - overlap_frames` frames; inside each overlap the two windows are
+//! cross-faded linearly over its middle half, so a frame near a window's edge (where the
+//! encoder lacks context) gets no weight and the output has no step at the seam.
+//! Working memory is one window at a time; cost is linear in the audio length.
+
+use hava_audio::FrameMatrix;
+
+use super::SAMPLES_PER_FRAME;
+use crate::error::{Error, Result};
+
+/// How audio longer than one window is cut.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StitchConfig {
+    /// Encoder frames per window (Whisper: 1500 = 30 s, its whole context).
+    pub window_frames: usize,
+    /// Frames shared by consecutive windows, at most half a window.
+    pub overlap_frames: usize,
+}
+
+impl Default for StitchConfig {
+    /// 30-second windows overlapping by 8 s (a 4 s cross-fade, 2 s clear of each edge).
+    fn default() -> Self {
+        Self {
+            window_frames: 1500,
+            overlap_frames: 400,
+        }
+    }
+}
+
+impl StitchConfig {
+    /// Checks the window fits the model's `n_audio_ctx` positions and the overlap is sane.
+    pub fn validate(&self, n_audio_ctx: usize) -> Result<()> {
+        if self.window_frames == 0 || self.window_frames > n_audio_ctx {
+            return Err(Error::Config(format!(
+                "window_frames must be in 1..={n_audio_ctx} (the model's context), got {}",
+                self.window_frames
+            )));
+        }
+        if self.overlap_frames > self.window_frames / 2 {
+            return Err(Error::Config(format!(
+                "overlap_frames {} exceeds half the window ({})",
+                self.overlap_frames,
+                self.window_frames / 2
+            )));
+        }
+        Ok(())
+    }
+
+    /// Frames between window starts.
+    pub fn hop(&self) -> usize {
+        self.window_frames - self.overlap_frames
+    }
+
+    /// Start frames of the windows covering `frames` output frames.
+    pub fn window_starts(&self, frames: usize) -> Vec<usize> {
+        let extra = frames.saturating_sub(self.window_frames);
+        let count = 1 + extra.div_ceil(self.hop());
+        (0..count).map(|k| k * self.hop()).collect()
+    }
+
+    /// Weight of a window starting at `start` for output frame `frame`, given whether a
+    /// window precedes and follows it. Weights of all windows sum to 1 at every frame.
+    pub fn weight(&self, start: usize, frame: usize, has_previous: bool, has_next: bool) -> f32 {
+        let margin = self.overlap_frames / 4;
+        // Ramp from 0 to 1 across the middle of the overlap beginning at `overlap_start`.
+        let ramp = |overlap_start: usize| -> f32 {
+            let (a, b) = (
+                overlap_start + margin,
+                overlap_start + self.overlap_frames - margin,
+            );
+            let f = frame as f32 + 0.5;
+            if b <= a {
+                if f >= a as f32 { 1.0 } else { 0.0 }
+            } else {
+                ((f - a as f32) / (b - a) as f32).clamp(0.0, 1.0)
+            }
+        };
+        let rise = if has_previous { ramp(start) } else { 1.0 };
+        let fall = if has_next {
+            1.0 - ramp(start + self.hop())
+        } else {
+            1.0
+        };
+        rise * fall
+    }
+}
+
+/// Output frames for `samples` samples at 16 kHz (every started 20 ms frame counts).
+pub fn frames_for_samples(samples: usize) -> usize {
+    samples.div_ceil(SAMPLES_PER_FRAME).max(1)
+}
+
+/// Runs `encode(start_frame, end_frame)` for every window (it returns at least
+/// `end_frame - start_frame` rows of `dim` values) and blends the results.
+pub fn stitch_windows(
+    samples: usize,
+    dim: usize,
+    config: &StitchConfig,
+    mut encode: impl FnMut(usize, usize) -> Result<FrameMatrix>,
+) -> Result<FrameMatrix> {
+    let frames = frames_for_samples(samples);
+    let starts = config.window_starts(frames);
+    let mut out = FrameMatrix::zeros(frames, dim);
+    for (k, &start) in starts.iter().enumerate() {
+        let end = start + config.window_frames;
+        let states = encode(start, end)?;
+        if states.dim() != dim || states.frames() < config.window_frames.min(frames - start) {
+            return Err(Error::Input(format!(
+                "window at frame {start} gave {:?}, expected at least {} x {dim}",
+                states.shape(),
+                config.window_frames.min(frames - start)
+            )));
+        }
+        let (has_previous, has_next) = (k > 0, k + 1 < starts.len());
+        for frame in start..end.min(frames) {
+            let w = config.weight(start, frame, has_previous, has_next);
+            if w == 0.0 {
+                continue;
+            }
+            let src = states.row(frame - start);
+            for (o, s) in out.row_mut(frame).iter_mut().zip(src) {
+                *o += w * s;
+            }
+        }
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn weights_partition_unity_and_windows_cover_everything() {
+        for config in [
+            StitchConfig::default(),
+            StitchConfig {
+                window_frames: 10,
+                overlap_frames: 4,
+            },
+            StitchConfig {
+                window_frames: 9,
+                overlap_frames: 0,
+            },
+            StitchConfig {
+                window_frames: 8,
+                overlap_frames: 3,
+            },
+        ] {
+            for frames in [
+                1,
+                5,
+                config.window_frames,
+                config.window_frames + 1,
+                4 * config.window_frames + 3,
+            ] {
+                let starts = config.window_starts(frames);
+                assert!(starts.last().unwrap() + config.window_frames >= frames);
+                for f in 0..frames {
+                    let total: f32 = starts
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, s)| (**s..**s + config.window_frames).contains(&f))
+                        .map(|(k, &s)| config.weight(s, f, k > 0, k + 1 < starts.len()))
+                        .sum();
+                    assert!(
+                        (total - 1.0).abs() < 1e-6,
+                        "{config:?} frames {frames} frame {f}: {total}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn edge_frames_of_an_overlap_take_one_window_only() {
+        let config = StitchConfig {
+            window_frames: 100,
+            overlap_frames: 40,
+        };
+        // Second window starts at 60; its first 10 frames (margin) get no weight.
+        assert_eq!(config.weight(60, 60, true, false), 0.0);
+        assert_eq!(config.weight(60, 69, true, false), 0.0);
+        assert!(config.weight(60, 75, true, false) > 0.0);
+        assert_eq!(config.weight(0, 95, false, true), 0.0);
+    }
+
+    #[test]
+    fn stitching_identical_windows_reproduces_the_signal() {
+        // When every window sees the same per-frame values, the blend must return them.
+        let config = StitchConfig {
+            window_frames: 10,
+            overlap_frames: 4,
+        };
+        let truth = |f: usize| (f as f32 * 0.3).sin();
+        let out = stitch_windows(37 * SAMPLES_PER_FRAME, 1, &config, |s, e| {
+            Ok(FrameMatrix::from_vec(e - s, 1, (s..e).map(truth).collect()).unwrap())
+        })
+        .unwrap();
+        assert_eq!(out.frames(), 37);
+        for f in 0..37 {
+            assert!((out.get(f, 0) - truth(f)).abs() < 1e-6);
+        }
+    }
+}

@@ -1,0 +1,771 @@
+//! The evaluator behind `hava eval`: every sequence of a dataset split through a model (a
+//! checkpoint, or a baseline), compared with the ground truth by the metrics of
+//! [`crate::metrics`], streamed in chunks of frames.
+//!
+//! Per sequence, for a checkpoint: 16 kHz audio (plus seeded white noise at an SNR when
+//! asked) -> the checkpoint's speech-feature backend (hava-features) -> linear interpolation
+//! to the mesh frame rate and centred windows -> stage 1 on hava-model's generic candle path
+//! -> predicted vertices against the dataset's. When the checkpoint holds PsM weights, stage
+//! 2 runs on the log-mel of the same audio and its track is compared with the dataset's pose
+//! track (both relative to their first frame) where one exists.
+//!
+//! Baselines go through the same loop: the static template (every frame is the subject's
+//! template) and the mean training offset (the template plus the mean over the training
+//! split's frames of `gt - template`).
+
+use std::path::{Path, PathBuf};
+
+use candle_core::{Device, Tensor};
+use hava_audio::FrameMatrix;
+use hava_audio::mel::MelConfig;
+use hava_audio::noise::{NoiseScaling, add_white_noise};
+use hava_data::{Dataset, OpenOptions, SplitSpec};
+use hava_features::SpeechFeatures;
+use hava_features::backends::LogMel;
+use hava_mesh::Mesh;
+use hava_model::{Checkpoint, Expected, Psm, Stage1};
+use hava_pose::PoseTrack;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{EvalError, Result};
+use crate::metrics::{
+    MeshMetrics, MeshMetricsAccumulator, MetricRegions, PoseMetrics, PoseMetricsAccumulator,
+    SequenceMeshMetrics, SequencePoseMetrics,
+};
+use crate::regions::{DEFAULT_FACE_VERTICES, default_face_mesh, metric_regions};
+
+/// Format tag of the result JSON.
+pub const REPORT_FORMAT: &str = "hava-eval/1";
+
+/// What produces the predicted meshes.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum ModelChoice {
+    /// A hava-model checkpoint (stage 1, and stage 2 if it holds PsM weights).
+    Checkpoint(PathBuf),
+    /// Baseline: every frame is the subject's neutral template.
+    StaticTemplate,
+    /// Baseline: the template plus the mean training offset.
+    MeanOffset,
+}
+
+impl ModelChoice {
+    /// `template` / `static-template` and `mean-offset` name the baselines; anything else is
+    /// a checkpoint path.
+    pub fn parse(text: &str) -> Self {
+        match text {
+            "template" | "static-template" => Self::StaticTemplate,
+            "mean-offset" | "mean-training-offset" => Self::MeanOffset,
+            path => Self::Checkpoint(PathBuf::from(path)),
+        }
+    }
+
+    /// Name in reports.
+    pub fn label(&self) -> String {
+        match self {
+            Self::Checkpoint(path) => path
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| path.display().to_string()),
+            Self::StaticTemplate => "static template".into(),
+            Self::MeanOffset => "mean training offset".into(),
+        }
+    }
+
+    /// `checkpoint`, `static-template` or `mean-offset`.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Self::Checkpoint(_) => "checkpoint",
+            Self::StaticTemplate => "static-template",
+            Self::MeanOffset => "mean-offset",
+        }
+    }
+}
+
+/// Options of one evaluation run.
+#[derive(Debug, Clone)]
+pub struct EvalOptions {
+    /// Dataset folder (any layout hava-data opens).
+    pub data: PathBuf,
+    pub open: OpenOptions,
+    /// Models to evaluate, in report order.
+    pub models: Vec<ModelChoice>,
+    /// Split file (hava-data text or JSON); `None`: VOCASET's standard split.
+    pub split_file: Option<PathBuf>,
+    /// Split evaluated (`test`).
+    pub split: String,
+    /// Split the mean-offset baseline averages over (`train`).
+    pub train_split: String,
+    /// White Gaussian noise at this SNR (dB) is added to the audio before feature
+    /// extraction.
+    pub noise_snr_db: Option<f64>,
+    /// Seed of the noise; each sequence's generator is seeded with it and the sequence key.
+    pub noise_seed: u64,
+    /// Region file (`FLAME_masks.pkl`, `regions.json`); `None`: built-in for the default face.
+    pub regions: Option<PathBuf>,
+    /// Mesh whose faces give the graph and the heatmaps; `None`: the dataset's faces, else
+    /// the default face's for 468-vertex meshes.
+    pub topology: Option<PathBuf>,
+    /// Where reports, heatmaps and pose curves go; `None`: nothing is written.
+    pub out: Option<PathBuf>,
+    /// Frames per stage-1 batch and per ground-truth read.
+    pub frame_chunk: usize,
+    /// Run stage 2 when the checkpoint has PsM weights.
+    pub pose: bool,
+    /// Render per-vertex error heatmaps (needs faces).
+    pub heatmaps: bool,
+    /// Pose-curve PNGs per model (the first sequences with a predicted track).
+    pub pose_plots: usize,
+    /// Where `hava setup` put feature-model weights (Whisper), if not the default.
+    pub feature_cache_dir: Option<PathBuf>,
+}
+
+impl EvalOptions {
+    /// Defaults: test split of VOCASET's standard split, no noise, chunks of 16 frames,
+    /// pose, heatmaps and 4 pose curves per model.
+    pub fn new(data: impl Into<PathBuf>, models: Vec<ModelChoice>) -> Self {
+        Self {
+            data: data.into(),
+            open: OpenOptions::default(),
+            models,
+            split_file: None,
+            split: "test".into(),
+            train_split: "train".into(),
+            noise_snr_db: None,
+            noise_seed: 0,
+            regions: None,
+            topology: None,
+            out: None,
+            frame_chunk: 16,
+            pose: true,
+            heatmaps: true,
+            pose_plots: 4,
+            feature_cache_dir: None,
+        }
+    }
+}
+
+/// Progress callbacks (all optional); `()` reports nothing.
+pub trait Progress {
+    fn model_started(&self, _model: &str, _sequences: usize) {}
+    fn sequence_done(&self, _model: &str, _key: &str) {}
+    fn model_finished(&self, _model: &str) {}
+}
+
+impl Progress for () {}
+
+/// The noise setting of a run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NoiseSetting {
+    pub snr_db: f64,
+    pub seed: u64,
+}
+
+/// The regions a run used.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RegionSummary {
+    pub source: String,
+    pub lips: usize,
+    pub eyes: usize,
+    pub upper_face: usize,
+}
+
+/// One sequence's metrics under one model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SequenceResult {
+    pub mesh: SequenceMeshMetrics,
+    pub pose: Option<SequencePoseMetrics>,
+}
+
+/// One model's results.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelResult {
+    pub model: String,
+    /// `checkpoint`, `static-template` or `mean-offset`.
+    pub kind: String,
+    pub checkpoint: Option<String>,
+    /// Ablation variant of a checkpoint (`lg-gcn`, `l-gcn`, `g-gcn`, `lg-mlp`).
+    pub variant: Option<String>,
+    pub feature_backend: Option<String>,
+    pub mesh: MeshMetrics,
+    /// Stage 2's track (checkpoints with PsM weights).
+    pub pose: Option<PoseMetrics>,
+    /// The dataset's own tracks over the same sequences, for comparison.
+    pub ground_truth_pose: Option<PoseMetrics>,
+    pub sequences: Vec<SequenceResult>,
+    /// Files written for this model, relative to the output folder.
+    pub heatmap: Option<String>,
+    pub pose_plots: Vec<String>,
+    pub notes: Vec<String>,
+}
+
+/// Everything a run measured; written as `results.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalReport {
+    pub format: String,
+    pub dataset: String,
+    pub layout: String,
+    pub split: String,
+    pub fps: f64,
+    pub mm_per_unit: f64,
+    pub vertices: usize,
+    pub sequences: Vec<String>,
+    pub frames: usize,
+    pub noise: Option<NoiseSetting>,
+    pub regions: RegionSummary,
+    pub results: Vec<ModelResult>,
+}
+
+/// A model's per-vertex errors and pose tracks, kept for the pictures.
+pub(crate) struct Artefacts {
+    pub per_vertex_mm: Vec<f64>,
+    /// (sequence key, predicted track, ground-truth track) for the first sequences.
+    pub pose_tracks: Vec<(String, PoseTrack, Option<PoseTrack>)>,
+}
+
+/// Evaluates every model of `options` on the split and, if `options.out` is set, writes
+/// `results.json`, `results.csv`, `results.md`, heatmaps and pose curves there.
+pub fn run(options: &EvalOptions, progress: &dyn Progress) -> Result<EvalReport> {
+    if options.models.is_empty() {
+        return Err(EvalError::Options("no model to evaluate".into()));
+    }
+    if options.frame_chunk == 0 {
+        return Err(EvalError::Options("frame chunk must be at least 1".into()));
+    }
+    if let Some(snr) = options.noise_snr_db
+        && !snr.is_finite()
+    {
+        return Err(EvalError::Options(format!("noise SNR must be finite, got {snr} dB")));
+    }
+    let dataset = Dataset::open_with(&options.data, &options.open)?;
+    let spec = match &options.split_file {
+        Some(path) => SplitSpec::from_file(path)?,
+        None => SplitSpec::vocaset_standard(),
+    };
+    let seqs = dataset.split(&spec, &options.split)?;
+    if seqs.is_empty() {
+        return Err(EvalError::Options(format!(
+            "{}: split {:?} selects no sequence",
+            options.data.display(),
+            options.split
+        )));
+    }
+    let vertices = common_vertex_count(&dataset, &seqs)?;
+    let regions = metric_regions(options.regions.as_deref(), vertices)?;
+    let faces = faces_for(options, &dataset, vertices)?;
+
+    let mut results = Vec::new();
+    let mut artefacts = Vec::new();
+    for model in &options.models {
+        let (result, art) = evaluate_model(
+            options, &dataset, &spec, &seqs, vertices, &regions, faces.as_deref(), model, progress,
+        )?;
+        results.push(result);
+        artefacts.push(art);
+    }
+    let mut report = EvalReport {
+        format: REPORT_FORMAT.into(),
+        dataset: options.data.display().to_string(),
+        layout: dataset.layout().name().into(),
+        split: options.split.clone(),
+        fps: dataset.fps(),
+        mm_per_unit: dataset.mm_per_unit(),
+        vertices,
+        sequences: seqs
+            .iter()
+            .map(|&s| dataset.info(s).map(|i| i.key()))
+            .collect::<std::result::Result<_, _>>()?,
+        frames: results.first().map_or(0, |r| r.mesh.frames),
+        noise: options.noise_snr_db.map(|snr_db| NoiseSetting {
+            snr_db,
+            seed: options.noise_seed,
+        }),
+        regions: RegionSummary {
+            source: regions.source.clone(),
+            lips: regions.lips.len(),
+            eyes: regions.eyes.len(),
+            upper_face: regions.upper_face.len(),
+        },
+        results,
+    };
+    if let Some(out) = &options.out {
+        let mesh = faces.as_ref().map(|f| heatmap_mesh(&dataset, &seqs, f)).transpose()?;
+        crate::report::write_outputs(&mut report, &artefacts, mesh.as_ref(), options, out)?;
+    }
+    Ok(report)
+}
+
+fn common_vertex_count(dataset: &Dataset, seqs: &[usize]) -> Result<usize> {
+    let mut count = None;
+    for &s in seqs {
+        let info = dataset.info(s)?;
+        match count {
+            None => count = Some(info.vertices),
+            Some(n) if n != info.vertices => {
+                return Err(EvalError::Input(format!(
+                    "{}: {} has {} vertices per frame, other sequences {n}",
+                    dataset.root().display(),
+                    info.key(),
+                    info.vertices
+                )));
+            }
+            Some(_) => {}
+        }
+    }
+    count.ok_or_else(|| EvalError::Input("no sequences".into()))
+}
+
+/// The faces of the evaluated topology, if any source has them.
+fn faces_for(options: &EvalOptions, dataset: &Dataset, vertices: usize) -> Result<Option<Vec<[u32; 3]>>> {
+    if let Some(path) = &options.topology {
+        let mesh = Mesh::load(path)?;
+        if mesh.vertices.len() != vertices {
+            return Err(EvalError::format(
+                path,
+                format!(
+                    "topology mesh has {} vertices, the dataset's meshes {vertices}",
+                    mesh.vertices.len()
+                ),
+            ));
+        }
+        return Ok(Some(mesh.faces));
+    }
+    if let Some(faces) = dataset.faces() {
+        return Ok(Some(faces.to_vec()));
+    }
+    if vertices == DEFAULT_FACE_VERTICES {
+        return Ok(Some(default_face_mesh()?.faces));
+    }
+    Ok(None)
+}
+
+/// The first evaluated subject's template with the faces: where heatmaps are drawn.
+fn heatmap_mesh(dataset: &Dataset, seqs: &[usize], faces: &[[u32; 3]]) -> Result<Mesh> {
+    let info = dataset.info(seqs[0])?;
+    let template = subject_template(dataset, &info.subject, &info.key())?;
+    Ok(Mesh::new(template.to_vec(), faces.to_vec())?)
+}
+
+fn subject_template<'a>(dataset: &'a Dataset, subject: &str, key: &str) -> Result<&'a [[f32; 3]]> {
+    dataset.template(subject).ok_or_else(|| {
+        EvalError::Input(format!(
+            "{}: {key}: no template for subject {subject}",
+            dataset.root().display()
+        ))
+    })
+}
+
+/// How the predicted meshes of a model are produced.
+enum Predictor {
+    Template,
+    /// Per-vertex offset added to the template (`N x 3` values).
+    Offset(Vec<f32>),
+    Network(Box<Network>),
+}
+
+struct Network {
+    stage1: Stage1,
+    psm: Option<Psm>,
+    mel: Option<LogMel>,
+    features: Box<dyn SpeechFeatures>,
+    window: usize,
+    device: Device,
+}
+
+#[allow(clippy::too_many_arguments)]
+fn evaluate_model(
+    options: &EvalOptions,
+    dataset: &Dataset,
+    spec: &SplitSpec,
+    seqs: &[usize],
+    vertices: usize,
+    regions: &MetricRegions,
+    faces: Option<&[[u32; 3]]>,
+    model: &ModelChoice,
+    progress: &dyn Progress,
+) -> Result<(ModelResult, Artefacts)> {
+    let label = model.label();
+    let mut notes = Vec::new();
+    let mut result_meta = (None, None, None);
+    let predictor = match model {
+        ModelChoice::StaticTemplate => Predictor::Template,
+        ModelChoice::MeanOffset => {
+            Predictor::Offset(mean_training_offset(options, dataset, spec, vertices)?)
+        }
+        ModelChoice::Checkpoint(path) => {
+            let network = load_network(options, path, vertices, faces, &mut notes)?;
+            result_meta = (
+                Some(path.display().to_string()),
+                Some(network.stage1.config().variant.name().to_string()),
+                Some(network.features.backend().to_string()),
+            );
+            Predictor::Network(Box::new(network))
+        }
+    };
+    if options.noise_snr_db.is_some() && !matches!(predictor, Predictor::Network(_)) {
+        notes.push("baseline: audio (and so the noise) is not used".into());
+    }
+
+    progress.model_started(&label, seqs.len());
+    let mut mesh_acc = MeshMetricsAccumulator::new(regions, vertices, dataset.mm_per_unit())?;
+    let mut pose_acc = PoseMetricsAccumulator::new();
+    let mut truth_acc = PoseMetricsAccumulator::new();
+    let mut sequences = Vec::with_capacity(seqs.len());
+    let mut pose_tracks = Vec::new();
+    for &seq in seqs {
+        let info = dataset.info(seq)?.clone();
+        let key = info.key();
+        let template = subject_template(dataset, &info.subject, &key)?;
+        let mut audio_cache: Option<Vec<f32>> = None;
+        let mesh = run_stage1(
+            options, dataset, seq, &key, template, &predictor, &mut audio_cache, &mut mesh_acc,
+        )?;
+        let mut pose = None;
+        if let Predictor::Network(net) = &predictor
+            && let (Some(psm), Some(mel), true) = (&net.psm, &net.mel, options.pose)
+        {
+            let samples = sequence_audio(options, dataset, seq, &key, &mut audio_cache)?;
+            let predicted = run_stage2(psm, mel, samples, info.fps, info.frames, options.frame_chunk, &net.device)
+                .map_err(|e| context(e, &key))?;
+            let truth = dataset.pose(seq)?.map(|t| t.relative_to_first());
+            if let Some(t) = &truth {
+                truth_acc.add_sequence(&key, t, None)?;
+            }
+            pose = Some(pose_acc.add_sequence(&key, &predicted, truth.as_ref())?);
+            if pose_tracks.len() < options.pose_plots {
+                pose_tracks.push((key.clone(), predicted, truth));
+            }
+        }
+        sequences.push(SequenceResult { mesh, pose });
+        progress.sequence_done(&label, &key);
+    }
+    if let Predictor::Network(net) = &predictor
+        && net.psm.is_some()
+        && truth_acc.finish().is_none()
+    {
+        notes.push("the dataset has no pose tracks for these sequences: pose error not measured".into());
+    }
+    progress.model_finished(&label);
+    let result = ModelResult {
+        model: label,
+        kind: model.kind().into(),
+        checkpoint: result_meta.0,
+        variant: result_meta.1,
+        feature_backend: result_meta.2,
+        mesh: mesh_acc.finish()?,
+        pose: pose_acc.finish(),
+        ground_truth_pose: truth_acc.finish(),
+        sequences,
+        heatmap: None,
+        pose_plots: Vec::new(),
+        notes,
+    };
+    Ok((
+        result,
+        Artefacts {
+            per_vertex_mm: mesh_acc.per_vertex_mean_error_mm(),
+            pose_tracks,
+        },
+    ))
+}
+
+fn context(e: EvalError, key: &str) -> EvalError {
+    match e {
+        EvalError::Input(m) => EvalError::Input(format!("{key}: {m}")),
+        other => other,
+    }
+}
+
+/// Loads the checkpoint for meshes of `vertices` vertices with `faces`, its feature backend
+/// and, when it holds PsM weights, stage 2.
+fn load_network(
+    options: &EvalOptions,
+    path: &Path,
+    vertices: usize,
+    faces: Option<&[[u32; 3]]>,
+    notes: &mut Vec<String>,
+) -> Result<Network> {
+    let faces = faces.ok_or_else(|| {
+        EvalError::Options(format!(
+            "{}: stage 1 needs the mesh's faces for its graph; the dataset stores none: pass the template mesh as the topology (e.g. FLAME's template PLY)",
+            path.display()
+        ))
+    })?;
+    let device = Device::Cpu;
+    let expected = Expected {
+        vertex_count: Some(vertices),
+        topology_hash: Some(hava_mesh::topology::topology_hash(vertices, faces)),
+        ..Expected::default()
+    };
+    let checkpoint = Checkpoint::load(path, &expected, &device)?;
+    let csr = hava_mesh::Csr::from_faces(vertices, faces)?;
+    let stage1 = checkpoint.stage1(&csr.offsets, &csr.indices)?;
+    let cfg = &checkpoint.meta.config;
+    let has_psm = checkpoint.tensors.keys().any(|k| k.starts_with("psm."));
+    let (psm, mel) = if has_psm && options.pose {
+        let mel = LogMel::new(MelConfig {
+            n_mels: cfg.psm.mels,
+            ..MelConfig::default()
+        })
+        .map_err(|e| EvalError::Features {
+            backend: "log-mel (stage 2 input)".into(),
+            message: e.to_string(),
+        })?;
+        (Some(checkpoint.psm()?), Some(mel))
+    } else {
+        if !has_psm {
+            notes.push("the checkpoint holds no PsM weights: stage 2 not evaluated".into());
+        }
+        (None, None)
+    };
+    let features = stage1_features(options, cfg)?;
+    Ok(Network {
+        stage1,
+        psm,
+        mel,
+        features,
+        window: cfg.features.window,
+        device,
+    })
+}
+
+/// The checkpoint's speech-feature backend. As in training, a dataset folder
+/// `features/<backend>/` (filled by `hava features`) is read, or used as a cache, when the
+/// settings name no folder of their own.
+fn stage1_features(options: &EvalOptions, cfg: &hava_model::ModelConfig) -> Result<Box<dyn SpeechFeatures>> {
+    let mut features = cfg.features.clone();
+    let dir = options.data.join("features").join(&features.backend);
+    if dir.is_dir()
+        && !features.settings.contains_key("dir")
+        && !features.settings.contains_key("features_dir")
+    {
+        let key = match features.backend.as_str() {
+            "precomputed" | "deepspeech" => "dir",
+            _ => "features_dir",
+        };
+        features
+            .settings
+            .insert(key.into(), toml::Value::String(dir.to_string_lossy().into_owned()));
+    }
+    hava_features::open_from_config(&features, options.feature_cache_dir.as_deref()).map_err(|e| {
+        EvalError::Features {
+            backend: cfg.features.backend.clone(),
+            message: e.to_string(),
+        }
+    })
+}
+
+/// A sequence's 16 kHz audio, with the run's noise added; computed once per sequence.
+fn sequence_audio<'a>(
+    options: &EvalOptions,
+    dataset: &Dataset,
+    seq: usize,
+    key: &str,
+    cache: &'a mut Option<Vec<f32>>,
+) -> Result<&'a [f32]> {
+    if cache.is_none() {
+        let samples = dataset.audio_16k(seq)?.samples;
+        let samples = match options.noise_snr_db {
+            Some(snr) => add_white_noise(&samples, snr, noise_seed(options.noise_seed, key), NoiseScaling::Expected)
+                .map_err(|e| EvalError::Input(format!("{key}: cannot add noise: {e}")))?,
+            None => samples,
+        };
+        *cache = Some(samples);
+    }
+    Ok(cache.as_deref().unwrap_or_default())
+}
+
+/// The noise seed of one sequence: the run's seed mixed with the key (FNV-1a), so every
+/// sentence gets its own noise and a run is reproducible.
+pub fn noise_seed(seed: u64, key: &str) -> u64 {
+    key.bytes()
+        .fold(0xcbf2_9ce4_8422_2325u64 ^ seed, |h, b| {
+            (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+        })
+}
+
+/// Stage-1 features of one sequence: one window per mesh frame.
+fn sequence_windows(
+    options: &EvalOptions,
+    dataset: &Dataset,
+    seq: usize,
+    key: &str,
+    net: &Network,
+    audio_cache: &mut Option<Vec<f32>>,
+) -> Result<hava_features::FeatureWindows> {
+    let info = dataset.info(seq)?;
+    let backend = net.features.as_ref();
+    let features_error = |message: String| EvalError::Features {
+        backend: backend.backend().to_string(),
+        message: format!("{key}: {message}"),
+    };
+    let features: FrameMatrix = if options.noise_snr_db.is_some() {
+        let samples = sequence_audio(options, dataset, seq, key, audio_cache)?;
+        backend.extract(samples).map_err(|e| {
+            features_error(format!("noisy audio needs a backend that computes features from audio: {e}"))
+        })?
+    } else {
+        let mut load = || -> hava_features::Result<Vec<f32>> {
+            dataset
+                .audio_16k(seq)
+                .map(|a| a.samples)
+                .map_err(|e| hava_features::Error::Input(e.to_string()))
+        };
+        backend.sequence(key, &mut load).map_err(|e| features_error(e.to_string()))?
+    };
+    hava_features::mesh_windows(&features, backend.fps(), info.fps, Some(info.frames), net.window)
+        .map_err(|e| features_error(e.to_string()))
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run_stage1(
+    options: &EvalOptions,
+    dataset: &Dataset,
+    seq: usize,
+    key: &str,
+    template: &[[f32; 3]],
+    predictor: &Predictor,
+    audio_cache: &mut Option<Vec<f32>>,
+    acc: &mut MeshMetricsAccumulator,
+) -> Result<SequenceMeshMetrics> {
+    let info = dataset.info(seq)?;
+    let n = info.vertices;
+    let flat_template: Vec<f32> = template.iter().flatten().copied().collect();
+    let windows = match predictor {
+        Predictor::Network(net) => Some(sequence_windows(options, dataset, seq, key, net, audio_cache)?),
+        _ => None,
+    };
+    let template_tensor = match predictor {
+        Predictor::Network(net) => Some(Tensor::from_slice(&flat_template, (n, 3), &net.device)?),
+        _ => None,
+    };
+    acc.begin_sequence(key, template)?;
+    let chunk = options.frame_chunk;
+    let mut truth = Vec::new();
+    let mut predicted = Vec::new();
+    let mut start = 0;
+    while start < info.frames {
+        let end = (start + chunk).min(info.frames);
+        let len = end - start;
+        truth.resize(len * n * 3, 0.0);
+        dataset.read_frames(seq, start..end, &mut truth)?;
+        predicted.clear();
+        match predictor {
+            Predictor::Template => {
+                for _ in 0..len {
+                    predicted.extend_from_slice(&flat_template);
+                }
+            }
+            Predictor::Offset(offset) => {
+                for _ in 0..len {
+                    predicted.extend(flat_template.iter().zip(offset).map(|(t, o)| t + o));
+                }
+            }
+            Predictor::Network(net) => {
+                let windows = windows.as_ref().ok_or_else(|| EvalError::Input("no windows".into()))?;
+                let template_tensor = template_tensor
+                    .as_ref()
+                    .ok_or_else(|| EvalError::Input("no template tensor".into()))?;
+                let batch = windows
+                    .batch_tensor(start..end, &net.device)
+                    .map_err(|e| EvalError::Features {
+                        backend: net.features.backend().to_string(),
+                        message: format!("{key}: {e}"),
+                    })?;
+                let out = net.stage1.forward(&batch, template_tensor)?;
+                predicted.extend(out.flatten_all()?.to_vec1::<f32>()?);
+            }
+        }
+        acc.add_frames(&truth, &predicted)?;
+        start = end;
+    }
+    acc.end_sequence()
+}
+
+/// PsM's track for one sequence: log-mel of the (noisy) audio, interpolated to the mesh
+/// frame rate (as training aligns it), through PsM in chunks that carry its state.
+fn run_stage2(
+    psm: &Psm,
+    mel: &LogMel,
+    samples: &[f32],
+    fps: f64,
+    frames: usize,
+    chunk: usize,
+    device: &Device,
+) -> Result<PoseTrack> {
+    let features_error = |e: String| EvalError::Features {
+        backend: "log-mel (stage 2 input)".into(),
+        message: e,
+    };
+    let mels = mel.extract(samples).map_err(|e| features_error(e.to_string()))?;
+    let rows = hava_audio::align::interpolate_features(&mels, mel.fps(), fps, Some(frames))?;
+    let dim = rows.dim();
+    let mut state = psm.zero_state(1)?;
+    let mut rotvecs = Vec::with_capacity(frames);
+    let mut start = 0;
+    while start < frames {
+        let end = (start + chunk.max(1)).min(frames);
+        let input = Tensor::from_slice(
+            &rows.as_slice()[start * dim..end * dim],
+            (1, end - start, dim),
+            device,
+        )?;
+        let out = psm.forward_chunk(&input, &mut state)?;
+        for r in out.squeeze(0)?.to_vec2::<f32>()? {
+            rotvecs.push([r[0], r[1], r[2]]);
+        }
+        start = end;
+    }
+    PoseTrack::new(rotvecs.iter().map(|r| r.map(f64::from)).collect(), fps)
+        .map_err(|e| EvalError::pose("stage 2 output", e))
+}
+
+/// The mean over the training split's frames of `gt - template` (each frame minus its
+/// subject's template), `N x 3` values.
+fn mean_training_offset(
+    options: &EvalOptions,
+    dataset: &Dataset,
+    spec: &SplitSpec,
+    vertices: usize,
+) -> Result<Vec<f32>> {
+    let train = dataset.split(spec, &options.train_split)?;
+    let mut sum = vec![0.0f64; vertices * 3];
+    let mut frames = 0usize;
+    let mut buffer = Vec::new();
+    for &seq in &train {
+        let info = dataset.info(seq)?;
+        if info.vertices != vertices {
+            return Err(EvalError::Input(format!(
+                "{}: training sequence {} has {} vertices, the evaluated ones {vertices}",
+                dataset.root().display(),
+                info.key(),
+                info.vertices
+            )));
+        }
+        let template: Vec<f32> = subject_template(dataset, &info.subject, &info.key())?
+            .iter()
+            .flatten()
+            .copied()
+            .collect();
+        let mut start = 0;
+        while start < info.frames {
+            let end = (start + options.frame_chunk).min(info.frames);
+            buffer.resize((end - start) * vertices * 3, 0.0);
+            dataset.read_frames(seq, start..end, &mut buffer)?;
+            for frame in buffer.chunks_exact(vertices * 3) {
+                for ((s, v), t) in sum.iter_mut().zip(frame).zip(&template) {
+                    *s += f64::from(*v) - f64::from(*t);
+                }
+            }
+            start = end;
+        }
+        frames += info.frames;
+    }
+    if frames == 0 {
+        return Err(EvalError::Options(format!(
+            "{}: the mean-offset baseline needs training frames, but split {:?} selects none",
+            options.data.display(),
+            options.train_split
+        )));
+    }
+    Ok(sum.iter().map(|s| (s / frames as f64) as f32).collect())
+}

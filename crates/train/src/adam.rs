@@ -147,9 +147,9 @@ impl Adam {
         for slot in &mut self.slots {
             for (prefix, target) in [("m", &mut slot.m), ("v", &mut slot.v)] {
                 let key = format!("{prefix}.{}", slot.name);
-                let t = tensors.get(&key).ok_or_else(|| {
-                    TrainError::Options(format!("optimiser state lacks '{key}'"))
-                })?;
+                let t = tensors
+                    .get(&key)
+                    .ok_or_else(|| TrainError::Options(format!("optimiser state lacks '{key}'")))?;
                 if t.dims() != slot.var.as_tensor().dims() {
                     return Err(TrainError::Options(format!(
                         "optimiser state '{key}' is {:?}, the variable is {:?}",
@@ -188,7 +188,13 @@ mod tests {
         // After one step m_hat = g and v_hat = g^2, so the move is lr * g / (|g| + eps).
         let varmap = VarMap::new();
         varmap
-            .get((3,), "w", candle_nn::Init::Const(0.0), DType::F32, &Device::Cpu)
+            .get(
+                (3,),
+                "w",
+                candle_nn::Init::Const(0.0),
+                DType::F32,
+                &Device::Cpu,
+            )
             .unwrap();
         let var = varmap.data().lock().unwrap()["w"].clone();
         var.set(&Tensor::new(&[1.0f32, -2.0, 0.5], &Device::Cpu).unwrap())
@@ -223,7 +229,13 @@ mod tests {
         let (a, target, w0) = (4.0f64, 0.25f64, 1.5f64);
         let varmap = VarMap::new();
         varmap
-            .get((1,), "w", candle_nn::Init::Const(w0), DType::F32, &Device::Cpu)
+            .get(
+                (1,),
+                "w",
+                candle_nn::Init::Const(w0),
+                DType::F32,
+                &Device::Cpu,
+            )
             .unwrap();
         let var = varmap.data().lock().unwrap()["w"].clone();
         let mut adam = Adam::new(&varmap, params).unwrap();
@@ -231,12 +243,19 @@ mod tests {
         let mut grads_seen = Vec::new();
         for _ in 0..5 {
             let diff = (var.as_tensor() - target).unwrap();
-            let loss = (diff.sqr().unwrap() * (0.5 * a)).unwrap().sum_all().unwrap();
+            let loss = (diff.sqr().unwrap() * (0.5 * a))
+                .unwrap()
+                .sum_all()
+                .unwrap();
             grads_seen.push(a * (p - target));
             adam.backward_step(&loss).unwrap();
             p = reference(w0, &grads_seen, params);
             let got = f64::from(var.as_tensor().to_vec1::<f32>().unwrap()[0]);
-            assert!((got - p).abs() < 1e-5, "step {}: {got} vs {p}", grads_seen.len());
+            assert!(
+                (got - p).abs() < 1e-5,
+                "step {}: {got} vs {p}",
+                grads_seen.len()
+            );
         }
         // The hand-computed first step: m_hat = g = 5, v_hat = 25: 1.5 - 0.05 * 5 / 5.001.
         let first = reference(w0, &grads_seen[..1], params);
@@ -248,13 +267,22 @@ mod tests {
         let make = || {
             let varmap = VarMap::new();
             varmap
-                .get((4,), "w", candle_nn::Init::Const(1.0), DType::F32, &Device::Cpu)
+                .get(
+                    (4,),
+                    "w",
+                    candle_nn::Init::Const(1.0),
+                    DType::F32,
+                    &Device::Cpu,
+                )
                 .unwrap();
             varmap
         };
         let loss_of = |varmap: &VarMap, k: f64| {
             let var = varmap.data().lock().unwrap()["w"].clone();
-            (var.as_tensor().sqr().unwrap() * k).unwrap().sum_all().unwrap()
+            (var.as_tensor().sqr().unwrap() * k)
+                .unwrap()
+                .sum_all()
+                .unwrap()
         };
         let straight = make();
         let mut adam = Adam::new(&straight, AdamParams::with_lr(0.01)).unwrap();
@@ -268,7 +296,10 @@ mod tests {
             adam1.backward_step(&loss_of(&first, k as f64)).unwrap();
         }
         let saved: HashMap<String, Tensor> = adam1.state_tensors().into_iter().collect();
-        let weights = first.data().lock().unwrap()["w"].as_tensor().copy().unwrap();
+        let weights = first.data().lock().unwrap()["w"]
+            .as_tensor()
+            .copy()
+            .unwrap();
         let second = make();
         second.data().lock().unwrap()["w"].set(&weights).unwrap();
         let mut adam2 = Adam::new(&second, AdamParams::with_lr(0.01)).unwrap();
@@ -276,8 +307,14 @@ mod tests {
         for k in 3..=4 {
             adam2.backward_step(&loss_of(&second, k as f64)).unwrap();
         }
-        let a = straight.data().lock().unwrap()["w"].as_tensor().to_vec1::<f32>().unwrap();
-        let b = second.data().lock().unwrap()["w"].as_tensor().to_vec1::<f32>().unwrap();
+        let a = straight.data().lock().unwrap()["w"]
+            .as_tensor()
+            .to_vec1::<f32>()
+            .unwrap();
+        let b = second.data().lock().unwrap()["w"]
+            .as_tensor()
+            .to_vec1::<f32>()
+            .unwrap();
         assert_eq!(a, b);
     }
 }

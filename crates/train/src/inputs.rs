@@ -255,7 +255,11 @@ mod tests {
                 let got = store.windows(0, frames, start, len, window).unwrap();
                 for i in 0..len {
                     let w = &got[i * window * dim..(i + 1) * window * dim];
-                    assert_eq!(w, reference[start + i].as_slice(), "start {start} len {len}");
+                    assert_eq!(
+                        w,
+                        reference[start + i].as_slice(),
+                        "start {start} len {len}"
+                    );
                 }
             }
         }

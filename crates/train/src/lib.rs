@@ -49,7 +49,9 @@ fn seed_of(options: &TrainOptions) -> Result<u64> {
         return Ok(options.seed.unwrap_or(0));
     }
     let path = options.out.join(state::STATE_FILE);
-    let saved = state::load_state(&path, &candle_core::Device::Cpu)?.position.seed;
+    let saved = state::load_state(&path, &candle_core::Device::Cpu)?
+        .position
+        .seed;
     match options.seed {
         Some(s) if s != saved => Err(TrainError::Resume {
             path,

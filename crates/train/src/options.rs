@@ -101,7 +101,12 @@ impl TrainOptions {
     /// Defaults: the paper's schedule from `config`, VOCASET's split with the hold-out
     /// fallback, 10% held out, 512 MiB of inputs in memory, state saved every 500 steps,
     /// a metrics line every 10 steps, CPU.
-    pub fn new(stage: Stage, data: impl AsRef<Path>, out: impl AsRef<Path>, config: ModelConfig) -> Self {
+    pub fn new(
+        stage: Stage,
+        data: impl AsRef<Path>,
+        out: impl AsRef<Path>,
+        config: ModelConfig,
+    ) -> Self {
         Self {
             stage,
             data: data.as_ref().to_path_buf(),

@@ -188,8 +188,8 @@ mod tests {
                 let mut covered = vec![0u8; frames];
                 for s in spans.iter().filter(|s| s.seq == seq) {
                     assert!(s.len >= 1 && s.len <= 16);
-                    for f in s.start..s.start + s.len {
-                        covered[f] += 1;
+                    for c in &mut covered[s.start..s.start + s.len] {
+                        *c += 1;
                     }
                 }
                 assert!(covered.iter().all(|&c| c == 1), "seq {seq} epoch {epoch}");
@@ -220,7 +220,11 @@ mod tests {
             let frames = seqs.iter().find(|s| s.0 == w.seq).unwrap().1;
             assert!(w.start + w.len <= frames);
         }
-        let mut seq0: Vec<usize> = windows.iter().filter(|w| w.seq == 0).map(|w| w.start).collect();
+        let mut seq0: Vec<usize> = windows
+            .iter()
+            .filter(|w| w.seq == 0)
+            .map(|w| w.start)
+            .collect();
         seq0.sort();
         assert!(seq0.windows(2).all(|p| p[1] - p[0] == 30));
     }

@@ -9,8 +9,8 @@ use std::time::Instant;
 use candle_core::Tensor;
 use candle_nn::VarMap;
 use hava_data::{Dataset, SplitSpec};
-use hava_model::checkpoint::{self, CheckpointMeta};
 use hava_model::ModelConfig;
+use hava_model::checkpoint::{self, CheckpointMeta};
 use serde_json::json;
 
 use crate::adam::{Adam, AdamParams};
@@ -47,8 +47,7 @@ pub(crate) struct Split {
 
 /// Resolves the split choice on `dataset`.
 pub(crate) fn split_dataset(dataset: &Dataset, options: &TrainOptions, seed: u64) -> Result<Split> {
-    let named = |spec: &SplitSpec, what: &str| -> Result<(Vec<usize>, Vec<usize>)> {
-        let _ = what;
+    let named = |spec: &SplitSpec| -> Result<(Vec<usize>, Vec<usize>)> {
         Ok((
             dataset.split(spec, &options.train_split)?,
             dataset.split(spec, &options.val_split)?,
@@ -57,7 +56,7 @@ pub(crate) fn split_dataset(dataset: &Dataset, options: &TrainOptions, seed: u64
     match &options.split {
         SplitChoice::File(path) => {
             let spec = SplitSpec::from_file(path)?;
-            let (train, val) = named(&spec, "file")?;
+            let (train, val) = named(&spec)?;
             for (name, list) in [(&options.train_split, &train), (&options.val_split, &val)] {
                 if list.is_empty() {
                     return Err(TrainError::Dataset {
@@ -76,7 +75,7 @@ pub(crate) fn split_dataset(dataset: &Dataset, options: &TrainOptions, seed: u64
             })
         }
         SplitChoice::Auto => {
-            let (train, val) = named(&SplitSpec::vocaset_standard(), "standard")?;
+            let (train, val) = named(&SplitSpec::vocaset_standard())?;
             if !train.is_empty() && !val.is_empty() {
                 return Ok(Split {
                     train,
@@ -256,8 +255,10 @@ impl Loop<'_> {
             adam.load_state(&saved.optimizer, p.adam_step)
                 .map_err(|e| resume_err(e.to_string()))?;
             let mut log = MetricsLog::reopen(&metrics_path, p.metrics_lines)?;
-            log.append(&json!({"kind": "resume", "stage": stage.name(), "step": p.step,
-                "epoch": p.epoch, "batch": p.batch, "time_s": p.elapsed_s}))?;
+            log.append(
+                &json!({"kind": "resume", "stage": stage.name(), "step": p.step,
+                "epoch": p.epoch, "batch": p.batch, "time_s": p.elapsed_s}),
+            )?;
             (p, log)
         } else {
             std::fs::create_dir_all(out)
@@ -359,10 +360,12 @@ impl Loop<'_> {
 
             let val = task.validate()?;
             let improved = pos.best_val.as_ref().is_none_or(|b| val.total < b.total);
-            log.append(&json!({"kind": "epoch", "stage": stage.name(), "epoch": epoch,
+            log.append(
+                &json!({"kind": "epoch", "stage": stage.name(), "epoch": epoch,
                 "step": pos.step, "train": losses_json(&pos.epoch_accum.mean()),
                 "val": losses_json(&val), "best": improved, "lr": adam.params().lr,
-                "time_s": now(elapsed_before)}))?;
+                "time_s": now(elapsed_before)}),
+            )?;
             progress.line(&format!(
                 "{} epoch {}/{}: train {:.6}, val {:.6}{}",
                 stage.name(),
@@ -384,7 +387,11 @@ impl Loop<'_> {
             pos.batch = 0;
             pos.epoch_accum = Accum::default();
             save(&mut pos, &log, &adam)?;
-            if let Err(e) = plot_losses(&plot_path, &log.records()?, &format!("hava {}", stage.name())) {
+            if let Err(e) = plot_losses(
+                &plot_path,
+                &log.records()?,
+                &format!("hava {}", stage.name()),
+            ) {
                 tracing::warn!("{e}");
             }
         }
@@ -415,7 +422,11 @@ impl Loop<'_> {
 }
 
 /// A `(len, ...)` f32 tensor from values.
-pub(crate) fn tensor(values: Vec<f32>, shape: &[usize], device: &candle_core::Device) -> Result<Tensor> {
+pub(crate) fn tensor(
+    values: Vec<f32>,
+    shape: &[usize],
+    device: &candle_core::Device,
+) -> Result<Tensor> {
     Ok(Tensor::from_vec(values, shape, device)?)
 }
 
@@ -443,7 +454,9 @@ pub(crate) fn check_options(options: &TrainOptions) -> Result<()> {
         .validate()
         .map_err(TrainError::Options)?;
     if options.stage == Stage::Stage1 && options.effective_config().train.stage1.batch < 1 {
-        return Err(TrainError::Options("stage-1 batch must be at least 1 frame".into()));
+        return Err(TrainError::Options(
+            "stage-1 batch must be at least 1 frame".into(),
+        ));
     }
     Ok(())
 }

@@ -168,7 +168,11 @@ impl Stage1Task<'_> {
             let target = self.target(&span)?;
             let diff = (pred - target)?;
             let elems = (span.len * self.vertices * 3) as f64;
-            sums.add("reconstruction", diff.abs()?.sum_all()?.to_scalar::<f32>()? as f64, elems);
+            sums.add(
+                "reconstruction",
+                diff.abs()?.sum_all()?.to_scalar::<f32>()? as f64,
+                elems,
+            );
             let dist = diff.sqr()?.sum_keepdim(2)?.sqrt()?.sum_all()?;
             sums.add(
                 "mve",
@@ -291,17 +295,23 @@ fn prepare(options: &TrainOptions, seed: u64, progress: &Progress) -> Result<Pre
     })
 }
 
-fn templates(dataset: &Dataset, seqs: &[usize], device: &Device) -> Result<HashMap<String, Tensor>> {
+fn templates(
+    dataset: &Dataset,
+    seqs: &[usize],
+    device: &Device,
+) -> Result<HashMap<String, Tensor>> {
     let mut out = HashMap::new();
     for &s in seqs {
         let subject = dataset.info(s)?.subject.clone();
         if out.contains_key(&subject) {
             continue;
         }
-        let t = dataset.template(&subject).ok_or_else(|| TrainError::Dataset {
-            path: dataset.root().to_path_buf(),
-            message: format!("no template for subject {subject}"),
-        })?;
+        let t = dataset
+            .template(&subject)
+            .ok_or_else(|| TrainError::Dataset {
+                path: dataset.root().to_path_buf(),
+                message: format!("no template for subject {subject}"),
+            })?;
         let values: Vec<f32> = t.iter().flatten().copied().collect();
         out.insert(subject, tensor(values, &[t.len(), 3], device)?);
     }
@@ -363,7 +373,12 @@ pub fn train(options: &TrainOptions, seed: u64, progress: &Progress) -> Result<R
 
 /// The validation losses of a stage-1 checkpoint on the validation split `options`
 /// select (the same numbers a run reports for its epochs).
-pub fn evaluate(options: &TrainOptions, seed: u64, checkpoint: &Path, progress: &Progress) -> Result<Losses> {
+pub fn evaluate(
+    options: &TrainOptions,
+    seed: u64,
+    checkpoint: &Path,
+    progress: &Progress,
+) -> Result<Losses> {
     let p = prepare(options, seed, progress)?;
     let expected = Expected {
         vertex_count: Some(p.vertices),
@@ -374,4 +389,36 @@ pub fn evaluate(options: &TrainOptions, seed: u64, checkpoint: &Path, progress: 
     let ck = Checkpoint::load(checkpoint, &expected, &options.device)?;
     let model = ck.stage1(&p.topology.csr.offsets, &p.topology.csr.indices)?;
     task(&p.dataset, &p.split, &p.cfg, p.inputs, model, seed, options)?.validate()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn loss_parts_add_up_to_hava_models_stage1_loss() {
+        let values = |n: usize, k: f32| (0..n).map(|i| (i as f32 * k).sin()).collect::<Vec<_>>();
+        let pred = Tensor::from_vec(values(5 * 4 * 3, 0.7), (5, 4, 3), &Device::Cpu).unwrap();
+        let target = Tensor::from_vec(values(5 * 4 * 3, 1.3), (5, 4, 3), &Device::Cpu).unwrap();
+        for weight in [0.0, 10.0] {
+            let (total, _, _) = loss_parts(&pred, &target, weight).unwrap();
+            let reference = hava_model::train::stage1_loss(&pred, &target, weight).unwrap();
+            assert_eq!(
+                total.to_scalar::<f32>().unwrap(),
+                reference.to_scalar::<f32>().unwrap()
+            );
+        }
+        // One frame: no velocity term.
+        let (total, rec, vel) = loss_parts(
+            &pred.narrow(0, 0, 1).unwrap(),
+            &target.narrow(0, 0, 1).unwrap(),
+            10.0,
+        )
+        .unwrap();
+        assert!(vel.is_none());
+        assert_eq!(
+            total.to_scalar::<f32>().unwrap(),
+            rec.to_scalar::<f32>().unwrap()
+        );
+    }
 }

@@ -27,6 +27,15 @@ use crate::plan::{Span, stage2_epoch, stage2_validation};
 use crate::progress::Progress;
 use crate::run::{Loop, Split, Sums, Task, cache_dir, split_dataset, tensor, with_frames};
 
+/// Predicted rotation vectors of a batch of windows, `B x T x 3` values; `None`: zeros.
+type Predictor<'a> = dyn Fn(&[Span]) -> Result<Option<Vec<f32>>> + 'a;
+
+/// PsM inputs and targets of the sequences a run uses.
+struct Stage2Inputs {
+    mels: RowStore,
+    poses: HashMap<usize, Vec<Rotation>>,
+}
+
 pub(crate) struct Stage2Task<'a> {
     model: Psm,
     mels: RowStore,
@@ -65,17 +74,24 @@ impl Stage2Task<'_> {
         Ok(values)
     }
 
-    fn evaluate(&self, predict: &dyn Fn(&[Span]) -> Result<Option<Vec<f32>>>) -> Result<Losses> {
+    /// Validation losses of `predict` (rotation vectors, `None`: the zero pose).
+    fn evaluate(&self, predict: &Predictor) -> Result<Losses> {
         let mut sums = Sums::default();
         for spans in stage2_validation(&self.val, self.seq_len, self.batch) {
             let target = self.target_values(&spans)?;
             let pred = predict(&spans)?;
             for (k, t) in target.chunks_exact(3).enumerate() {
-                let p = pred.as_ref().map_or([0.0; 3], |p| [p[3 * k], p[3 * k + 1], p[3 * k + 2]]);
+                let p = pred
+                    .as_ref()
+                    .map_or([0.0; 3], |p| [p[3 * k], p[3 * k + 1], p[3 * k + 2]]);
                 let sq: f64 = (0..3).map(|i| f64::from(p[i] - t[i]).powi(2)).sum();
                 sums.add("sq", sq, 1.0);
                 let to = |v: [f32; 3]| Rotation::from_rotvec(v.map(f64::from));
-                sums.add("angle", to(p).angle_to(&to([t[0], t[1], t[2]])).to_degrees(), 1.0);
+                sums.add(
+                    "angle",
+                    to(p).angle_to(&to([t[0], t[1], t[2]])).to_degrees(),
+                    1.0,
+                );
             }
         }
         Ok(Losses {
@@ -98,7 +114,11 @@ impl Task for Stage2Task<'_> {
 
     fn step(&mut self, spans: &Vec<Span>, adam: &mut Adam) -> Result<Losses> {
         let mels = self.inputs(spans)?;
-        let target = tensor(self.target_values(spans)?, &[spans.len(), self.seq_len, 3], &self.device)?;
+        let target = tensor(
+            self.target_values(spans)?,
+            &[spans.len(), self.seq_len, 3],
+            &self.device,
+        )?;
         let pred = self.model.forward(&mels)?;
         let loss = stage2_loss(&pred, &target)?;
         adam.backward_step(&loss)?;
@@ -124,13 +144,17 @@ struct Prepared {
     dataset: Dataset,
     split: Split,
     cfg: ModelConfig,
-    mels: RowStore,
-    poses: HashMap<usize, Vec<Rotation>>,
+    inputs: Stage2Inputs,
     skipped: usize,
 }
 
 /// Keeps the sequences with a pose track at least `seq_len` long.
-fn with_pose(dataset: &Dataset, seqs: &[usize], seq_len: usize, skipped: &mut usize) -> Result<Vec<usize>> {
+fn with_pose(
+    dataset: &Dataset,
+    seqs: &[usize],
+    seq_len: usize,
+    skipped: &mut usize,
+) -> Result<Vec<usize>> {
     let mut out = Vec::new();
     for &s in seqs {
         let info = dataset.info(s)?;
@@ -177,7 +201,10 @@ fn prepare(options: &TrainOptions, seed: u64, progress: &Progress) -> Result<Pre
     for &s in &all {
         let track = dataset.pose(s)?.ok_or_else(|| TrainError::Dataset {
             path: options.data.clone(),
-            message: format!("{}: pose track vanished", dataset.info(s).map(|i| i.key()).unwrap_or_default()),
+            message: format!(
+                "{}: pose track vanished",
+                dataset.info(s).map(|i| i.key()).unwrap_or_default()
+            ),
         })?;
         poses.insert(s, track.rotations());
     }
@@ -197,8 +224,7 @@ fn prepare(options: &TrainOptions, seed: u64, progress: &Progress) -> Result<Pre
         dataset,
         split,
         cfg,
-        mels,
-        poses,
+        inputs: Stage2Inputs { mels, poses },
         skipped,
     })
 }
@@ -207,16 +233,15 @@ fn task<'a>(
     dataset: &'a Dataset,
     split: &Split,
     cfg: &ModelConfig,
-    mels: RowStore,
-    poses: HashMap<usize, Vec<Rotation>>,
+    inputs: Stage2Inputs,
     model: Psm,
     seed: u64,
     options: &TrainOptions,
 ) -> Result<Stage2Task<'a>> {
     Ok(Stage2Task {
         model,
-        mels,
-        poses,
+        mels: inputs.mels,
+        poses: inputs.poses,
         train: with_frames(dataset, &split.train)?,
         val: with_frames(dataset, &split.val)?,
         seq_len: cfg.train.stage2.seq_len,
@@ -233,7 +258,7 @@ pub fn train(options: &TrainOptions, seed: u64, progress: &Progress) -> Result<R
     let varmap = VarMap::new();
     let vb = seeded_var_builder(&varmap, seed, &options.device);
     let model = Psm::new(&p.cfg, vb.pp("psm"))?;
-    let mut task = task(&p.dataset, &p.split, &p.cfg, p.mels, p.poses, model, seed, options)?;
+    let mut task = task(&p.dataset, &p.split, &p.cfg, p.inputs, model, seed, options)?;
     let train_frames = task.train.iter().map(|t| t.1).sum();
     let lp = Loop {
         options,
@@ -258,9 +283,14 @@ pub fn train(options: &TrainOptions, seed: u64, progress: &Progress) -> Result<R
 }
 
 /// The validation losses of a stage-2 checkpoint on the validation split `options` select.
-pub fn evaluate(options: &TrainOptions, seed: u64, checkpoint: &Path, progress: &Progress) -> Result<Losses> {
+pub fn evaluate(
+    options: &TrainOptions,
+    seed: u64,
+    checkpoint: &Path,
+    progress: &Progress,
+) -> Result<Losses> {
     let p = prepare(options, seed, progress)?;
     let ck = Checkpoint::load(checkpoint, &Expected::default(), &options.device)?;
     let model = ck.psm()?;
-    task(&p.dataset, &p.split, &p.cfg, p.mels, p.poses, model, seed, options)?.validate()
+    task(&p.dataset, &p.split, &p.cfg, p.inputs, model, seed, options)?.validate()
 }

@@ -66,7 +66,11 @@ impl From<&Accum> for AccumBits {
             batches: a.batches,
             frames: a.frames,
             total: a.total.to_bits(),
-            parts: a.parts.iter().map(|(k, v)| (k.clone(), v.to_bits())).collect(),
+            parts: a
+                .parts
+                .iter()
+                .map(|(k, v)| (k.clone(), v.to_bits()))
+                .collect(),
         }
     }
 }
@@ -77,7 +81,11 @@ impl From<AccumBits> for Accum {
             batches: a.batches,
             frames: a.frames,
             total: f64::from_bits(a.total),
-            parts: a.parts.into_iter().map(|(k, v)| (k, f64::from_bits(v))).collect(),
+            parts: a
+                .parts
+                .into_iter()
+                .map(|(k, v)| (k, f64::from_bits(v)))
+                .collect(),
         }
     }
 }
@@ -136,7 +144,11 @@ impl From<&crate::Losses> for LossesBits {
     fn from(l: &crate::Losses) -> Self {
         Self {
             total: l.total.to_bits(),
-            parts: l.parts.iter().map(|(k, v)| (k.clone(), v.to_bits())).collect(),
+            parts: l
+                .parts
+                .iter()
+                .map(|(k, v)| (k.clone(), v.to_bits()))
+                .collect(),
         }
     }
 }
@@ -145,7 +157,11 @@ impl From<LossesBits> for crate::Losses {
     fn from(l: LossesBits) -> Self {
         Self {
             total: f64::from_bits(l.total),
-            parts: l.parts.into_iter().map(|(k, v)| (k, f64::from_bits(v))).collect(),
+            parts: l
+                .parts
+                .into_iter()
+                .map(|(k, v)| (k, f64::from_bits(v)))
+                .collect(),
         }
     }
 }
@@ -211,15 +227,15 @@ pub fn load_state(path: &Path, device: &Device) -> Result<SavedState> {
         message,
     };
     let bytes = std::fs::read(path).map_err(|e| match e.kind() {
-        std::io::ErrorKind::NotFound => err(
-            "no resume state here (the run never saved one: start it without --resume)".into(),
-        ),
+        std::io::ErrorKind::NotFound => {
+            err("no resume state here (the run never saved one: start it without --resume)".into())
+        }
         _ => TrainError::io(path, "cannot read resume state", e),
     })?;
     let st = SafeTensors::deserialize(&bytes)
         .map_err(|e| err(format!("not a readable state file (truncated?): {e:?}")))?;
-    let (_, header) = SafeTensors::read_metadata(&bytes)
-        .map_err(|e| err(format!("unreadable header: {e:?}")))?;
+    let (_, header) =
+        SafeTensors::read_metadata(&bytes).map_err(|e| err(format!("unreadable header: {e:?}")))?;
     let text = header
         .metadata()
         .as_ref()
@@ -276,7 +292,8 @@ pub struct MetricsLog {
 impl MetricsLog {
     /// Starts an empty log at `path`, replacing any.
     pub fn create(path: &Path) -> Result<Self> {
-        std::fs::write(path, b"").map_err(|e| TrainError::io(path, "cannot create metrics log", e))?;
+        std::fs::write(path, b"")
+            .map_err(|e| TrainError::io(path, "cannot create metrics log", e))?;
         Ok(Self {
             path: path.to_path_buf(),
             lines: 0,

@@ -1,0 +1,291 @@
+//! Run-folder behaviour through the public API: a killed-and-resumed run ends with the
+//! same weights as an uninterrupted one, the metrics log is well-formed, the best
+//! checkpoint loads back with hava-model and scores the best validation loss reported,
+//! and misuse is refused with a clear error.
+
+mod common;
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use common::{Spec, options, quiet, vertex_count, write_dataset};
+use hava_model::checkpoint::{Checkpoint, Expected};
+use hava_model::{Device, Tensor};
+use hava_train::state::read_metrics;
+use hava_train::{Stage, TrainError, evaluate, run};
+
+const LR: f64 = 3e-3;
+
+fn dataset(dir: &Path, with_pose: bool) -> (std::path::PathBuf, std::path::PathBuf) {
+    let data = dir.join("data");
+    let spec = Spec {
+        subjects: 2,
+        sentences: 3,
+        seconds: 2.0,
+        with_pose,
+    };
+    let topology = write_dataset(&data, &spec, 5);
+    (data, topology)
+}
+
+fn weights(path: &Path) -> HashMap<String, Vec<f32>> {
+    let ck = Checkpoint::load(path, &Expected::default(), &Device::Cpu).unwrap();
+    ck.tensors
+        .iter()
+        .map(|(k, t): (&String, &Tensor)| (k.clone(), t.flatten_all().unwrap().to_vec1().unwrap()))
+        .collect()
+}
+
+/// Epoch records without their wall-clock times.
+fn epoch_records(run: &Path) -> Vec<serde_json::Value> {
+    read_metrics(&run.join("metrics.jsonl"))
+        .unwrap()
+        .into_iter()
+        .filter(|r| r["kind"] == "epoch")
+        .map(|mut r| {
+            r.as_object_mut().unwrap().remove("time_s");
+            r
+        })
+        .collect()
+}
+
+fn check_resume_reproduces(stage: Stage, with_pose: bool, epochs: usize) {
+    let dir = tempfile::tempdir().unwrap();
+    let (data, topology) = dataset(dir.path(), with_pose);
+    let straight_dir = dir.path().join("straight");
+    let mut o = options(stage, &data, &straight_dir, &topology, LR);
+    o.epochs = Some(epochs);
+    o.save_every = 7;
+    let straight = run(&o, &quiet()).unwrap();
+    assert!(straight.finished);
+    let total = straight.steps;
+
+    // Stop in the middle of an epoch, between two periodic saves.
+    let resumed_dir = dir.path().join("resumed");
+    let mut first = o.clone();
+    first.out = resumed_dir.clone();
+    first.stop_after = Some(total / 2 + 1);
+    let part = run(&first, &quiet()).unwrap();
+    assert!(!part.finished);
+    assert_eq!(part.steps, total / 2 + 1);
+
+    let mut second = o.clone();
+    second.out = resumed_dir.clone();
+    second.resume = true;
+    second.seed = None;
+    let done = run(&second, &quiet()).unwrap();
+    assert!(done.finished);
+    assert_eq!(done.steps, total);
+
+    assert_eq!(
+        weights(&straight_dir.join("last.safetensors")),
+        weights(&resumed_dir.join("last.safetensors")),
+        "weights differ after resume"
+    );
+    assert_eq!(
+        weights(&straight_dir.join("best.safetensors")),
+        weights(&resumed_dir.join("best.safetensors"))
+    );
+    assert_eq!(epoch_records(&straight_dir), epoch_records(&resumed_dir));
+    assert_eq!(straight.best_val, done.best_val);
+}
+
+#[test]
+fn stage1_stop_and_resume_gives_identical_weights() {
+    check_resume_reproduces(Stage::Stage1, false, 2);
+}
+
+#[test]
+fn stage2_stop_and_resume_gives_identical_weights() {
+    check_resume_reproduces(Stage::Stage2, true, 3);
+}
+
+#[test]
+fn resume_after_a_kill_drops_the_lost_metrics_and_continues() {
+    // A kill leaves metrics lines written after the last saved state; the resumed run
+    // must drop them (it writes them again) and still match the straight run.
+    let dir = tempfile::tempdir().unwrap();
+    let (data, topology) = dataset(dir.path(), false);
+    let mut o = options(Stage::Stage1, &data, &dir.path().join("a"), &topology, LR);
+    o.epochs = Some(1);
+    o.log_every = 1;
+    o.save_every = 5;
+    let straight = run(&o, &quiet()).unwrap();
+
+    let mut killed = o.clone();
+    killed.out = dir.path().join("b");
+    killed.stop_after = Some(10);
+    run(&killed, &quiet()).unwrap();
+    // Forge what a kill after the save would leave: an extra half-session of lines.
+    let metrics = killed.out.join("metrics.jsonl");
+    let mut text = std::fs::read_to_string(&metrics).unwrap();
+    text.push_str("{\"kind\":\"step\",\"step\":11}\n{\"kind\":\"step\",\"step\":12}\n");
+    std::fs::write(&metrics, text).unwrap();
+
+    let mut resumed = killed.clone();
+    resumed.stop_after = None;
+    resumed.resume = true;
+    let done = run(&resumed, &quiet()).unwrap();
+    assert_eq!(done.steps, straight.steps);
+    let steps: Vec<u64> = read_metrics(&metrics)
+        .unwrap()
+        .iter()
+        .filter(|r| r["kind"] == "step")
+        .map(|r| r["step"].as_u64().unwrap())
+        .collect();
+    let expected: Vec<u64> = (1..=straight.steps).collect();
+    assert_eq!(steps, expected, "each step logged once, in order");
+    assert_eq!(
+        weights(&o.out.join("last.safetensors")),
+        weights(&killed.out.join("last.safetensors"))
+    );
+}
+
+#[test]
+fn metrics_log_is_well_formed() {
+    let dir = tempfile::tempdir().unwrap();
+    let (data, topology) = dataset(dir.path(), false);
+    let mut o = options(Stage::Stage1, &data, &dir.path().join("run"), &topology, LR);
+    o.epochs = Some(3);
+    o.log_every = 4;
+    let summary = run(&o, &quiet()).unwrap();
+    let records = read_metrics(&summary.metrics).unwrap();
+    assert_eq!(records[0]["kind"], "start");
+    assert_eq!(records[0]["provenance"]["seed"], 7);
+    assert_eq!(records[0]["provenance"]["command_line"][0], "hava");
+    let mut last_step = 0;
+    let mut last_time = 0.0;
+    let mut epochs = Vec::new();
+    for r in &records[1..] {
+        let step = r["step"].as_u64().expect("every record has a step");
+        assert!(step >= last_step);
+        last_step = step;
+        let time = r["time_s"].as_f64().expect("every record has a time");
+        assert!(time >= last_time);
+        last_time = time;
+        assert_eq!(r["lr"].as_f64(), Some(LR));
+        let train = &r["train"];
+        for part in ["total", "reconstruction", "velocity"] {
+            let v = train[part]
+                .as_f64()
+                .unwrap_or_else(|| panic!("{r}: no train.{part}"));
+            assert!(v.is_finite() && v >= 0.0);
+        }
+        match r["kind"].as_str().unwrap() {
+            "step" => {
+                assert_eq!(step % 4, 0);
+                assert!(r["frames_per_s"].as_f64().unwrap() > 0.0);
+            }
+            "epoch" => {
+                epochs.push(r["epoch"].as_u64().unwrap());
+                for part in ["total", "reconstruction", "velocity", "mve_mm"] {
+                    assert!(r["val"][part].as_f64().unwrap().is_finite());
+                }
+            }
+            other => panic!("unexpected record kind {other}"),
+        }
+    }
+    assert_eq!(epochs, [0, 1, 2]);
+    assert_eq!(last_step, summary.steps);
+    assert!(
+        summary.loss_plot.as_ref().is_some_and(|p| p.is_file()),
+        "loss.png is drawn"
+    );
+    let png = std::fs::read(summary.loss_plot.unwrap()).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+}
+
+#[test]
+fn best_checkpoint_loads_back_and_scores_the_reported_best() {
+    let dir = tempfile::tempdir().unwrap();
+    let (data, topology) = dataset(dir.path(), false);
+    let mut o = options(Stage::Stage1, &data, &dir.path().join("run"), &topology, LR);
+    o.epochs = Some(3);
+    let summary = run(&o, &quiet()).unwrap();
+    let best = summary.best_val.clone().unwrap();
+
+    // The best epoch is the one with the lowest validation loss in the log.
+    let records = epoch_records(&summary.run_dir);
+    let lowest = records
+        .iter()
+        .min_by(|a, b| {
+            a["val"]["total"]
+                .as_f64()
+                .partial_cmp(&b["val"]["total"].as_f64())
+                .unwrap()
+        })
+        .unwrap();
+    assert_eq!(lowest["epoch"].as_u64(), summary.best_epoch);
+    assert_eq!(lowest["val"]["total"].as_f64(), Some(best.total));
+
+    let mesh = hava_mesh::Mesh::load(&topology).unwrap();
+    let expected = Expected {
+        vertex_count: Some(vertex_count()),
+        topology_hash: Some(mesh.topology_hash()),
+        feature_backend: Some("log-mel".into()),
+        feature_dim: Some(8),
+    };
+    let ck = Checkpoint::load(&summary.best_checkpoint, &expected, &Device::Cpu).unwrap();
+    let p = &ck.meta.provenance;
+    assert_eq!(p["seed"], 7);
+    assert_eq!(p["epochs"], 3);
+    assert_eq!(p["stage"], "stage1");
+    assert!(p["data_dir"].as_str().unwrap().ends_with("data"));
+    assert_eq!(p["checkpoint"]["epoch"].as_u64(), summary.best_epoch);
+    assert_eq!(ck.meta.config.train.stage1.epochs, 3);
+
+    let again = evaluate(&o, &summary.best_checkpoint, &quiet()).unwrap();
+    assert!(
+        (again.total - best.total).abs() <= 1e-6 * best.total,
+        "{} vs {}",
+        again.total,
+        best.total
+    );
+}
+
+#[test]
+fn stage2_without_any_pose_is_an_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let (data, topology) = dataset(dir.path(), false);
+    let o = options(Stage::Stage2, &data, &dir.path().join("run"), &topology, LR);
+    let err = run(&o, &quiet()).unwrap_err();
+    assert!(matches!(err, TrainError::Dataset { .. }), "{err}");
+    assert!(err.to_string().contains("pose"), "{err}");
+}
+
+#[test]
+fn misuse_of_run_folders_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let (data, topology) = dataset(dir.path(), false);
+    let run_dir = dir.path().join("run");
+    let mut o = options(Stage::Stage1, &data, &run_dir, &topology, LR);
+    o.epochs = Some(1);
+    o.stop_after = Some(3);
+
+    let mut resume_nothing = o.clone();
+    resume_nothing.resume = true;
+    let err = run(&resume_nothing, &quiet()).unwrap_err();
+    assert!(err.to_string().contains("no resume state"), "{err}");
+
+    run(&o, &quiet()).unwrap();
+    let err = run(&o, &quiet()).unwrap_err();
+    assert!(err.to_string().contains("--resume"), "{err}");
+
+    let mut other_config = o.clone();
+    other_config.resume = true;
+    other_config.lr = Some(1e-2);
+    let err = run(&other_config, &quiet()).unwrap_err();
+    assert!(err.to_string().contains("config differs"), "{err}");
+
+    let mut other_seed = o.clone();
+    other_seed.resume = true;
+    other_seed.seed = Some(8);
+    let err = run(&other_seed, &quiet()).unwrap_err();
+    assert!(err.to_string().contains("seed 7"), "{err}");
+
+    let mut no_faces = o.clone();
+    no_faces.out = dir.path().join("other");
+    no_faces.topology = None;
+    let err = run(&no_faces, &quiet()).unwrap_err();
+    assert!(err.to_string().contains("--topology"), "{err}");
+}

@@ -84,7 +84,8 @@ impl WhisperDims {
         if all.iter().any(|&v| v == 0 || v > MAX) {
             return Err(format!("model dimensions out of range: {self:?}"));
         }
-        if self.n_audio_state % self.n_audio_head != 0 || self.n_text_state % self.n_text_head != 0
+        if !self.n_audio_state.is_multiple_of(self.n_audio_head)
+            || !self.n_text_state.is_multiple_of(self.n_text_head)
         {
             return Err(format!("heads do not divide the widths: {self:?}"));
         }

@@ -1,8 +1,9 @@
 //! Stage-1 training throughput (mesh frames per second of Adam steps) at a given vertex
 //! count with the default widths, through the public `run()` API on a generated dataset.
 //!
-//! `cargo run -p hava-train --example throughput -- VERTICES [BATCH] [STEPS]`
-//! (defaults: 5023 vertices, batch 64, 4 steps). The dataset is one sequence of noise
+//! `cargo run -p hava-train --example throughput -- VERTICES [BATCH] [STEPS] [MICRO]`
+//! (defaults: 5023 vertices, batch 64, 4 steps, whole batch per pass; MICRO frames per
+//! forward/backward pass with gradient accumulation). The dataset is one sequence of noise
 //! audio and a strip-triangulated mesh; only the cost matters here, not what is learnt.
 
 use std::f64::consts::TAU;
@@ -20,6 +21,7 @@ fn main() {
         .map_or(5023, |a| a.parse().expect("vertex count"));
     let batch: usize = args.get(2).map_or(64, |a| a.parse().expect("batch"));
     let steps: u64 = args.get(3).map_or(4, |a| a.parse().expect("steps"));
+    let micro: Option<usize> = args.get(4).map(|a| a.parse().expect("micro-batch frames"));
     let dir = tempfile::tempdir().expect("temp dir");
     let data = dir.path().join("data");
     for sub in ["wav", "vertices_npy"] {
@@ -98,10 +100,11 @@ fn main() {
     o.split = hava_train::SplitChoice::Holdout;
     o.holdout_fraction = 0.5;
     o.stop_after = Some(steps);
+    o.micro_batch = micro;
     let start = std::time::Instant::now();
     let summary = run(&o, &Progress::terminal()).expect("training runs");
     println!(
-        "{n} vertices, batch {batch}: {} steps, {:.2} frames/s of step time ({:.2} s per step); wall {:.1} s",
+        "{n} vertices, batch {batch} (micro-batch {micro:?}): {} steps, {:.2} frames/s of step time ({:.2} s per step); wall {:.1} s",
         summary.steps,
         summary.frames_per_second,
         batch as f64 / summary.frames_per_second,

@@ -105,6 +105,12 @@ impl Adam {
     /// One update from gradients; variables without a gradient are left alone (their
     /// moments too), as PyTorch skips parameters whose `.grad` is None.
     pub fn step(&mut self, grads: &GradStore) -> Result<()> {
+        self.step_accumulated(std::slice::from_ref(grads))
+    }
+
+    /// One update from the sum of several gradients (gradient accumulation: the loss of a
+    /// batch split into parts whose losses add up to it).
+    pub fn step_accumulated(&mut self, grads: &[GradStore]) -> Result<()> {
         self.step += 1;
         let AdamParams {
             lr,
@@ -116,9 +122,11 @@ impl Adam {
         let correction1 = 1.0 - beta1.powi(t);
         let correction2 = 1.0 - beta2.powi(t);
         for slot in &mut self.slots {
-            let Some(g) = grads.get(slot.var.as_tensor()) else {
+            let mut parts = grads.iter().filter_map(|g| g.get(slot.var.as_tensor()));
+            let Some(first) = parts.next() else {
                 continue;
             };
+            let g = &parts.try_fold(first.clone(), |sum, g| sum + g)?;
             let m = ((&slot.m * beta1)? + (g * (1.0 - beta1))?)?;
             let v = ((&slot.v * beta2)? + (g.sqr()? * (1.0 - beta2))?)?;
             let m_hat = (&m / correction1)?;

@@ -70,6 +70,12 @@ pub struct TrainOptions {
     pub lr: Option<f64>,
     /// Overrides `train.stage2.seq_len`.
     pub seq_len: Option<usize>,
+    /// Stage 1: frames per forward/backward pass inside a batch. The gradients of the
+    /// parts are summed before the Adam step, and the parts' losses add up to the whole
+    /// batch's (velocity pairs across part boundaries included), so the update is the
+    /// batch's; only peak memory shrinks (FLAME at batch 64 needs more than 16 GB in one
+    /// pass). `None`: the whole batch at once.
+    pub micro_batch: Option<usize>,
     pub split: SplitChoice,
     pub train_split: String,
     pub val_split: String,
@@ -120,6 +126,7 @@ impl TrainOptions {
             batch: None,
             lr: None,
             seq_len: None,
+            micro_batch: None,
             split: SplitChoice::Auto,
             train_split: "train".into(),
             val_split: "val".into(),

@@ -106,6 +106,7 @@ pub(crate) struct Stage1Task<'a> {
     window: usize,
     vertices: usize,
     velocity_weight: f64,
+    micro_batch: Option<usize>,
     seed: u64,
     mm_per_unit: f64,
     device: Device,
@@ -157,6 +158,66 @@ impl Stage1Task<'_> {
         let subject = &self.dataset.info(seq)?.subject;
         self.templates.get(subject).ok_or_else(|| {
             TrainError::Options(format!("no template was loaded for subject {subject}"))
+        })
+    }
+
+    /// The step of [`Task::step`] in parts of `micro` frames: part `k` owns frames
+    /// `k * micro ..` and also reads the frame before them, so the velocity pair across
+    /// the boundary is counted once. Its loss is its share of the batch's sums, so the
+    /// parts' losses (and gradients) add up to the batch's.
+    fn accumulated_step(&mut self, span: &Span, micro: usize, adam: &mut Adam) -> Result<Losses> {
+        let n3 = (self.vertices * 3) as f64;
+        let elems = span.len as f64 * n3;
+        let pairs = (span.len - 1) as f64 * n3;
+        let with_velocity = self.velocity_weight != 0.0;
+        let end = span.start + span.len;
+        let (mut rec_sum, mut vel_sum) = (0f64, 0f64);
+        let mut grads = Vec::new();
+        let mut own = span.start;
+        while own < end {
+            let own_end = (own + micro).min(end);
+            let first = if own > span.start { own - 1 } else { own };
+            let part = Span {
+                seq: span.seq,
+                start: first,
+                len: own_end - first,
+            };
+            let pred = self
+                .model
+                .forward(&self.features(&part)?, self.template(span.seq)?)?;
+            let diff = (pred - self.target(&part)?)?;
+            let rec = diff
+                .narrow(0, own - first, own_end - own)?
+                .abs()?
+                .sum_all()?;
+            let mut loss = (&rec / elems)?;
+            if part.len >= 2 {
+                let b = part.len;
+                let vel = (diff.narrow(0, 1, b - 1)? - diff.narrow(0, 0, b - 1)?)?
+                    .abs()?
+                    .sum_all()?;
+                vel_sum += vel.to_scalar::<f32>()? as f64;
+                if with_velocity {
+                    loss = (loss + (vel * (self.velocity_weight / pairs))?)?;
+                }
+            }
+            rec_sum += rec.to_scalar::<f32>()? as f64;
+            grads.push(loss.backward()?);
+            own = own_end;
+        }
+        adam.step_accumulated(&grads)?;
+        let (reconstruction, velocity) = (rec_sum / elems, vel_sum / pairs);
+        let total = if with_velocity {
+            reconstruction + self.velocity_weight * velocity
+        } else {
+            reconstruction
+        };
+        Ok(Losses {
+            total,
+            parts: BTreeMap::from([
+                ("reconstruction".to_string(), reconstruction),
+                ("velocity".to_string(), velocity),
+            ]),
         })
     }
 
@@ -214,6 +275,9 @@ impl Task for Stage1Task<'_> {
     }
 
     fn step(&mut self, span: &Span, adam: &mut Adam) -> Result<Losses> {
+        if let Some(m) = self.micro_batch.filter(|&m| m < span.len) {
+            return self.accumulated_step(span, m.max(1), adam);
+        }
         let features = self.features(span)?;
         let target = self.target(span)?;
         let pred = self.model.forward(&features, self.template(span.seq)?)?;
@@ -339,6 +403,7 @@ fn task<'a>(
         batch: cfg.train.stage1.batch,
         window: cfg.features.window,
         velocity_weight: cfg.train.stage1.velocity_weight,
+        micro_batch: options.micro_batch,
         seed,
         mm_per_unit: dataset.mm_per_unit(),
         device: options.device.clone(),

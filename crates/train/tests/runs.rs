@@ -289,3 +289,47 @@ fn misuse_of_run_folders_is_refused() {
     let err = run(&no_faces, &quiet()).unwrap_err();
     assert!(err.to_string().contains("--topology"), "{err}");
 }
+
+#[test]
+fn micro_batches_give_the_whole_batchs_update() {
+    let dir = tempfile::tempdir().unwrap();
+    let (data, topology) = dataset(dir.path(), false);
+    let mut whole = options(
+        Stage::Stage1,
+        &data,
+        &dir.path().join("whole"),
+        &topology,
+        LR,
+    );
+    whole.epochs = Some(1);
+    let mut parts = whole.clone();
+    parts.out = dir.path().join("parts");
+    parts.micro_batch = Some(5);
+    for o in [&mut whole, &mut parts] {
+        o.stop_after = Some(3);
+    }
+    let a = run(&whole, &quiet()).unwrap();
+    let b = run(&parts, &quiet()).unwrap();
+    assert_eq!(a.steps, b.steps);
+    // Same sums in another order: equal to rounding, after three Adam steps.
+    let load = |d: &Path| {
+        hava_train::state::load_state(&d.join("state.safetensors"), &Device::Cpu).unwrap()
+    };
+    let (sa, sb) = (load(&whole.out), load(&parts.out));
+    let mut worst = 0f32;
+    for (name, wa) in &sa.weights {
+        let va = wa.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        let vb = sb.weights[name]
+            .flatten_all()
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap();
+        for (x, y) in va.iter().zip(&vb) {
+            worst = worst.max((x - y).abs());
+        }
+    }
+    // Each step moves a weight by up to lr = 3e-3; agreement must be far finer.
+    assert!(worst < 3e-5, "micro-batched weights differ by {worst}");
+    let (la, lb) = (sa.position.epoch_accum.total, sb.position.epoch_accum.total);
+    assert!((la - lb).abs() <= 1e-5 * la, "losses {la} vs {lb}");
+}

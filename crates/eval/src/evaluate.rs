@@ -234,7 +234,9 @@ pub fn run(options: &EvalOptions, progress: &dyn Progress) -> Result<EvalReport>
     if let Some(snr) = options.noise_snr_db
         && !snr.is_finite()
     {
-        return Err(EvalError::Options(format!("noise SNR must be finite, got {snr} dB")));
+        return Err(EvalError::Options(format!(
+            "noise SNR must be finite, got {snr} dB"
+        )));
     }
     let dataset = Dataset::open_with(&options.data, &options.open)?;
     let spec = match &options.split_file {
@@ -257,7 +259,15 @@ pub fn run(options: &EvalOptions, progress: &dyn Progress) -> Result<EvalReport>
     let mut artefacts = Vec::new();
     for model in &options.models {
         let (result, art) = evaluate_model(
-            options, &dataset, &spec, &seqs, vertices, &regions, faces.as_deref(), model, progress,
+            options,
+            &dataset,
+            &spec,
+            &seqs,
+            vertices,
+            &regions,
+            faces.as_deref(),
+            model,
+            progress,
         )?;
         results.push(result);
         artefacts.push(art);
@@ -288,7 +298,10 @@ pub fn run(options: &EvalOptions, progress: &dyn Progress) -> Result<EvalReport>
         results,
     };
     if let Some(out) = &options.out {
-        let mesh = faces.as_ref().map(|f| heatmap_mesh(&dataset, &seqs, f)).transpose()?;
+        let mesh = faces
+            .as_ref()
+            .map(|f| heatmap_mesh(&dataset, &seqs, f))
+            .transpose()?;
         crate::report::write_outputs(&mut report, &artefacts, mesh.as_ref(), options, out)?;
     }
     Ok(report)
@@ -315,7 +328,11 @@ fn common_vertex_count(dataset: &Dataset, seqs: &[usize]) -> Result<usize> {
 }
 
 /// The faces of the evaluated topology, if any source has them.
-fn faces_for(options: &EvalOptions, dataset: &Dataset, vertices: usize) -> Result<Option<Vec<[u32; 3]>>> {
+fn faces_for(
+    options: &EvalOptions,
+    dataset: &Dataset,
+    vertices: usize,
+) -> Result<Option<Vec<[u32; 3]>>> {
     if let Some(path) = &options.topology {
         let mesh = Mesh::load(path)?;
         if mesh.vertices.len() != vertices {
@@ -417,15 +434,30 @@ fn evaluate_model(
         let template = subject_template(dataset, &info.subject, &key)?;
         let mut audio_cache: Option<Vec<f32>> = None;
         let mesh = run_stage1(
-            options, dataset, seq, &key, template, &predictor, &mut audio_cache, &mut mesh_acc,
+            options,
+            dataset,
+            seq,
+            &key,
+            template,
+            &predictor,
+            &mut audio_cache,
+            &mut mesh_acc,
         )?;
         let mut pose = None;
         if let Predictor::Network(net) = &predictor
             && let (Some(psm), Some(mel), true) = (&net.psm, &net.mel, options.pose)
         {
             let samples = sequence_audio(options, dataset, seq, &key, &mut audio_cache)?;
-            let predicted = run_stage2(psm, mel, samples, info.fps, info.frames, options.frame_chunk, &net.device)
-                .map_err(|e| context(e, &key))?;
+            let predicted = run_stage2(
+                psm,
+                mel,
+                samples,
+                info.fps,
+                info.frames,
+                options.frame_chunk,
+                &net.device,
+            )
+            .map_err(|e| context(e, &key))?;
             let truth = dataset.pose(seq)?.map(|t| t.relative_to_first());
             if let Some(t) = &truth {
                 truth_acc.add_sequence(&key, t, None)?;
@@ -442,7 +474,9 @@ fn evaluate_model(
         && net.psm.is_some()
         && truth_acc.finish().is_none()
     {
-        notes.push("the dataset has no pose tracks for these sequences: pose error not measured".into());
+        notes.push(
+            "the dataset has no pose tracks for these sequences: pose error not measured".into(),
+        );
     }
     progress.model_finished(&label);
     let result = ModelResult {
@@ -531,7 +565,10 @@ fn load_network(
 /// The checkpoint's speech-feature backend. As in training, a dataset folder
 /// `features/<backend>/` (filled by `hava features`) is read, or used as a cache, when the
 /// settings name no folder of their own.
-fn stage1_features(options: &EvalOptions, cfg: &hava_model::ModelConfig) -> Result<Box<dyn SpeechFeatures>> {
+fn stage1_features(
+    options: &EvalOptions,
+    cfg: &hava_model::ModelConfig,
+) -> Result<Box<dyn SpeechFeatures>> {
     let mut features = cfg.features.clone();
     let dir = options.data.join("features").join(&features.backend);
     if dir.is_dir()
@@ -542,9 +579,10 @@ fn stage1_features(options: &EvalOptions, cfg: &hava_model::ModelConfig) -> Resu
             "precomputed" | "deepspeech" => "dir",
             _ => "features_dir",
         };
-        features
-            .settings
-            .insert(key.into(), toml::Value::String(dir.to_string_lossy().into_owned()));
+        features.settings.insert(
+            key.into(),
+            toml::Value::String(dir.to_string_lossy().into_owned()),
+        );
     }
     hava_features::open_from_config(&features, options.feature_cache_dir.as_deref()).map_err(|e| {
         EvalError::Features {
@@ -565,8 +603,13 @@ fn sequence_audio<'a>(
     if cache.is_none() {
         let samples = dataset.audio_16k(seq)?.samples;
         let samples = match options.noise_snr_db {
-            Some(snr) => add_white_noise(&samples, snr, noise_seed(options.noise_seed, key), NoiseScaling::Expected)
-                .map_err(|e| EvalError::Input(format!("{key}: cannot add noise: {e}")))?,
+            Some(snr) => add_white_noise(
+                &samples,
+                snr,
+                noise_seed(options.noise_seed, key),
+                NoiseScaling::Expected,
+            )
+            .map_err(|e| EvalError::Input(format!("{key}: cannot add noise: {e}")))?,
             None => samples,
         };
         *cache = Some(samples);
@@ -577,10 +620,9 @@ fn sequence_audio<'a>(
 /// The noise seed of one sequence: the run's seed mixed with the key (FNV-1a), so every
 /// sentence gets its own noise and a run is reproducible.
 pub fn noise_seed(seed: u64, key: &str) -> u64 {
-    key.bytes()
-        .fold(0xcbf2_9ce4_8422_2325u64 ^ seed, |h, b| {
-            (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
-        })
+    key.bytes().fold(0xcbf2_9ce4_8422_2325u64 ^ seed, |h, b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    })
 }
 
 /// Stage-1 features of one sequence: one window per mesh frame.
@@ -601,7 +643,9 @@ fn sequence_windows(
     let features: FrameMatrix = if options.noise_snr_db.is_some() {
         let samples = sequence_audio(options, dataset, seq, key, audio_cache)?;
         backend.extract(samples).map_err(|e| {
-            features_error(format!("noisy audio needs a backend that computes features from audio: {e}"))
+            features_error(format!(
+                "noisy audio needs a backend that computes features from audio: {e}"
+            ))
         })?
     } else {
         let mut load = || -> hava_features::Result<Vec<f32>> {
@@ -610,10 +654,18 @@ fn sequence_windows(
                 .map(|a| a.samples)
                 .map_err(|e| hava_features::Error::Input(e.to_string()))
         };
-        backend.sequence(key, &mut load).map_err(|e| features_error(e.to_string()))?
+        backend
+            .sequence(key, &mut load)
+            .map_err(|e| features_error(e.to_string()))?
     };
-    hava_features::mesh_windows(&features, backend.fps(), info.fps, Some(info.frames), net.window)
-        .map_err(|e| features_error(e.to_string()))
+    hava_features::mesh_windows(
+        &features,
+        backend.fps(),
+        info.fps,
+        Some(info.frames),
+        net.window,
+    )
+    .map_err(|e| features_error(e.to_string()))
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -631,7 +683,14 @@ fn run_stage1(
     let n = info.vertices;
     let flat_template: Vec<f32> = template.iter().flatten().copied().collect();
     let windows = match predictor {
-        Predictor::Network(net) => Some(sequence_windows(options, dataset, seq, key, net, audio_cache)?),
+        Predictor::Network(net) => Some(sequence_windows(
+            options,
+            dataset,
+            seq,
+            key,
+            net,
+            audio_cache,
+        )?),
         _ => None,
     };
     let template_tensor = match predictor {
@@ -661,16 +720,18 @@ fn run_stage1(
                 }
             }
             Predictor::Network(net) => {
-                let windows = windows.as_ref().ok_or_else(|| EvalError::Input("no windows".into()))?;
+                let windows = windows
+                    .as_ref()
+                    .ok_or_else(|| EvalError::Input("no windows".into()))?;
                 let template_tensor = template_tensor
                     .as_ref()
                     .ok_or_else(|| EvalError::Input("no template tensor".into()))?;
-                let batch = windows
-                    .batch_tensor(start..end, &net.device)
-                    .map_err(|e| EvalError::Features {
+                let batch = windows.batch_tensor(start..end, &net.device).map_err(|e| {
+                    EvalError::Features {
                         backend: net.features.backend().to_string(),
                         message: format!("{key}: {e}"),
-                    })?;
+                    }
+                })?;
                 let out = net.stage1.forward(&batch, template_tensor)?;
                 predicted.extend(out.flatten_all()?.to_vec1::<f32>()?);
             }
@@ -696,7 +757,9 @@ fn run_stage2(
         backend: "log-mel (stage 2 input)".into(),
         message: e,
     };
-    let mels = mel.extract(samples).map_err(|e| features_error(e.to_string()))?;
+    let mels = mel
+        .extract(samples)
+        .map_err(|e| features_error(e.to_string()))?;
     let rows = hava_audio::align::interpolate_features(&mels, mel.fps(), fps, Some(frames))?;
     let dim = rows.dim();
     let mut state = psm.zero_state(1)?;

@@ -52,9 +52,10 @@ impl MetricRegions {
     /// eye region and nose) of `regions`. Error naming what is missing.
     pub fn from_regions(regions: &Regions, source: &str) -> Result<Self> {
         let need = |name: &str| {
-            regions.require(name).map(<[u32]>::to_vec).map_err(|e| {
-                EvalError::Input(format!("regions from {source}: {e}"))
-            })
+            regions
+                .require(name)
+                .map(<[u32]>::to_vec)
+                .map_err(|e| EvalError::Input(format!("regions from {source}: {e}")))
         };
         let lips = need(LIPS)?;
         let eyes = need(EYE_REGION)?;
@@ -113,11 +114,14 @@ impl MetricRegions {
 
 /// A short name of the dataset unit, from millimetres per unit (1000: `m`, 1: `mm`).
 pub fn unit_name(mm_per_unit: f64) -> String {
-    match mm_per_unit {
-        x if x == 1000.0 => "m".into(),
-        x if x == 10.0 => "cm".into(),
-        x if x == 1.0 => "mm".into(),
-        x => format!("unit of {x} mm"),
+    if mm_per_unit == 1000.0 {
+        "m".into()
+    } else if mm_per_unit == 10.0 {
+        "cm".into()
+    } else if mm_per_unit == 1.0 {
+        "mm".into()
+    } else {
+        format!("unit of {mm_per_unit} mm")
     }
 }
 
@@ -303,7 +307,7 @@ impl MeshMetricsAccumulator {
             EvalError::Input("frames added outside a sequence (call begin_sequence)".into())
         })?;
         let frame_len = n * 3;
-        if truth.len() != predicted.len() || truth.len() % frame_len != 0 {
+        if truth.len() != predicted.len() || !truth.len().is_multiple_of(frame_len) {
             return Err(EvalError::Input(format!(
                 "{}: {} ground-truth and {} predicted values; both must be the same whole number of {n}-vertex frames",
                 state.key,
@@ -323,7 +327,11 @@ impl MeshMetricsAccumulator {
                 for c in 0..3 {
                     let (g, p) = (gt[3 * v + c], pred[3 * v + c]);
                     if !(g.is_finite() && p.is_finite()) {
-                        let which = if g.is_finite() { "predicted" } else { "ground-truth" };
+                        let which = if g.is_finite() {
+                            "predicted"
+                        } else {
+                            "ground-truth"
+                        };
                         return Err(EvalError::Input(format!(
                             "{}: {which} vertex {v} of frame {frame} is not finite",
                             state.key
@@ -334,7 +342,8 @@ impl MeshMetricsAccumulator {
                 }
                 errors[v] = sq;
             }
-            let region_max = |region: &[usize]| region.iter().map(|&v| errors[v]).fold(0.0, f64::max);
+            let region_max =
+                |region: &[usize]| region.iter().map(|&v| errors[v]).fold(0.0, f64::max);
             let lip_sq = region_max(&self.lips);
             state.lip_sq_max += lip_sq;
             state.lip_max += lip_sq.sqrt();
@@ -368,9 +377,8 @@ impl MeshMetricsAccumulator {
         if state.frames == 0 {
             return Err(EvalError::Input(format!("{}: no frames", state.key)));
         }
-        let mean_std = |w: &[Welford]| {
-            w.iter().map(Welford::population_std).sum::<f64>() / w.len() as f64
-        };
+        let mean_std =
+            |w: &[Welford]| w.iter().map(Welford::population_std).sum::<f64>() / w.len() as f64;
         let fdd = mean_std(&state.gt_motion) - mean_std(&state.pred_motion);
         let t = state.frames as f64;
         let mm = self.mm_per_unit;

@@ -27,7 +27,13 @@ fn write_text(path: &Path, text: &str) -> Result<()> {
 fn slug(text: &str) -> String {
     let s: String = text
         .chars()
-        .map(|c| if c.is_ascii_alphanumeric() || c == '-' { c.to_ascii_lowercase() } else { '_' })
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' {
+                c.to_ascii_lowercase()
+            } else {
+                '_'
+            }
+        })
         .collect();
     s.trim_matches('_').to_string()
 }
@@ -45,7 +51,8 @@ pub(crate) fn write_outputs(
     options: &EvalOptions,
     out: &Path,
 ) -> Result<()> {
-    std::fs::create_dir_all(out).map_err(|e| EvalError::io(out, "cannot create output folder", e))?;
+    std::fs::create_dir_all(out)
+        .map_err(|e| EvalError::io(out, "cannot create output folder", e))?;
     if options.heatmaps
         && let Some(mesh) = mesh
     {
@@ -58,7 +65,12 @@ pub(crate) fn write_outputs(
             let name = format!("heatmap_{}.png", slug(&result.model));
             let values: Vec<f32> = art.per_vertex_mm.iter().map(|&v| v as f32).collect();
             let title = format!("{}: mean vertex error", result.model);
-            save_heatmap(out.join(&name), mesh, &values, &HeatmapOptions::new(scale.clone(), &title, "mm"))?;
+            save_heatmap(
+                out.join(&name),
+                mesh,
+                &values,
+                &HeatmapOptions::new(scale.clone(), &title, "mm"),
+            )?;
             result.heatmap = Some(name);
         }
     }
@@ -69,9 +81,16 @@ pub(crate) fn write_outputs(
             let mut chart = Chart::new(&format!("{key}: head rotation, {}", result.model))
                 .x_label("time (s)")
                 .y_label("|rotation| (rad)")
-                .with_series(Series::from_values("predicted", &predicted.magnitudes(), 0.0, dt));
+                .with_series(Series::from_values(
+                    "predicted",
+                    &predicted.magnitudes(),
+                    0.0,
+                    dt,
+                ));
             if let Some(truth) = truth {
-                chart = chart.with_series(Series::from_values("ground truth", &truth.magnitudes(), 0.0, dt).dashed());
+                chart = chart.with_series(
+                    Series::from_values("ground truth", &truth.magnitudes(), 0.0, dt).dashed(),
+                );
             }
             chart.save_png(out.join(&name))?;
             result.pose_plots.push(name);
@@ -87,13 +106,17 @@ pub(crate) fn write_outputs(
 
 /// Reads a `results.json` a run wrote.
 pub fn read_report(path: &Path) -> Result<EvalReport> {
-    let text = std::fs::read_to_string(path).map_err(|e| EvalError::io(path, "cannot read results", e))?;
+    let text =
+        std::fs::read_to_string(path).map_err(|e| EvalError::io(path, "cannot read results", e))?;
     let report: EvalReport = serde_json::from_str(&text)
         .map_err(|e| EvalError::format(path, format!("not a hava-eval results file: {e}")))?;
     if report.format != REPORT_FORMAT {
         return Err(EvalError::format(
             path,
-            format!("format {:?}, this build reads {REPORT_FORMAT:?}", report.format),
+            format!(
+                "format {:?}, this build reads {REPORT_FORMAT:?}",
+                report.format
+            ),
         ));
     }
     Ok(report)
@@ -249,7 +272,11 @@ fn pose_rows(report: &EvalReport) -> (Vec<String>, Vec<Vec<String>>) {
 
 /// A Markdown table.
 pub(crate) fn markdown_table(header: &[String], rows: &[Vec<String>]) -> String {
-    let mut out = format!("| {} |\n|{}|\n", header.join(" | "), vec!["---"; header.len()].join("|"));
+    let mut out = format!(
+        "| {} |\n|{}|\n",
+        header.join(" | "),
+        vec!["---"; header.len()].join("|")
+    );
     for row in rows {
         let _ = writeln!(out, "| {} |", row.join(" | "));
     }
@@ -272,12 +299,22 @@ fn aligned_table(header: &[String], rows: &[Vec<String>]) -> String {
             .iter()
             .zip(&widths)
             .enumerate()
-            .map(|(i, (c, w))| if i == 0 { format!("{c:<w$}") } else { format!("{c:>w$}") })
+            .map(|(i, (c, w))| {
+                if i == 0 {
+                    format!("{c:<w$}")
+                } else {
+                    format!("{c:>w$}")
+                }
+            })
             .collect::<Vec<_>>()
             .join("  ")
     };
     let mut out = line(header) + "\n";
-    out += &widths.iter().map(|w| "-".repeat(*w)).collect::<Vec<_>>().join("  ");
+    out += &widths
+        .iter()
+        .map(|w| "-".repeat(*w))
+        .collect::<Vec<_>>()
+        .join("  ");
     out += "\n";
     for row in rows {
         out += &line(row);
@@ -287,10 +324,10 @@ fn aligned_table(header: &[String], rows: &[Vec<String>]) -> String {
 }
 
 fn describe(report: &EvalReport) -> String {
-    let noise = report
-        .noise
-        .as_ref()
-        .map_or_else(|| "noiseless audio".into(), |n| format!("white noise at {} dB SNR (seed {})", n.snr_db, n.seed));
+    let noise = report.noise.as_ref().map_or_else(
+        || "noiseless audio".into(),
+        |n| format!("white noise at {} dB SNR (seed {})", n.snr_db, n.seed),
+    );
     format!(
         "{} ({}), split {}: {} sequences, {} frames at {} fps, {}; regions: {} (lips {}, eyes {}, upper face {})",
         report.dataset,

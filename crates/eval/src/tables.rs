@@ -50,7 +50,11 @@ pub fn read_runs(paths: &[PathBuf]) -> Result<Vec<Run>> {
     paths
         .iter()
         .map(|p| {
-            let file = if p.is_dir() { p.join(crate::report::JSON_FILE) } else { p.clone() };
+            let file = if p.is_dir() {
+                p.join(crate::report::JSON_FILE)
+            } else {
+                p.clone()
+            };
             Ok(Run {
                 report: read_report(&file)?,
                 path: file,
@@ -60,9 +64,17 @@ pub fn read_runs(paths: &[PathBuf]) -> Result<Vec<Run>> {
 }
 
 fn header() -> Vec<String> {
-    ["method", "source", "E_vl (mm)", "E_ve (mm)", "LVE", "FDD", "MVE (mm)"]
-        .map(String::from)
-        .to_vec()
+    [
+        "method",
+        "source",
+        "E_vl (mm)",
+        "E_ve (mm)",
+        "LVE",
+        "FDD",
+        "MVE (mm)",
+    ]
+    .map(String::from)
+    .to_vec()
 }
 
 fn paper_rows(rows: &[PaperRow]) -> Vec<Vec<String>> {
@@ -87,7 +99,11 @@ fn source(run: &Run) -> String {
         .noise
         .as_ref()
         .map_or_else(String::new, |n| format!(", {} dB SNR", n.snr_db));
-    format!("ours, {} ({}){noise}", run.report.layout, run.path.display())
+    format!(
+        "ours, {} ({}){noise}",
+        run.report.layout,
+        run.path.display()
+    )
 }
 
 fn our_row(name: String, run: &Run, r: &crate::evaluate::ModelResult) -> Vec<String> {
@@ -141,8 +157,10 @@ pub fn paper_tables(runs: &[Run]) -> String {
                     format!("{:.4}", p.mean_angle_rad),
                     format!("{:.5}", p.mean_abs_change_rad),
                     format!("{:.4}", p.mean_max_change_rad),
-                    p.mean_error_rad.map_or_else(|| "-".into(), |v| format!("{v:.4}")),
-                    p.mean_magnitude_error_rad.map_or_else(|| "-".into(), |v| format!("{v:.4}")),
+                    p.mean_error_rad
+                        .map_or_else(|| "-".into(), |v| format!("{v:.4}")),
+                    p.mean_magnitude_error_rad
+                        .map_or_else(|| "-".into(), |v| format!("{v:.4}")),
                 ]);
             }
         }

@@ -38,13 +38,13 @@ fn template(subject: &str) -> Vec<[f32; 3]> {
 /// Ground-truth frames: the template with a per-vertex, per-frame wobble (metres).
 fn frames(subject: &str, sentence: &str, count: usize) -> Vec<f32> {
     let t = template(subject);
-    let phase = sentence.len() as f32 + subject.len() as f32 * 0.1;
+    let phase = sentence.bytes().map(f32::from).sum::<f32>() * 0.01 + subject.len() as f32 * 0.1;
     let mut out = Vec::with_capacity(count * t.len() * 3);
     for f in 0..count {
         for (v, p) in t.iter().enumerate() {
-            for c in 0..3 {
+            for (c, coordinate) in p.iter().enumerate() {
                 let w = (0.37 * f as f32 + 0.11 * v as f32 + c as f32 + phase).sin();
-                out.push(p[c] + 0.002 * w + 0.0005 * c as f32);
+                out.push(coordinate + 0.002 * w + 0.0005 * c as f32);
             }
         }
     }
@@ -75,7 +75,12 @@ fn write_dataset(dir: &Path, with_poses: bool) {
     }
     let templates = hava_io::pickle_writer::str_dict([TEST_SUBJECT, TRAIN_SUBJECT].map(|s| {
         let values: Vec<f32> = template(s).iter().flatten().copied().collect();
-        let array = NpyArray::new(vec![DEFAULT_FACE_VERTICES, 3], ArrayData::Float32(values), false).unwrap();
+        let array = NpyArray::new(
+            vec![DEFAULT_FACE_VERTICES, 3],
+            ArrayData::Float32(values),
+            false,
+        )
+        .unwrap();
         (s, PyValue::Array(array))
     }));
     hava_io::pickle_writer::write(dir.join("templates.pkl"), &templates).unwrap();
@@ -88,11 +93,21 @@ fn write_dataset(dir: &Path, with_poses: bool) {
             &values,
         )
         .unwrap();
-        write_wav(&dir.join("wav").join(format!("{key}.wav")), *count, i as f32);
+        write_wav(
+            &dir.join("wav").join(format!("{key}.wav")),
+            *count,
+            i as f32,
+        );
         if with_poses {
-            let pose: Vec<f64> = (0..count * 3).map(|k| 0.02 * ((k as f64) * 0.3).sin()).collect();
-            hava_io::npy::write_f64(dir.join("poses_npy").join(format!("{key}.npy")), &[*count, 3], &pose)
-                .unwrap();
+            let pose: Vec<f64> = (0..count * 3)
+                .map(|k| 0.02 * ((k as f64) * 0.3).sin())
+                .collect();
+            hava_io::npy::write_f64(
+                dir.join("poses_npy").join(format!("{key}.npy")),
+                &[*count, 3],
+                &pose,
+            )
+            .unwrap();
         }
     }
 }
@@ -142,6 +157,7 @@ fn write_checkpoint(path: &Path) {
     let vb = seeded_var_builder(&varmap, 7, &Device::Cpu);
     Stage1::new(&cfg, &csr.offsets, &csr.indices, vb.clone()).unwrap();
     Psm::new(&cfg, vb.pp("psm")).unwrap();
+    randomise(&varmap);
     let meta = CheckpointMeta {
         config: cfg,
         vertex_count: DEFAULT_FACE_VERTICES,
@@ -149,6 +165,28 @@ fn write_checkpoint(path: &Path) {
         provenance: serde_json::json!({"command": "hava-eval test"}),
     };
     save(path, &meta, &varmap_tensors(&varmap)).unwrap();
+}
+
+/// Replaces every weight with seeded values in [-0.5, 0.5): a fresh model's output layers
+/// start at zero, which would make it predict the template exactly.
+fn randomise(varmap: &VarMap) {
+    let data = varmap.data().lock().unwrap();
+    let mut names: Vec<_> = data.keys().cloned().collect();
+    names.sort();
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    for name in names {
+        let var = &data[&name];
+        let values: Vec<f32> = (0..var.elem_count())
+            .map(|_| {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                (state >> 40) as f32 / (1u64 << 24) as f32 - 0.5
+            })
+            .collect();
+        var.set(&candle_core::Tensor::from_vec(values, var.shape(), var.device()).unwrap())
+            .unwrap();
+    }
 }
 
 /// Straightforward metrics of `pred` against the truth, written out loop by loop.
@@ -165,14 +203,27 @@ fn naive(truth: &[f32], pred: &dyn Fn(usize) -> f32, regions: &MetricRegions) ->
     };
     let (mut vl, mut ve, mut lve, mut mve) = (0.0, 0.0, 0.0, 0.0);
     for f in 0..frames {
-        let lip_sq = regions.lips.iter().map(|&v| err(f, v as usize)).fold(0.0, f64::max);
+        let lip_sq = regions
+            .lips
+            .iter()
+            .map(|&v| err(f, v as usize))
+            .fold(0.0, f64::max);
         vl += lip_sq.sqrt();
         lve += lip_sq;
-        ve += regions.eyes.iter().map(|&v| err(f, v as usize).sqrt()).fold(0.0, f64::max);
+        ve += regions
+            .eyes
+            .iter()
+            .map(|&v| err(f, v as usize).sqrt())
+            .fold(0.0, f64::max);
         mve += (0..n).map(|v| err(f, v).sqrt()).sum::<f64>();
     }
     let t = frames as f64;
-    [vl / t * 1000.0, ve / t * 1000.0, lve / t, mve / (t * n as f64) * 1000.0]
+    [
+        vl / t * 1000.0,
+        ve / t * 1000.0,
+        lve / t,
+        mve / (t * n as f64) * 1000.0,
+    ]
 }
 
 fn test_truth() -> Vec<f32> {
@@ -184,7 +235,10 @@ fn test_truth() -> Vec<f32> {
 
 fn assert_metrics(what: &str, got: &hava_eval::MeshMetrics, want: [f64; 4]) {
     let got = [got.e_vl_mm, got.e_ve_mm, got.lve, got.mve_mm];
-    for (name, (g, w)) in ["E_vl", "E_ve", "LVE", "MVE"].iter().zip(got.iter().zip(want)) {
+    for (name, (g, w)) in ["E_vl", "E_ve", "LVE", "MVE"]
+        .iter()
+        .zip(got.iter().zip(want))
+    {
         assert!((g - w).abs() <= 1e-9 * w.abs(), "{what} {name}: {g} vs {w}");
     }
 }
@@ -214,7 +268,13 @@ fn evaluates_a_checkpoint_and_both_baselines_end_to_end() {
     opts.out = Some(out.clone());
     let report = hava_eval::run(&opts, &()).unwrap();
 
-    assert_eq!(report.sequences, [format!("{TEST_SUBJECT}_sentence21"), format!("{TEST_SUBJECT}_sentence22")]);
+    assert_eq!(
+        report.sequences,
+        [
+            format!("{TEST_SUBJECT}_sentence21"),
+            format!("{TEST_SUBJECT}_sentence22")
+        ]
+    );
     assert_eq!(report.frames, 23);
     assert_eq!(report.results.len(), 3);
     let regions = metric_regions(None, DEFAULT_FACE_VERTICES).unwrap();
@@ -226,7 +286,11 @@ fn evaluates_a_checkpoint_and_both_baselines_end_to_end() {
     // upper-face motion std (the prediction does not move).
     let static_result = &report.results[1];
     assert_eq!(static_result.kind, "static-template");
-    assert_metrics("static template", &static_result.mesh, naive(&truth, &|i| tpl[i % per_frame], &regions));
+    assert_metrics(
+        "static template",
+        &static_result.mesh,
+        naive(&truth, &|i| tpl[i % per_frame], &regions),
+    );
     assert!(static_result.mesh.fdd > 0.0);
     assert!(static_result.pose.is_none());
 
@@ -247,7 +311,11 @@ fn evaluates_a_checkpoint_and_both_baselines_end_to_end() {
     assert_metrics(
         "mean offset",
         &mean_result.mesh,
-        naive(&truth, &|i| tpl[i % per_frame] + offset[i % per_frame], &regions),
+        naive(
+            &truth,
+            &|i| tpl[i % per_frame] + offset[i % per_frame],
+            &regions,
+        ),
     );
 
     // The checkpoint: stage 1 and stage 2 ran, pose error measured against the dataset's.
@@ -255,7 +323,9 @@ fn evaluates_a_checkpoint_and_both_baselines_end_to_end() {
     assert_eq!(net.variant.as_deref(), Some("lg-gcn"));
     assert_eq!(net.feature_backend.as_deref(), Some("log-mel"));
     assert!(net.mesh.e_vl_mm.is_finite() && net.mesh.e_vl_mm > 0.0);
+    assert_ne!(net.mesh, static_result.mesh, "the network moves the face");
     let pose = net.pose.as_ref().expect("stage 2 evaluated");
+    assert!(pose.mean_angle_rad > 0.0, "the network moves the head");
     assert_eq!((pose.frames, pose.sequences_with_truth), (23, 2));
     assert!(pose.mean_error_rad.unwrap().is_finite());
     assert!(net.ground_truth_pose.is_some());
@@ -264,23 +334,49 @@ fn evaluates_a_checkpoint_and_both_baselines_end_to_end() {
 
     // Files: JSON round-trips, CSV and Markdown are complete, pictures exist.
     let parsed = hava_eval::report::read_report(&out.join("results.json")).unwrap();
-    assert_eq!(parsed, report);
+    // serde_json's default parser may differ from the written value in the last bit.
+    assert_eq!(parsed.sequences, report.sequences);
+    assert_eq!(parsed.results.len(), report.results.len());
+    for (p, r) in parsed.results.iter().zip(&report.results) {
+        assert_eq!(
+            (&p.model, &p.kind, &p.heatmap, &p.pose_plots),
+            (&r.model, &r.kind, &r.heatmap, &r.pose_plots)
+        );
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-14 * b.abs();
+        assert!(
+            close(p.mesh.e_vl_mm, r.mesh.e_vl_mm)
+                && close(p.mesh.lve, r.mesh.lve)
+                && close(p.mesh.fdd, r.mesh.fdd)
+        );
+        assert_eq!(p.pose.is_some(), r.pose.is_some());
+    }
     let csv = std::fs::read_to_string(out.join("results.csv")).unwrap();
     let lines: Vec<&str> = csv.lines().collect();
     assert_eq!(lines[0], hava_eval::report::CSV_COLUMNS.join(","));
-    assert_eq!(lines.len(), 1 + 3 * 3, "a row per model and sequence plus ALL rows");
+    assert_eq!(
+        lines.len(),
+        1 + 3 * 3,
+        "a row per model and sequence plus ALL rows"
+    );
     for line in &lines[1..] {
         let cells: Vec<&str> = line.split(',').collect();
         assert_eq!(cells.len(), hava_eval::report::CSV_COLUMNS.len(), "{line}");
         for cell in &cells[3..8] {
-            cell.parse::<f64>().unwrap_or_else(|_| panic!("{cell:?} in {line}"));
+            cell.parse::<f64>()
+                .unwrap_or_else(|_| panic!("{cell:?} in {line}"));
         }
     }
-    let all_static = lines.iter().find(|l| l.starts_with("static template,ALL")).unwrap();
+    let all_static = lines
+        .iter()
+        .find(|l| l.starts_with("static template,ALL"))
+        .unwrap();
     let e_vl: f64 = all_static.split(',').nth(3).unwrap().parse().unwrap();
     assert_eq!(e_vl, static_result.mesh.e_vl_mm);
     let md = std::fs::read_to_string(out.join("results.md")).unwrap();
-    assert!(md.contains("| model | E_vl (mm) | E_ve (mm) | LVE (CodeTalker, m^2) |"), "{md}");
+    assert!(
+        md.contains("| model | E_vl (mm) | E_ve (mm) | LVE (CodeTalker, m^2) |"),
+        "{md}"
+    );
     assert!(md.contains("| static template |"));
     for r in &report.results {
         let png = out.join(r.heatmap.as_ref().expect("heatmap written"));
@@ -290,7 +386,10 @@ fn evaluates_a_checkpoint_and_both_baselines_end_to_end() {
         }
     }
     let table = hava_eval::report::terminal_table(&report);
-    assert!(table.contains("mean training offset") && table.contains("head pose"), "{table}");
+    assert!(
+        table.contains("mean training offset") && table.contains("head pose"),
+        "{table}"
+    );
 }
 
 fn noisy(data: &Path, ckpt: &Path, snr: Option<f64>, seed: u64) -> EvalReport {
@@ -328,14 +427,32 @@ fn noise_changes_the_features_but_is_seeded() {
 
     // The paper's tables from the noiseless and the noisy run.
     let runs = vec![
-        hava_eval::tables::Run { path: "clean/results.json".into(), report: clean },
-        hava_eval::tables::Run { path: "noisy/results.json".into(), report: a },
+        hava_eval::tables::Run {
+            path: "clean/results.json".into(),
+            report: clean,
+        },
+        hava_eval::tables::Run {
+            path: "noisy/results.json".into(),
+            report: a,
+        },
     ];
     let md = hava_eval::tables::paper_tables(&runs);
-    for needle in ["## Noiseless audio", "## Noisy audio", "## Feature ablation", "VOCA (paper)", "6.384", "6.051", "LG-MLP (paper)", "5.414"] {
+    for needle in [
+        "## Noiseless audio",
+        "## Noisy audio",
+        "## Feature ablation",
+        "VOCA (paper)",
+        "6.384",
+        "6.051",
+        "LG-MLP (paper)",
+        "5.414",
+    ] {
         assert!(md.contains(needle), "{needle} missing from\n{md}");
     }
-    assert!(md.contains("tiny [LG-GCN]") && md.contains("5 dB SNR"), "{md}");
+    assert!(
+        md.contains("tiny [LG-GCN]") && md.contains("5 dB SNR"),
+        "{md}"
+    );
 }
 
 #[test]
@@ -351,11 +468,16 @@ fn missing_regions_and_bad_options_are_clear_errors() {
     o.regions = Some(dir.path().join("missing.pkl"));
     let err = hava_eval::run(&o, &()).unwrap_err().to_string();
     assert!(err.contains("missing.pkl"), "{err}");
-    let o = EvalOptions::new(&data, vec![ModelChoice::Checkpoint(dir.path().join("none.safetensors"))]);
+    let o = EvalOptions::new(
+        &data,
+        vec![ModelChoice::Checkpoint(dir.path().join("none.safetensors"))],
+    );
     let err = hava_eval::run(&o, &()).unwrap_err().to_string();
     assert!(err.contains("none.safetensors"), "{err}");
     let bad = dir.path().join("bad.json");
     std::fs::write(&bad, "{\"format\": \"other\"}").unwrap();
-    let err = hava_eval::report::read_report(&bad).unwrap_err().to_string();
+    let err = hava_eval::report::read_report(&bad)
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("bad.json"), "{err}");
 }

@@ -24,18 +24,29 @@ fn npy_f64(name: &str) -> Vec<f64> {
 
 fn expected() -> Value {
     let path = fixture("expected.json");
-    let text = std::fs::read_to_string(&path)
-        .unwrap_or_else(|e| panic!("{}: {e} (run scripts/fixtures/eval_metrics.py)", path.display()));
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| {
+        panic!(
+            "{}: {e} (run scripts/fixtures/eval_metrics.py)",
+            path.display()
+        )
+    });
     serde_json::from_str(&text).unwrap()
 }
 
 fn u32s(v: &Value) -> Vec<u32> {
-    v.as_array().unwrap().iter().map(|x| x.as_u64().unwrap() as u32).collect()
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_u64().unwrap() as u32)
+        .collect()
 }
 
 fn close(what: &str, got: f64, want: f64) {
     let tol = 1e-9 * want.abs().max(1e-12) + 1e-15;
-    assert!((got - want).abs() <= tol.max(want.abs() * 1e-9), "{what}: got {got:e}, numpy {want:e}");
+    assert!(
+        (got - want).abs() <= tol.max(want.abs() * 1e-9),
+        "{what}: got {got:e}, numpy {want:e}"
+    );
 }
 
 /// Two vertices, two frames, every value worked out by hand (see the comments).
@@ -70,7 +81,10 @@ fn mesh_metrics_match_numpy_and_do_not_depend_on_chunking() {
     let inputs = &exp["inputs"];
     let n = inputs["vertices"].as_u64().unwrap() as usize;
     let mm = inputs["mm_per_unit"].as_f64().unwrap();
-    let lengths: Vec<usize> = u32s(&inputs["lengths"]).into_iter().map(|v| v as usize).collect();
+    let lengths: Vec<usize> = u32s(&inputs["lengths"])
+        .into_iter()
+        .map(|v| v as usize)
+        .collect();
     let subjects = u32s(&inputs["subjects"]);
     let regions = MetricRegions::new(
         u32s(&inputs["lips"]),
@@ -109,7 +123,11 @@ fn mesh_metrics_match_numpy_and_do_not_depend_on_chunking() {
                 ("mve_mm", seq.mve_mm),
                 ("fdd", seq.fdd),
             ] {
-                close(&format!("sequence {i} {name} (chunk {chunk})"), got, ws[name].as_f64().unwrap());
+                close(
+                    &format!("sequence {i} {name} (chunk {chunk})"),
+                    got,
+                    ws[name].as_f64().unwrap(),
+                );
             }
             offset += len;
         }
@@ -122,7 +140,11 @@ fn mesh_metrics_match_numpy_and_do_not_depend_on_chunking() {
             ("fdd", m.fdd),
             ("mve_mm", m.mve_mm),
         ] {
-            close(&format!("{name} (chunk {chunk})"), got, want[name].as_f64().unwrap());
+            close(
+                &format!("{name} (chunk {chunk})"),
+                got,
+                want[name].as_f64().unwrap(),
+            );
         }
         assert_eq!(m.dataset_unit, "m");
         let per_vertex = acc.per_vertex_mean_error_mm();
@@ -131,7 +153,11 @@ fn mesh_metrics_match_numpy_and_do_not_depend_on_chunking() {
             .zip(want["per_vertex_mean_error_mm"].as_array().unwrap())
             .enumerate()
         {
-            close(&format!("per-vertex error {v}"), *got, want.as_f64().unwrap());
+            close(
+                &format!("per-vertex error {v}"),
+                *got,
+                want.as_f64().unwrap(),
+            );
         }
     }
 }
@@ -139,18 +165,29 @@ fn mesh_metrics_match_numpy_and_do_not_depend_on_chunking() {
 #[test]
 fn pose_metrics_match_numpy() {
     let exp = expected();
-    let lengths: Vec<usize> = u32s(&exp["inputs"]["lengths"]).into_iter().map(|v| v as usize).collect();
+    let lengths: Vec<usize> = u32s(&exp["inputs"]["lengths"])
+        .into_iter()
+        .map(|v| v as usize)
+        .collect();
     let pred = npy_f64("pose_pred.npy");
     let truth = npy_f64("pose_true.npy");
     let track = |values: &[f64]| {
-        PoseTrack::new(values.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(), 60.0).unwrap()
+        PoseTrack::new(
+            values.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
+            60.0,
+        )
+        .unwrap()
     };
     let mut acc = PoseMetricsAccumulator::new();
     let mut offset = 0;
     for (i, &len) in lengths.iter().enumerate() {
         let range = offset * 3..(offset + len) * 3;
-        acc.add_sequence(&format!("seq{i}"), &track(&pred[range.clone()]), Some(&track(&truth[range])))
-            .unwrap();
+        acc.add_sequence(
+            &format!("seq{i}"),
+            &track(&pred[range.clone()]),
+            Some(&track(&truth[range])),
+        )
+        .unwrap();
         offset += len;
     }
     let m = acc.finish().unwrap();
@@ -166,7 +203,10 @@ fn pose_metrics_match_numpy() {
         ("mean_max_change_rad", m.mean_max_change_rad),
         ("max_change_rad", m.max_change_rad),
         ("mean_error_rad", m.mean_error_rad.unwrap()),
-        ("mean_magnitude_error_rad", m.mean_magnitude_error_rad.unwrap()),
+        (
+            "mean_magnitude_error_rad",
+            m.mean_magnitude_error_rad.unwrap(),
+        ),
     ];
     for (name, got) in pairs {
         let w = want[name].as_f64().unwrap();
@@ -177,7 +217,11 @@ fn pose_metrics_match_numpy() {
 #[test]
 fn pose_metrics_match_a_hand_computed_case() {
     // Rotations about z by 0, 0.1, 0.3 rad: steps 0.1 and 0.2.
-    let predicted = PoseTrack::new(vec![[0.0, 0.0, 0.0], [0.0, 0.0, 0.1], [0.0, 0.0, 0.3]], 30.0).unwrap();
+    let predicted = PoseTrack::new(
+        vec![[0.0, 0.0, 0.0], [0.0, 0.0, 0.1], [0.0, 0.0, 0.3]],
+        30.0,
+    )
+    .unwrap();
     let truth = PoseTrack::identity(3, 30.0).unwrap();
     let mut acc = PoseMetricsAccumulator::new();
     let seq = acc.add_sequence("s", &predicted, Some(&truth)).unwrap();
@@ -201,16 +245,37 @@ fn pose_metrics_match_a_hand_computed_case() {
 #[test]
 fn bad_input_is_an_error_not_a_panic() {
     let regions = MetricRegions::new(vec![0], vec![1], vec![0, 1], "hand").unwrap();
-    assert!(MeshMetricsAccumulator::new(&regions, 1, 1.0).is_err(), "region index beyond the mesh");
+    assert!(
+        MeshMetricsAccumulator::new(&regions, 1, 1.0).is_err(),
+        "region index beyond the mesh"
+    );
     assert!(MeshMetricsAccumulator::new(&regions, 2, f64::NAN).is_err());
-    assert!(MetricRegions::new(vec![], vec![1], vec![1], "x").is_err(), "empty region");
+    assert!(
+        MetricRegions::new(vec![], vec![1], vec![1], "x").is_err(),
+        "empty region"
+    );
     let mut acc = MeshMetricsAccumulator::new(&regions, 2, 1.0).unwrap();
-    assert!(acc.add_frames(&[0.0; 6], &[0.0; 6]).is_err(), "frames outside a sequence");
-    assert!(acc.begin_sequence("s", &[[0.0; 3]]).is_err(), "template of the wrong size");
+    assert!(
+        acc.add_frames(&[0.0; 6], &[0.0; 6]).is_err(),
+        "frames outside a sequence"
+    );
+    assert!(
+        acc.begin_sequence("s", &[[0.0; 3]]).is_err(),
+        "template of the wrong size"
+    );
     acc.begin_sequence("s", &[[0.0; 3]; 2]).unwrap();
-    assert!(acc.begin_sequence("t", &[[0.0; 3]; 2]).is_err(), "nested sequence");
-    assert!(acc.add_frames(&[0.0; 6], &[0.0; 5]).is_err(), "length mismatch");
-    assert!(acc.add_frames(&[0.0; 5], &[0.0; 5]).is_err(), "partial frame");
+    assert!(
+        acc.begin_sequence("t", &[[0.0; 3]; 2]).is_err(),
+        "nested sequence"
+    );
+    assert!(
+        acc.add_frames(&[0.0; 6], &[0.0; 5]).is_err(),
+        "length mismatch"
+    );
+    assert!(
+        acc.add_frames(&[0.0; 5], &[0.0; 5]).is_err(),
+        "partial frame"
+    );
     let mut nan = [0.0f32; 6];
     nan[4] = f32::NAN;
     let err = acc.add_frames(&[0.0; 6], &nan).unwrap_err().to_string();
@@ -226,13 +291,16 @@ fn bad_input_is_an_error_not_a_panic() {
 fn default_face_regions_are_built_in_and_flame_needs_a_file() {
     let r = hava_eval::regions::metric_regions(None, 468).unwrap();
     assert!(!r.lips.is_empty() && !r.eyes.is_empty() && !r.upper_face.is_empty());
-    let err = hava_eval::regions::metric_regions(None, 5023).unwrap_err().to_string();
+    let err = hava_eval::regions::metric_regions(None, 5023)
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("FLAME_masks.pkl"), "{err}");
 }
 
 #[test]
 fn flame_masks_give_lips_eyes_and_the_upper_face() {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/assets/flame/FLAME_masks.pkl");
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../shared/assets/flame/FLAME_masks.pkl");
     if !path.is_file() {
         eprintln!("SKIPPED: {} not found", path.display());
         return;
@@ -243,7 +311,10 @@ fn flame_masks_give_lips_eyes_and_the_upper_face() {
     let masks = hava_mesh::regions::Regions::from_pickle(&path, 5023).unwrap();
     for part in hava_eval::metrics::UPPER_FACE_PARTS {
         for v in masks.get(part).unwrap() {
-            assert!(r.upper_face.binary_search(v).is_ok(), "{part} vertex {v} missing from the upper face");
+            assert!(
+                r.upper_face.binary_search(v).is_ok(),
+                "{part} vertex {v} missing from the upper face"
+            );
         }
     }
 }

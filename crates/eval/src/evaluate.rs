@@ -7,7 +7,10 @@
 //! to the mesh frame rate and centred windows -> stage 1 on hava-model's generic candle path
 //! -> predicted vertices against the dataset's. When the checkpoint holds PsM weights, stage
 //! 2 runs on the log-mel of the same audio and its track is compared with the dataset's pose
-//! track (both relative to their first frame) where one exists.
+//! track (both relative to their first frame) where one exists. Noise, when asked, is
+//! added once per sequence (seeded by the run's seed and the sequence key, see
+//! [`noise_seed`]) and reaches both stages; a precomputed feature backend cannot honour it
+//! and the run fails with a message saying so.
 //!
 //! Baselines go through the same loop: the static template (every frame is the subject's
 //! template) and the mean training offset (the template plus the mean over the training

@@ -28,6 +28,10 @@ struct Cli {
 enum Command {
     /// Describe files: audio, meshes, npy/npz arrays, pickles.
     Info(commands::info::InfoArgs),
+    /// Dataset tools: check.
+    Data(commands::data::DataArgs),
+    /// Model tools: summary.
+    Model(commands::model::ModelArgs),
 }
 
 fn init_logging(verbose: u8) {
@@ -52,6 +56,8 @@ fn main() -> ExitCode {
     init_logging(cli.verbose);
     let result = match cli.command {
         Command::Info(args) => commands::info::run(&args),
+        Command::Data(args) => commands::data::run(&args),
+        Command::Model(args) => commands::model::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,13 +1,15 @@
 //! hava: speech in, an animated 3D talking head with controllable head pose out.
 //!
-//! The modules follow the pipeline: [`audio`] (decode, resample, features) ->
-//! model (stage 1 face motion, stage 2 head pose) -> [`pose`] (applied to the mesh) ->
-//! export. [`mesh`] holds the face mesh and its topology; [`io`] reads and writes the
-//! Python data files (npy, npz, pickle) that datasets ship in.
+//! The modules follow the pipeline: [`audio`] (decode, resample, features) -> [`model`]
+//! (stage 1 face motion, stage 2 head pose) -> [`pose`] (applied to the mesh) -> export.
+//! [`mesh`] holds the face mesh and its topology; [`io`] reads and writes the Python data
+//! files (npy, npz, pickle) that datasets ship in; [`data`] opens whole datasets.
 //!
 //! Each module is its own crate so that it can be built, tested and read on its own.
 
 pub use hava_audio as audio;
+pub use hava_data as data;
 pub use hava_io as io;
 pub use hava_mesh as mesh;
+pub use hava_model as model;
 pub use hava_pose as pose;

@@ -1,0 +1,139 @@
+//! The `hava` binary end to end: what a user sees on stdout/stderr and the exit status.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn hava(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_hava"))
+        .args(args)
+        .output()
+        .expect("run hava")
+}
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn shared_assets() -> Option<PathBuf> {
+    let dir = repo().join("../shared/assets");
+    if dir.is_dir() {
+        Some(dir)
+    } else {
+        eprintln!("SKIPPED: {} not found", dir.display());
+        None
+    }
+}
+
+fn files_under(dir: &Path) -> Vec<PathBuf> {
+    let mut files = Vec::new();
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.is_dir() {
+            files.extend(files_under(&path));
+        } else if path.extension().is_some_and(|e| e != "md") {
+            files.push(path);
+        }
+    }
+    files.sort();
+    files
+}
+
+#[test]
+fn info_describes_every_shared_asset() {
+    let Some(assets) = shared_assets() else {
+        return;
+    };
+    let files = files_under(&assets);
+    assert!(files.len() >= 8, "expected the speech and FLAME assets");
+    let args: Vec<&str> = files.iter().map(|p| p.to_str().unwrap()).collect();
+    let out = hava(&[&["info"], args.as_slice()].concat());
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for file in &files {
+        assert!(stdout.contains(file.to_str().unwrap()), "{file:?} missing");
+    }
+    assert!(stdout.contains("vertices:        5023"), "{stdout}");
+    assert!(stdout.contains("triangles:       9976"), "{stdout}");
+    assert!(stdout.contains("lips: array int64 [254]"), "{stdout}");
+    assert!(stdout.contains("48000 Hz"), "{stdout}");
+    assert!(stdout.contains("2 channels"), "{stdout}");
+    assert!(stdout.contains("24-bit"), "{stdout}");
+}
+
+#[test]
+fn info_on_the_default_face() {
+    let face = repo().join("assets/face/canonical_face.obj");
+    let out = hava(&["info", face.to_str().unwrap()]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}");
+    assert!(stdout.contains("vertices:        468"), "{stdout}");
+    assert!(stdout.contains("boundary loops:  4"), "{stdout}");
+}
+
+#[test]
+fn bad_files_give_one_error_line_naming_the_file_and_fail() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases = [
+        ("empty.wav", &b""[..]),
+        ("garbage.ply", &b"ply\nformat nonsense\n"[..]),
+        (
+            "truncated.npy",
+            &b"\x93NUMPY\x01\x00\x76\x00{'descr': '<f4'"[..],
+        ),
+        ("mystery.bin", &b"hello world"[..]),
+    ];
+    for (name, bytes) in cases {
+        let path = dir.path().join(name);
+        std::fs::write(&path, bytes).unwrap();
+        let out = hava(&["info", path.to_str().unwrap()]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{name}: should fail");
+        let first = stderr.lines().next().unwrap_or_default();
+        assert!(
+            first.starts_with("error: ") && first.contains(name),
+            "{name}: {stderr}"
+        );
+        assert!(!stderr.contains("panicked"), "{name}: {stderr}");
+    }
+    let missing = dir.path().join("missing.obj");
+    let out = hava(&["info", missing.to_str().unwrap()]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("missing.obj"));
+}
+
+#[test]
+fn model_summary_counts_both_stages() {
+    let face = repo().join("assets/face/canonical_face.obj");
+    let out = hava(&["model", "summary", "--template", face.to_str().unwrap()]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}");
+    for module in ["alm", "agm", "mlm", "fsm", "psm", "stage 1", "stage 2"] {
+        assert!(stdout.contains(module), "{module}: {stdout}");
+    }
+    assert!(stdout.contains("468 vertices"), "{stdout}");
+}
+
+#[test]
+fn data_check_passes_clean_and_fails_broken_datasets() {
+    let fixtures = repo().join("crates/data/tests/fixtures/datasets");
+    let clean = hava(&[
+        "data",
+        "check",
+        fixtures.join("faceformer").to_str().unwrap(),
+    ]);
+    assert!(clean.status.success());
+    assert!(String::from_utf8_lossy(&clean.stdout).contains("verdict: PASS"));
+    let broken = hava(&[
+        "data",
+        "check",
+        "--json",
+        fixtures.join("faceformer_broken").to_str().unwrap(),
+    ]);
+    assert!(!broken.status.success());
+    let json: serde_json::Value = serde_json::from_slice(&broken.stdout).expect("JSON report");
+    assert!(json["errors"].as_u64().unwrap() > 0, "{json}");
+}

@@ -48,6 +48,9 @@ struct Slot {
     v: Tensor,
 }
 
+/// Gradients of an [`Adam`]'s variables summed over several backward passes.
+pub struct GradSum(Vec<Option<Tensor>>);
+
 /// Adam over every variable of a VarMap.
 pub struct Adam {
     params: AdamParams,
@@ -105,12 +108,33 @@ impl Adam {
     /// One update from gradients; variables without a gradient are left alone (their
     /// moments too), as PyTorch skips parameters whose `.grad` is None.
     pub fn step(&mut self, grads: &GradStore) -> Result<()> {
-        self.step_accumulated(std::slice::from_ref(grads))
+        let mut sum = self.grad_sum();
+        self.accumulate(&mut sum, grads)?;
+        self.step_sum(&sum)
     }
 
-    /// One update from the sum of several gradients (gradient accumulation: the loss of a
-    /// batch split into parts whose losses add up to it).
-    pub fn step_accumulated(&mut self, grads: &[GradStore]) -> Result<()> {
+    /// An empty gradient sum for [`Adam::accumulate`] (gradient accumulation: a batch
+    /// split into parts whose losses add up to the batch's).
+    pub fn grad_sum(&self) -> GradSum {
+        GradSum(vec![None; self.slots.len()])
+    }
+
+    /// Adds the variables' gradients from `grads` to `sum`. Only the variables' gradients
+    /// are kept, so the store (which holds one per graph node) can be dropped at once.
+    pub fn accumulate(&self, sum: &mut GradSum, grads: &GradStore) -> Result<()> {
+        for (slot, acc) in self.slots.iter().zip(sum.0.iter_mut()) {
+            if let Some(g) = grads.get(slot.var.as_tensor()) {
+                *acc = Some(match acc.take() {
+                    None => g.clone(),
+                    Some(prev) => (prev + g)?,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// One update from accumulated gradients.
+    pub fn step_sum(&mut self, sum: &GradSum) -> Result<()> {
         self.step += 1;
         let AdamParams {
             lr,
@@ -121,12 +145,10 @@ impl Adam {
         let t = self.step as i32;
         let correction1 = 1.0 - beta1.powi(t);
         let correction2 = 1.0 - beta2.powi(t);
-        for slot in &mut self.slots {
-            let mut parts = grads.iter().filter_map(|g| g.get(slot.var.as_tensor()));
-            let Some(first) = parts.next() else {
+        for (slot, g) in self.slots.iter_mut().zip(&sum.0) {
+            let Some(g) = g else {
                 continue;
             };
-            let g = &parts.try_fold(first.clone(), |sum, g| sum + g)?;
             let m = ((&slot.m * beta1)? + (g * (1.0 - beta1))?)?;
             let v = ((&slot.v * beta2)? + (g.sqr()? * (1.0 - beta2))?)?;
             let m_hat = (&m / correction1)?;

@@ -172,7 +172,7 @@ impl Stage1Task<'_> {
         let with_velocity = self.velocity_weight != 0.0;
         let end = span.start + span.len;
         let (mut rec_sum, mut vel_sum) = (0f64, 0f64);
-        let mut grads = Vec::new();
+        let mut grads = adam.grad_sum();
         let mut own = span.start;
         while own < end {
             let own_end = (own + micro).min(end);
@@ -202,10 +202,10 @@ impl Stage1Task<'_> {
                 }
             }
             rec_sum += rec.to_scalar::<f32>()? as f64;
-            grads.push(loss.backward()?);
+            adam.accumulate(&mut grads, &loss.backward()?)?;
             own = own_end;
         }
-        adam.step_accumulated(&grads)?;
+        adam.step_sum(&grads)?;
         let (reconstruction, velocity) = (rec_sum / elems, vel_sum / pairs);
         let total = if with_velocity {
             reconstruction + self.velocity_weight * velocity

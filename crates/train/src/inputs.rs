@@ -67,6 +67,29 @@ pub fn psm_mel_backend(mels: usize) -> Result<LogMel> {
     })
 }
 
+/// PsM's input for any clip (inference uses this to feed a stage-2 checkpoint exactly as
+/// training did): mono 16 kHz samples -> `frames x mels` log-mel rows at `mesh_fps`.
+pub fn psm_input(
+    samples_16k: &[f32],
+    mesh_fps: f64,
+    frames: usize,
+    mels: usize,
+) -> Result<FrameMatrix> {
+    let backend = psm_mel_backend(mels)?;
+    let m = backend
+        .extract(samples_16k)
+        .map_err(|e| TrainError::Features {
+            backend: "log-mel (stage 2 input)".into(),
+            message: e.to_string(),
+        })?;
+    Ok(hava_audio::align::interpolate_features(
+        &m,
+        backend.fps(),
+        mesh_fps,
+        Some(frames),
+    )?)
+}
+
 /// Features of sequence `seq` from `backend`, interpolated to one row per mesh frame.
 pub fn aligned_rows(
     dataset: &Dataset,

@@ -23,7 +23,12 @@
 //! Data is streamed: vertex frames are read per batch from the dataset's memory-mapped
 //! arrays; speech features are computed once per run (or read from the dataset's
 //! `features/<backend>/` folder that `hava features` fills) and kept in memory only when
-//! they fit [`TrainOptions::memory_budget`].
+//! they fit [`TrainOptions::memory_budget`]. [`TrainOptions::micro_batch`] splits each
+//! stage-1 batch into parts whose gradients are summed before the step, so the paper's
+//! batch of 64 FLAME frames fits in memory.
+//!
+//! Stage 2's input is defined once, in [`inputs::psm_input`]: inference feeds a stage-2
+//! checkpoint through the same function.
 
 pub mod adam;
 mod error;

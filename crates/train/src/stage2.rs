@@ -36,7 +36,7 @@ struct Stage2Inputs {
     poses: HashMap<usize, Vec<Rotation>>,
 }
 
-pub(crate) struct Stage2Task<'a> {
+pub(crate) struct Stage2Task {
     model: Psm,
     mels: RowStore,
     poses: HashMap<usize, Vec<Rotation>>,
@@ -46,10 +46,9 @@ pub(crate) struct Stage2Task<'a> {
     batch: usize,
     seed: u64,
     device: Device,
-    _dataset: &'a Dataset,
 }
 
-impl Stage2Task<'_> {
+impl Stage2Task {
     fn inputs(&self, spans: &[Span]) -> Result<Tensor> {
         let m = self.mels.dim();
         let mut values = vec![0f32; spans.len() * self.seq_len * m];
@@ -101,7 +100,7 @@ impl Stage2Task<'_> {
     }
 }
 
-impl Task for Stage2Task<'_> {
+impl Task for Stage2Task {
     type Batch = Vec<Span>;
 
     fn plan(&self, epoch: u64) -> Vec<Vec<Span>> {
@@ -229,15 +228,15 @@ fn prepare(options: &TrainOptions, seed: u64, progress: &Progress) -> Result<Pre
     })
 }
 
-fn task<'a>(
-    dataset: &'a Dataset,
+fn task(
+    dataset: &Dataset,
     split: &Split,
     cfg: &ModelConfig,
     inputs: Stage2Inputs,
     model: Psm,
     seed: u64,
     options: &TrainOptions,
-) -> Result<Stage2Task<'a>> {
+) -> Result<Stage2Task> {
     Ok(Stage2Task {
         model,
         mels: inputs.mels,
@@ -248,7 +247,6 @@ fn task<'a>(
         batch: cfg.train.stage2.batch,
         seed,
         device: options.device.clone(),
-        _dataset: dataset,
     })
 }
 

@@ -106,3 +106,20 @@ fn precomputed_features_in_the_dataset_folder_are_used() {
     let err = run(&missing, &quiet()).unwrap_err().to_string();
     assert!(err.contains("precomputed"), "{err}");
 }
+
+#[test]
+fn psm_input_for_inference_is_what_training_reads() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = setup(dir.path());
+    let dataset = hava_data::Dataset::open(&o.data).unwrap();
+    let backend = hava_train::inputs::psm_mel_backend(16).unwrap();
+    for seq in 0..dataset.len() {
+        let info = dataset.info(seq).unwrap();
+        let trained = hava_train::inputs::aligned_rows(&dataset, seq, &backend).unwrap();
+        let audio = dataset.audio_16k(seq).unwrap();
+        let inferred =
+            hava_train::inputs::psm_input(&audio.samples, info.fps, info.frames, 16).unwrap();
+        assert_eq!(trained.shape(), (info.frames, 16));
+        assert_eq!(trained, inferred);
+    }
+}

@@ -15,8 +15,8 @@
 //!
 //! The frame rate is [`crate::ImportOptions::fps`] when given, else estimated as
 //! `(last frame - first frame) / (last timestamp - first timestamp)` (without a `frame`
-//! column: one over the median timestamp step) and snapped to a standard rate within 0.2%
-//! (OpenFace rounds timestamps to milliseconds).
+//! column: the whole frames each timestamp step spans, summed, over the time spanned) and
+//! snapped to a standard rate within 0.2% (OpenFace rounds timestamps to milliseconds).
 
 use std::path::Path;
 
@@ -174,16 +174,27 @@ fn estimate_fps(path: &Path, rows: &[Row]) -> Result<f64> {
     let last = &rows[rows.len() - 1];
     let estimate = match (first.frame, last.frame, first.timestamp, last.timestamp) {
         (Some(f0), Some(f1), Some(t0), Some(t1)) if t1 > t0 && f1 > f0 => (f1 - f0) / (t1 - t0),
-        (None, None, Some(_), Some(_)) => {
-            // Without frame numbers, the typical step between timestamps (gaps are rarer
-            // than steps, so the median is one frame).
-            let mut steps: Vec<f64> = rows
+        (None, None, Some(t0), Some(t1)) if t1 > t0 => {
+            // Without frame numbers: a rough rate from the single-frame steps (those under
+            // 1.5x the median; longer ones are gaps), then the whole number of frames each
+            // step spans, and the rate over the whole span. Single steps alone are too coarse:
+            // OpenFace's millisecond rounding makes a 30 fps clip's steps 0.033 and 0.034.
+            let steps: Vec<f64> = rows
                 .windows(2)
                 .filter_map(|w| Some(w[1].timestamp? - w[0].timestamp?))
-                .filter(|d| d.is_finite() && *d > 0.0)
                 .collect();
-            steps.sort_by(f64::total_cmp);
-            steps.get(steps.len() / 2).map_or(f64::NAN, |d| 1.0 / d)
+            let mut sorted: Vec<f64> = steps.iter().copied().filter(|d| *d > 0.0).collect();
+            sorted.sort_by(f64::total_cmp);
+            match sorted.get(sorted.len() / 2) {
+                Some(&median) => {
+                    let single: Vec<f64> =
+                        sorted.into_iter().filter(|&d| d < 1.5 * median).collect();
+                    let rough = single.len() as f64 / single.iter().sum::<f64>();
+                    let frames: f64 = steps.iter().map(|d| (d * rough).round()).sum();
+                    frames / (t1 - t0)
+                }
+                None => f64::NAN,
+            }
         }
         _ => f64::NAN,
     };

@@ -267,3 +267,64 @@ fn smoothing_options_are_validated() {
     let o = o.with_smoothing(2.0, 9).unwrap();
     assert_eq!((o.smoothing.sigma(), o.smoothing.window()), (2.0, 9));
 }
+
+#[test]
+fn in_place_on_a_vocaset_layout_writes_beside_training_data_files() {
+    // hava-data's VOCASET fixture, given as the folder above `training_data/`.
+    let source =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/tests/fixtures/datasets/vocaset");
+    if !source.is_dir() {
+        eprintln!("SKIPPED: {} not found", source.display());
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("voca");
+    copy_tree(&source, &data.join("training_data"));
+    let poses = dir.path().join("poses");
+    std::fs::create_dir_all(&poses).unwrap();
+    let rotvecs: Vec<f64> = (0..30)
+        .flat_map(|i| [0.01 * i as f64, -0.005 * i as f64, 0.02])
+        .collect();
+    hava_io::npy::write_f64(
+        poses.join("FaceTalk_170728_03272_TA_sentence21.npy"),
+        &[30, 3],
+        &rotvecs,
+    )
+    .unwrap();
+
+    let mut o = AugmentOptions::new(&data, &poses, PoseFormat::AxisAngle, &data);
+    o.import.fps = Some(60.0);
+    o.plots = PlotMode::None;
+    let report = run(&o, &mut |_| {}).unwrap();
+    assert_eq!(report.written.len(), 1);
+    assert_eq!(
+        report.poses_dir,
+        data.join("training_data").join("poses_npy")
+    );
+    assert_eq!(report.without_track.len(), 5);
+    assert!(
+        report.to_string().contains("WARNING: track 0.35 s longer"),
+        "{report}"
+    );
+
+    let dataset = Dataset::open(&data).unwrap();
+    let i = dataset
+        .find("FaceTalk_170728_03272_TA", "sentence21")
+        .unwrap();
+    let pose = dataset.pose(i).unwrap().expect("the written pose is found");
+    assert_eq!(pose.len(), dataset.info(i).unwrap().frames);
+    // What the library computes for that file is what hava-data reads back.
+    let conformed = hava_augment::read_track(
+        &poses.join("FaceTalk_170728_03272_TA_sentence21.npy"),
+        &o.import,
+    )
+    .unwrap()
+    .conform(60.0, pose.len(), &o.smoothing)
+    .unwrap();
+    assert_close(
+        "vocaset pose",
+        pose.rotvecs(),
+        conformed.smoothed.rotvecs(),
+        1e-6,
+    );
+}

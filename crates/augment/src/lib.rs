@@ -10,7 +10,9 @@
 //! 2. moves it into the mesh frame (OpenFace's camera frame has y down, z forward);
 //! 3. makes it relative to its first frame (`p_0^-1 p_i`, the paper's PsM target);
 //! 4. resamples it by slerp to the sequence's fps and exact frame count;
-//! 5. smooths it with the paper's Gaussian (sigma 1, 29 taps; configurable);
+//! 5. smooths it with the paper's Gaussian (sigma 1, 29 taps, scipy's reflect boundary;
+//!    configurable). Smoothing comes last, so the written frame 0 is the filter's average
+//!    around the identity: close to, not exactly, zero;
 //! 6. writes `OUT/poses_npy/<subject>_<sentence>.npy` (T x 3 float32 rotation vectors,
 //!    radians), atomically, where `hava-data` finds it ([`hava_data::Dataset::pose`]), and
 //!    draws |rotation| over time, raw and smoothed ([`plot`]).

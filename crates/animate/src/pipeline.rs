@@ -1,0 +1,704 @@
+//! The run: decode, pose track, stage 1 chunk by chunk with streamed outputs, exports from
+//! the streamed face motion, and an all-or-nothing move of the results into place.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use hava_audio::mel::MelConfig;
+use hava_engine::{Stage1Engine, Workspace};
+use hava_export::{
+    Animation, GlbOptions, HeadPose, NpyFrames, NpyStreamWriter, SequenceOptions, write_glb,
+    write_obj_sequence, write_ply_sequence, write_pose_npy,
+};
+use hava_features::backends::LogMel;
+use hava_mesh::Mesh;
+use hava_model::{Checkpoint, Device, Expected, ModelError, Psm, Stage1, Tensor};
+use hava_pose::{Boundary, GaussianSmoothing, PoseRig, PoseTrack};
+use hava_render::{PreviewSettings, PreviewWriter, RenderOptions, Renderer};
+
+use crate::error::{AnimateError, Result};
+use crate::options::{AnimateOptions, Format, PoseSource, Stage1Path, speech_stem};
+use crate::report::{AnimateReport, Output, PoseSummary, Timings};
+use crate::stream::{
+    FeatureStream, SAMPLE_RATE, SegmentPlan, Timeline, frame_rows, stage1_windows,
+};
+use crate::template::{default_model_path, default_template_path, find_rig, head_rig};
+
+/// What a progress callback is told.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Progress {
+    pub stage: Stage,
+    /// Units done and in total (frames for the model stages, 1 for one-shot steps).
+    pub done: u64,
+    pub total: u64,
+}
+
+/// The steps of a run, in order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stage {
+    /// Reading the template, checkpoint and speech.
+    Loading,
+    /// PsM over the speech (model-rate frames).
+    Pose,
+    /// Stage 1, pose and streamed outputs (output frames).
+    Animate,
+    /// Writing one format from the streamed face motion.
+    Export(Format),
+}
+
+impl Stage {
+    pub fn label(self) -> String {
+        match self {
+            Stage::Loading => "loading".into(),
+            Stage::Pose => "head pose".into(),
+            Stage::Animate => "animating".into(),
+            Stage::Export(f) => format!("writing {f}"),
+        }
+    }
+}
+
+/// Removes the staging folder unless the run got to the end.
+struct Staging {
+    dir: PathBuf,
+    committed: bool,
+}
+
+impl Drop for Staging {
+    fn drop(&mut self) {
+        if !self.committed {
+            let _ = std::fs::remove_dir_all(&self.dir);
+        }
+    }
+}
+
+/// Stage 1 in one of its two implementations.
+enum Stage1Runner {
+    Engine(Box<Stage1Engine>, Workspace),
+    Reference(Box<Stage1>, Tensor),
+}
+
+impl Stage1Runner {
+    fn forward(&mut self, windows: &[f32], template: &[f32], out: &mut [f32]) -> Result<()> {
+        match self {
+            Stage1Runner::Engine(engine, ws) => {
+                engine.forward_into(ws, windows, Some(template), out)?;
+            }
+            Stage1Runner::Reference(model, template) => {
+                let cfg = model.config();
+                let (w, d) = (cfg.features.window, cfg.features.dim);
+                let frames = windows.len() / (w * d);
+                let x = Tensor::from_slice(windows, (frames, w, d), &Device::Cpu)
+                    .map_err(ModelError::from)?;
+                let y = model.forward(&x, template)?;
+                let values = y
+                    .flatten_all()
+                    .and_then(|t| t.to_vec1::<f32>())
+                    .map_err(ModelError::from)?;
+                out.copy_from_slice(&values);
+            }
+        }
+        Ok(())
+    }
+
+    fn buffer_bytes(&self) -> usize {
+        match self {
+            Stage1Runner::Engine(_, ws) => ws.allocated_bytes(),
+            Stage1Runner::Reference(..) => 0,
+        }
+    }
+}
+
+fn as_vertices(flat: &mut [f32]) -> &mut [[f32; 3]] {
+    let (chunks, rest) = flat.as_chunks_mut::<3>();
+    debug_assert!(rest.is_empty());
+    chunks
+}
+
+fn has_psm(ck: &Checkpoint) -> bool {
+    ck.tensors.keys().any(|k| k.starts_with("psm."))
+}
+
+/// The checkpoint's training frame rate: provenance `mesh_fps` (top level or under
+/// `extra`), else VOCASET's 60.
+fn provenance_fps(ck: &Checkpoint) -> Option<f64> {
+    let p = &ck.meta.provenance;
+    ["/mesh_fps", "/extra/mesh_fps", "/fps", "/extra/fps"]
+        .iter()
+        .find_map(|ptr| p.pointer(ptr).and_then(serde_json::Value::as_f64))
+        .filter(|f| f.is_finite() && *f > 0.0 && *f <= 240.0)
+}
+
+/// A Gaussian filter of `sigma` frames with taps out to 4 sigma (at least the paper's 29).
+fn smoothing(sigma: f64) -> Result<GaussianSmoothing> {
+    let half = ((4.0 * sigma).ceil() as usize).max(14);
+    Ok(GaussianSmoothing::new(
+        sigma,
+        2 * half + 1,
+        Boundary::Reflect,
+    )?)
+}
+
+/// Runs the whole pipeline; `progress` is called as work completes.
+pub fn run(options: &AnimateOptions, progress: &mut dyn FnMut(Progress)) -> Result<AnimateReport> {
+    options.validate()?;
+    let started = Instant::now();
+    let mut timings = Timings::default();
+    let mut warnings = Vec::new();
+    progress(Progress {
+        stage: Stage::Loading,
+        done: 0,
+        total: 1,
+    });
+
+    // Template and checkpoint.
+    let template_path = match &options.template {
+        Some(p) => p.clone(),
+        None => default_template_path()?,
+    };
+    let template = Mesh::load(&template_path)?;
+    if template.faces.is_empty() {
+        return Err(AnimateError::Template {
+            path: template_path,
+            message: "has no faces: the graph network needs the mesh's edges".into(),
+        });
+    }
+    let n = template.num_vertices();
+    let csr = template.neighbours()?;
+    let model_path = match &options.model {
+        Some(p) => p.clone(),
+        None => default_model_path()?,
+    };
+    if !model_path.is_file() {
+        return Err(AnimateError::io(
+            &model_path,
+            "cannot read checkpoint",
+            std::io::Error::new(std::io::ErrorKind::NotFound, "no such file"),
+        ));
+    }
+    let expected = Expected {
+        vertex_count: Some(n),
+        topology_hash: Some(template.topology_hash()),
+        ..Expected::default()
+    };
+    let ck = Checkpoint::load(&model_path, &expected, &Device::Cpu).map_err(|e| match e {
+        ModelError::Mismatch { path, message } => AnimateError::WrongTopology {
+            template: template_path.clone(),
+            checkpoint: path,
+            message,
+        },
+        other => other.into(),
+    })?;
+    let cfg = ck.meta.config.clone();
+    let model_fps = options
+        .model_fps
+        .or_else(|| provenance_fps(&ck))
+        .unwrap_or(60.0);
+
+    // PsM, when the pose comes from the speech.
+    let (psm, pose_model_path) = match &options.pose {
+        PoseSource::Auto => {
+            let (pose_ck, path) = match &options.pose_model {
+                Some(p) => (
+                    Checkpoint::load(p, &Expected::default(), &Device::Cpu)?,
+                    p.clone(),
+                ),
+                None => (ck.clone(), model_path.clone()),
+            };
+            if !has_psm(&pose_ck) {
+                return Err(AnimateError::NoPoseModel { path });
+            }
+            (
+                Some((pose_ck.psm()?, pose_ck.meta.config.psm.mels)),
+                Some(path),
+            )
+        }
+        _ => (None, None),
+    };
+
+    // Speech.
+    let t = Instant::now();
+    let audio = hava_audio::load_mono(&options.speech, Some(SAMPLE_RATE))?;
+    let samples = audio.samples;
+    if samples.is_empty() {
+        return Err(hava_audio::Error::NoSamples {
+            path: options.speech.clone(),
+        }
+        .into());
+    }
+    let audio_seconds = samples.len() as f64 / f64::from(SAMPLE_RATE);
+    let out_tl = Timeline::new(samples.len(), options.fps);
+    let model_tl = Timeline::new(samples.len(), model_fps);
+    timings.decode = t.elapsed();
+    progress(Progress {
+        stage: Stage::Loading,
+        done: 1,
+        total: 1,
+    });
+
+    let plan = SegmentPlan {
+        segment_s: options.feature_segment_s,
+        context_s: options.feature_context_s,
+    };
+    let chunk = options.chunk_frames;
+    let mut peak_bytes = 0usize;
+
+    // Pose track at the output rate.
+    let t = Instant::now();
+    let (track, pose_source) = match &options.pose {
+        PoseSource::None => (None, "none (still head)".to_string()),
+        PoseSource::Auto => {
+            let (psm, mels) = psm.as_ref().expect("loaded above");
+            let (rotvecs, bytes) = run_psm(
+                psm,
+                *mels,
+                &samples,
+                &options.speech,
+                model_tl,
+                chunk,
+                plan,
+                progress,
+            )
+            .map_err(|e| match e {
+                AnimateError::NonFinite { what, frame, .. } => AnimateError::NonFinite {
+                    checkpoint: pose_model_path.clone().unwrap_or_default(),
+                    what,
+                    frame,
+                },
+                other => other,
+            })?;
+            peak_bytes = peak_bytes.max(bytes);
+            let track =
+                PoseTrack::new(rotvecs, model_fps)?.resample_to(options.fps, out_tl.frames)?;
+            (Some(track), "auto (PsM)".to_string())
+        }
+        PoseSource::File(path) => {
+            let read =
+                crate::posefile::read_pose_file(path, 1.0, options.pose_file.euler.as_deref())?;
+            let file_fps = options
+                .pose_file
+                .fps
+                .unwrap_or(read.len() as f64 / audio_seconds);
+            let track = PoseTrack::new(read.rotvecs().to_vec(), file_fps).map_err(|e| {
+                AnimateError::PoseFile {
+                    path: path.clone(),
+                    message: e.to_string(),
+                }
+            })?;
+            if track.duration_s() + 1.0 / file_fps < audio_seconds - 1e-6 {
+                warnings.push(format!(
+                    "{}: the pose track lasts {:.2} s, the speech {:.2} s: its last pose is held",
+                    path.display(),
+                    track.duration_s() + 1.0 / file_fps,
+                    audio_seconds
+                ));
+            }
+            let track = track.resample_to(options.fps, out_tl.frames)?;
+            (
+                Some(track),
+                format!("file {} at {file_fps:.3} fps", path.display()),
+            )
+        }
+    };
+    let track = match track {
+        Some(mut track) => {
+            if options.pose_scale != 1.0 {
+                track = track.scaled(options.pose_scale)?;
+            }
+            if let Some(sigma) = options.pose_smooth {
+                track = track.smoothed(&smoothing(sigma)?);
+            }
+            Some(track)
+        }
+        None => None,
+    };
+    timings.pose = t.elapsed();
+
+    let head = match &track {
+        Some(_) => {
+            let rig = find_rig(&template_path, n, options.rig.as_deref())?;
+            Some(head_rig(&template, rig.as_ref(), &options.pose_weights)?)
+        }
+        None => None,
+    };
+    let pose_rig: Option<PoseRig> = head.as_ref().map(|h| h.pose_rig()).transpose()?;
+
+    // Stage 1.
+    let t = Instant::now();
+    let template_flat: Vec<f32> = template.vertices.as_flattened().to_vec();
+    let mut runner =
+        match options.stage1 {
+            Stage1Path::Engine => {
+                let engine = Stage1Engine::from_checkpoint(&ck, &csr.offsets, &csr.indices)
+                    .map_err(|e| ModelError::Checkpoint {
+                        path: model_path.clone(),
+                        message: e.to_string(),
+                    })?;
+                Stage1Runner::Engine(Box::new(engine), Workspace::new(chunk))
+            }
+            Stage1Path::Reference => {
+                let model = ck.stage1(&csr.offsets, &csr.indices)?;
+                let t = Tensor::from_slice(&template_flat, (n, 3), &Device::Cpu)
+                    .map_err(ModelError::from)?;
+                Stage1Runner::Reference(Box::new(model), t)
+            }
+        };
+    let backend = hava_features::open_from_config(&cfg.features, options.cache_dir.as_deref())
+        .map_err(|e| AnimateError::Features {
+            audio: options.speech.clone(),
+            backend: cfg.features.backend.clone(),
+            message: e.to_string(),
+        })?;
+    let mut stream = FeatureStream::new(backend.as_ref(), &samples, &options.speech, plan)?;
+    let setup_time = t.elapsed();
+
+    // Outputs are staged in a hidden folder inside OUT and moved into place at the end.
+    std::fs::create_dir_all(&options.out)
+        .map_err(|e| AnimateError::io(&options.out, "cannot create output folder", e))?;
+    let stem = speech_stem(&options.speech);
+    let mut staging = Staging {
+        dir: options.out.join(format!(
+            ".hava-animate-{}-{stem}.partial",
+            std::process::id()
+        )),
+        committed: false,
+    };
+    let _ = std::fs::remove_dir_all(&staging.dir);
+    std::fs::create_dir_all(&staging.dir)
+        .map_err(|e| AnimateError::io(&staging.dir, "cannot create staging folder", e))?;
+    let formats = &options.formats;
+    let frames = out_tl.frames;
+    let face_path = staging.dir.join("face_motion.npy");
+    let mut face_writer = NpyStreamWriter::create(&face_path, &[frames, n, 3])?;
+    let mut vertices_writer = if formats.contains(&Format::Npy) {
+        Some(NpyStreamWriter::create(
+            staging.dir.join("vertices.npy"),
+            &[frames, n, 3],
+        )?)
+    } else {
+        None
+    };
+    let video_path = staging.dir.join(format!("{stem}.mp4"));
+    let mut video = if formats.contains(&Format::Mp4) {
+        let render_options = RenderOptions {
+            width: options.video.size,
+            height: options.video.size,
+            supersample: options.video.supersample,
+            ..RenderOptions::default()
+        };
+        let renderer = Renderer::new(&template, render_options)?;
+        let mut settings = PreviewSettings::new(options.fps).with_audio(&options.speech);
+        settings.force_png_frames = options.video.force_png_frames;
+        settings.ffmpeg = options.video.ffmpeg.clone();
+        let writer = PreviewWriter::create(
+            &video_path,
+            options.video.size,
+            options.video.size,
+            &settings,
+        )?;
+        Some((renderer, writer))
+    } else {
+        None
+    };
+
+    let mut windows = Vec::new();
+    let mut face = Vec::new();
+    let mut posed = Vec::new();
+    let (mut model_time, mut write_time) = (Duration::ZERO, Duration::ZERO);
+    let features_window = cfg.features.window;
+    let mut chunks = 0usize;
+    let stage1_started = Instant::now();
+    for start in (0..frames).step_by(chunk) {
+        let range = start..(start + chunk).min(frames);
+        let len = range.len();
+        stage1_windows(
+            &mut stream,
+            range.clone(),
+            out_tl,
+            model_tl,
+            features_window,
+            &mut windows,
+        )?;
+        let tm = Instant::now();
+        face.resize(len * n * 3, 0.0);
+        runner.forward(&windows, &template_flat, &mut face)?;
+        model_time += tm.elapsed();
+        if let Some(i) = face.iter().position(|v| !v.is_finite()) {
+            return Err(AnimateError::NonFinite {
+                checkpoint: model_path.clone(),
+                what: "stage 1",
+                frame: start + i / (n * 3),
+            });
+        }
+        let tw = Instant::now();
+        for f in face.chunks_exact(n * 3) {
+            face_writer.write_frame(f)?;
+        }
+        posed.clear();
+        posed.extend_from_slice(&face);
+        if let (Some(track), Some(rig)) = (&track, &pose_rig) {
+            for (k, frame) in posed.chunks_exact_mut(n * 3).enumerate() {
+                rig.apply_in_place(as_vertices(frame), track.rotvecs()[start + k])?;
+            }
+        }
+        for frame in posed.chunks_exact_mut(n * 3) {
+            if let Some(w) = vertices_writer.as_mut() {
+                w.write_frame(frame)?;
+            }
+            if let Some((renderer, writer)) = video.as_mut() {
+                writer.push_frame(&renderer.render(as_vertices(frame))?)?;
+            }
+        }
+        write_time += tw.elapsed();
+        chunks += 1;
+        peak_bytes = peak_bytes.max(
+            4 * (windows.capacity() + face.capacity() + posed.capacity())
+                + stream.peak_bytes()
+                + runner.buffer_bytes(),
+        );
+        progress(Progress {
+            stage: Stage::Animate,
+            done: range.end as u64,
+            total: frames as u64,
+        });
+    }
+    timings.stage1 = model_time + setup_time;
+    timings.features_and_windows = stage1_started.elapsed() - model_time - write_time;
+    let mut outputs = Vec::new();
+    let face_path = face_writer.finish()?;
+    let tw = Instant::now();
+    if let Some(w) = vertices_writer {
+        outputs.push(Output::new(
+            Format::Npy,
+            w.finish()?,
+            "posed vertices (T x N x 3 float32)",
+        ));
+        outputs.push(Output::new(
+            Format::Npy,
+            face_path.clone(),
+            "face motion without head pose (T x N x 3 float32)",
+        ));
+    }
+    if let Some((_, writer)) = video {
+        let outcome = writer.finish()?;
+        let (path, note) = match &outcome {
+            hava_render::PreviewOutcome::Video { path, .. } => {
+                (path.clone(), "preview video".to_string())
+            }
+            hava_render::PreviewOutcome::PngFrames { dir, .. } => {
+                (dir.clone(), outcome.to_string())
+            }
+        };
+        if let hava_render::PreviewOutcome::PngFrames { .. } = outcome {
+            warnings.push(outcome.to_string());
+        }
+        outputs.push(Output::new(Format::Mp4, path, &note));
+    }
+    write_time += tw.elapsed();
+    timings.streamed_writes = write_time;
+
+    // Formats that need the whole sequence read it back from the streamed face motion.
+    let te = Instant::now();
+    let head_pose = match (&track, &head) {
+        (Some(track), Some(head)) => Some(HeadPose {
+            track: track.clone(),
+            pivot: head.pivot,
+            weights: head.weights.clone(),
+        }),
+        _ => None,
+    };
+    if let Some(track) = &track
+        && formats.contains(&Format::Npy)
+    {
+        let path = write_pose_npy(track, staging.dir.join("pose.npy"))?;
+        outputs.push(Output::new(
+            Format::Npy,
+            path,
+            "head pose (T x 3 axis-angle radians)",
+        ));
+    }
+    let needs_frames = [Format::Obj, Format::Ply, Format::Glb]
+        .iter()
+        .any(|f| formats.contains(f));
+    if needs_frames {
+        let face_frames = NpyFrames::open(&face_path)?;
+        let mut animation = Animation::new(&template, &face_frames, options.fps)?;
+        if let Some(pose) = &head_pose {
+            animation = animation.with_pose(pose)?;
+        }
+        let audio_name = options
+            .speech
+            .file_name()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let animation = animation.with_audio(audio_name);
+        for format in [Format::Obj, Format::Ply, Format::Glb] {
+            if !formats.contains(&format) {
+                continue;
+            }
+            progress(Progress {
+                stage: Stage::Export(format),
+                done: 0,
+                total: 1,
+            });
+            match format {
+                Format::Obj | Format::Ply => {
+                    let dir = staging.dir.join(format.name());
+                    let report = if format == Format::Obj {
+                        write_obj_sequence(&animation, &dir, &SequenceOptions::default())?
+                    } else {
+                        write_ply_sequence(&animation, &dir, &SequenceOptions::default())?
+                    };
+                    outputs.push(Output::new(format, dir, &format!("{} files", report.files)));
+                }
+                Format::Glb => {
+                    let glb_options = GlbOptions {
+                        metres_per_unit: template.likely_units().metres_per_unit().unwrap_or(1.0),
+                        ..GlbOptions::default()
+                    };
+                    let path = staging.dir.join(format!("{stem}.glb"));
+                    let report = write_glb(&animation, &path, &glb_options)?;
+                    if let Some(w) = &report.warning {
+                        warnings.push(w.clone());
+                    }
+                    outputs.push(Output::new(
+                        format,
+                        path,
+                        &format!(
+                            "{} morph targets, max error {:.4} mm",
+                            report.morph_targets, report.max_error_mm
+                        ),
+                    ));
+                }
+                _ => unreachable!("only whole-sequence formats here"),
+            }
+            progress(Progress {
+                stage: Stage::Export(format),
+                done: 1,
+                total: 1,
+            });
+        }
+    }
+    if !formats.contains(&Format::Npy) {
+        std::fs::remove_file(&face_path)
+            .map_err(|e| AnimateError::io(&face_path, "cannot remove temporary file", e))?;
+    }
+    timings.exports = te.elapsed();
+
+    // Everything is complete: move it into place.
+    for output in &mut outputs {
+        let name = output
+            .path
+            .file_name()
+            .expect("staged outputs have names")
+            .to_owned();
+        let target = options.out.join(&name);
+        commit(&output.path, &target)?;
+        output.path = target;
+    }
+    staging.committed = true;
+    std::fs::remove_dir_all(&staging.dir)
+        .map_err(|e| AnimateError::io(&staging.dir, "cannot remove staging folder", e))?;
+    timings.total = started.elapsed();
+
+    Ok(AnimateReport {
+        speech: options.speech.clone(),
+        template: template_path,
+        model: model_path,
+        pose_model: pose_model_path,
+        audio_seconds,
+        frames,
+        fps: options.fps,
+        model_fps,
+        vertices: n,
+        stage1: options.stage1,
+        pose: PoseSummary {
+            source: pose_source,
+            stats: track.as_ref().map(PoseTrack::stats),
+            rig: head.as_ref().map(|h| h.description.clone()),
+            pivot: head.as_ref().map(|h| h.pivot),
+            rigid: head.as_ref().is_some_and(|h| h.weights.is_none()),
+        },
+        outputs,
+        warnings,
+        timings,
+        chunks,
+        feature_segments: stream.segments_computed(),
+        peak_chunk_bytes: peak_bytes,
+    })
+}
+
+/// Replaces `target` (file or folder) with `staged`.
+fn commit(staged: &Path, target: &Path) -> Result<()> {
+    if let Ok(meta) = std::fs::symlink_metadata(target) {
+        let removed = if meta.is_dir() {
+            std::fs::remove_dir_all(target)
+        } else {
+            std::fs::remove_file(target)
+        };
+        removed.map_err(|e| AnimateError::io(target, "cannot replace the previous output", e))?;
+    }
+    std::fs::rename(staged, target)
+        .map_err(|e| AnimateError::io(target, "cannot move output into place", e))
+}
+
+/// PsM over the whole clip, `chunk` model frames at a time, its state carried across.
+/// Returns the rotation vectors and the peak bytes of its buffers.
+#[allow(clippy::too_many_arguments)]
+fn run_psm(
+    psm: &Psm,
+    mels: usize,
+    samples: &[f32],
+    speech: &Path,
+    model: Timeline,
+    chunk: usize,
+    plan: SegmentPlan,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<(Vec<[f64; 3]>, usize)> {
+    // PsM's input as hava-train defines it: librosa-exact log-mel, 16 kHz, n_fft 512,
+    // hop 160, window 400, interpolated to one row per model frame.
+    let backend = LogMel::new(MelConfig {
+        n_mels: mels,
+        ..MelConfig::default()
+    })
+    .map_err(|e| AnimateError::Features {
+        audio: speech.to_path_buf(),
+        backend: "log-mel (pose module input)".into(),
+        message: e.to_string(),
+    })?;
+    let mut stream = FeatureStream::new(&backend, samples, speech, plan)?;
+    let mut state = psm.zero_state(1)?;
+    let mut rows = Vec::new();
+    let mut rotvecs = Vec::with_capacity(model.frames);
+    let mut peak = 0;
+    for start in (0..model.frames).step_by(chunk) {
+        let range = start..(start + chunk).min(model.frames);
+        let len = range.len();
+        frame_rows(&mut stream, range.clone(), model, &mut rows)?;
+        let x =
+            Tensor::from_slice(&rows, (1, len, mels), &Device::Cpu).map_err(ModelError::from)?;
+        let y = psm.forward_chunk(&x, &mut state)?;
+        let values = y
+            .flatten_all()
+            .and_then(|t| t.to_vec1::<f32>())
+            .map_err(ModelError::from)?;
+        if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+            return Err(AnimateError::NonFinite {
+                checkpoint: PathBuf::new(),
+                what: "the pose module",
+                frame: start + i / 3,
+            });
+        }
+        rotvecs.extend(
+            values
+                .chunks_exact(3)
+                .map(|r| [f64::from(r[0]), f64::from(r[1]), f64::from(r[2])]),
+        );
+        peak = peak.max(4 * (rows.capacity() + values.len()) + stream.peak_bytes());
+        progress(Progress {
+            stage: Stage::Pose,
+            done: range.end as u64,
+            total: model.frames as u64,
+        });
+    }
+    Ok((rotvecs, peak))
+}

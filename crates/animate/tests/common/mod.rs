@@ -1,0 +1,215 @@
+//! Shared test helpers: synthetic speech as a wav, tiny seeded checkpoints made through
+//! hava-model's own API, the default face, and the one-pass reference pipeline built from
+//! hava-features / hava-model directly (not from this crate's chunked code).
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+
+use hava_mesh::Mesh;
+use hava_model::checkpoint::{CheckpointMeta, save, varmap_tensors};
+use hava_model::{Device, ModelConfig, Psm, Stage1, Tensor, VarMap};
+
+pub const SR: u32 = 16_000;
+
+pub fn default_face() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/face/canonical_face.obj")
+}
+
+pub fn flame_sample() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/assets/flame/FLAME_sample.ply")
+}
+
+/// A 16-bit PCM mono wav.
+pub fn write_wav(path: &Path, samples: &[f32], rate: u32) {
+    let data_len = (samples.len() * 2) as u32;
+    let mut b = Vec::with_capacity(44 + samples.len() * 2);
+    b.extend_from_slice(b"RIFF");
+    b.extend_from_slice(&(36 + data_len).to_le_bytes());
+    b.extend_from_slice(b"WAVEfmt ");
+    b.extend_from_slice(&16u32.to_le_bytes());
+    b.extend_from_slice(&1u16.to_le_bytes());
+    b.extend_from_slice(&1u16.to_le_bytes());
+    b.extend_from_slice(&rate.to_le_bytes());
+    b.extend_from_slice(&(rate * 2).to_le_bytes());
+    b.extend_from_slice(&2u16.to_le_bytes());
+    b.extend_from_slice(&16u16.to_le_bytes());
+    b.extend_from_slice(b"data");
+    b.extend_from_slice(&data_len.to_le_bytes());
+    for s in samples {
+        b.extend_from_slice(&((s.clamp(-1.0, 1.0) * 32767.0).round() as i16).to_le_bytes());
+    }
+    std::fs::write(path, b).unwrap();
+}
+
+/// Speech-like audio: a gliding harmonic voice with syllable-rate loudness changes and a
+/// little seeded noise, so features and poses vary over time.
+pub fn synthetic_speech(seconds: f64, seed: u64) -> Vec<f32> {
+    let n = (seconds * f64::from(SR)) as usize;
+    let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    let mut phase = 0.0f64;
+    (0..n)
+        .map(|i| {
+            let t = i as f64 / f64::from(SR);
+            let f0 = 120.0 + 40.0 * (2.0 * std::f64::consts::PI * 0.7 * t).sin();
+            phase += 2.0 * std::f64::consts::PI * f0 / f64::from(SR);
+            let envelope = 0.5 + 0.5 * (2.0 * std::f64::consts::PI * 4.0 * t).sin();
+            let voice: f64 = (1..6).map(|h| (phase * h as f64).sin() / h as f64).sum();
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            let noise = ((s >> 40) as f64 / (1u64 << 24) as f64) * 2.0 - 1.0;
+            (0.25 * envelope * voice + 0.01 * noise) as f32
+        })
+        .collect()
+}
+
+/// A wav of synthetic speech in `dir`.
+pub fn speech_file(dir: &Path, name: &str, seconds: f64, seed: u64) -> PathBuf {
+    let path = dir.join(name);
+    write_wav(&path, &synthetic_speech(seconds, seed), SR);
+    path
+}
+
+/// Tiny widths, log-mel features (16 bands) for stage 1, 16 mels for PsM.
+pub fn tiny_config() -> ModelConfig {
+    ModelConfig::from_toml_str(
+        r#"
+[features]
+backend = "log-mel"
+dim = 16
+window = 16
+[features.settings]
+n_mels = 16
+[alm]
+conv_channels = 8
+hidden = 16
+linear_layers = 2
+c_local = 4
+[agm]
+conv_filters = [8, 8]
+hidden = 16
+out = 8
+[mlm]
+frequencies = 4
+[fsm]
+layers = 2
+hidden = 8
+[psm]
+mels = 16
+conv_layers = 2
+conv_channels = 8
+lstm_layers = 2
+lstm_hidden = 8
+"#,
+        "tiny test config",
+    )
+    .unwrap()
+}
+
+/// The documented default widths with an 80-band log-mel front end.
+pub fn default_width_config() -> ModelConfig {
+    ModelConfig::from_toml_str(
+        "[features]\nbackend = \"log-mel\"\ndim = 80\nwindow = 16\n[features.settings]\nn_mels = 80\n",
+        "default-width test config",
+    )
+    .unwrap()
+}
+
+/// A checkpoint with seeded random weights (every weight redrawn at a scale where it
+/// matters, so PsM's zero-initialised output layer moves the head) for `template`.
+pub fn make_checkpoint(path: &Path, template: &Mesh, cfg: &ModelConfig, seed: u64, with_psm: bool) {
+    let csr = template.neighbours().unwrap();
+    let varmap = VarMap::new();
+    let vb = hava_model::init::seeded_var_builder(&varmap, seed, &Device::Cpu);
+    Stage1::new(cfg, &csr.offsets, &csr.indices, vb.clone()).unwrap();
+    if with_psm {
+        Psm::new(cfg, vb.pp("psm")).unwrap();
+    }
+    hava_engine::testing::redraw_weights(&varmap, seed).unwrap();
+    let meta = CheckpointMeta {
+        config: cfg.clone(),
+        vertex_count: template.num_vertices(),
+        topology_hash: template.topology_hash(),
+        provenance: serde_json::json!({"tool": "hava-animate tests", "mesh_fps": 60.0}),
+    };
+    save(path, &meta, &varmap_tensors(&varmap)).unwrap();
+}
+
+/// One-pass reference: stage-1 vertices `(T, N, 3)` and PsM rotation vectors `(T, 3)` of the
+/// whole clip at 60 fps, with hava-features' `mesh_windows` and hava-model's networks.
+pub fn one_pass(checkpoint: &Path, template: &Mesh, speech: &Path) -> (Vec<f32>, Vec<f32>) {
+    let ck = hava_model::Checkpoint::load(checkpoint, &Default::default(), &Device::Cpu).unwrap();
+    let cfg = &ck.meta.config;
+    let samples = hava_audio::load_mono(speech, Some(SR)).unwrap().samples;
+    let frames = (samples.len() as f64 * 60.0 / f64::from(SR)).floor() as usize;
+    let backend = hava_features::open_from_config(&cfg.features, None).unwrap();
+    let features = backend.extract(&samples).unwrap();
+    let windows = hava_features::mesh_windows(
+        &features,
+        backend.fps(),
+        60.0,
+        Some(frames),
+        cfg.features.window,
+    )
+    .unwrap();
+    let csr = template.neighbours().unwrap();
+    let stage1 = ck.stage1(&csr.offsets, &csr.indices).unwrap();
+    let t = Tensor::from_slice(
+        template.vertices.as_flattened(),
+        (template.num_vertices(), 3),
+        &Device::Cpu,
+    )
+    .unwrap();
+    let face = stage1
+        .forward(&windows.to_tensor(&Device::Cpu).unwrap(), &t)
+        .unwrap()
+        .flatten_all()
+        .unwrap()
+        .to_vec1::<f32>()
+        .unwrap();
+    let mel = hava_features::backends::LogMel::new(hava_audio::mel::MelConfig {
+        n_mels: cfg.psm.mels,
+        ..Default::default()
+    })
+    .unwrap();
+    use hava_features::SpeechFeatures;
+    let mels = mel.extract(&samples).unwrap();
+    let aligned =
+        hava_audio::align::interpolate_features(&mels, mel.fps(), 60.0, Some(frames)).unwrap();
+    let x =
+        Tensor::from_slice(aligned.as_slice(), (1, frames, cfg.psm.mels), &Device::Cpu).unwrap();
+    let pose = ck
+        .psm()
+        .unwrap()
+        .forward(&x)
+        .unwrap()
+        .flatten_all()
+        .unwrap()
+        .to_vec1::<f32>()
+        .unwrap();
+    (face, pose)
+}
+
+pub fn read_npy(path: &Path) -> (Vec<usize>, Vec<f32>) {
+    let a = hava_io::NpyArray::read(path).unwrap();
+    (a.shape().to_vec(), a.to_f32_vec().unwrap())
+}
+
+pub fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
+    assert_eq!(a.len(), b.len(), "compared arrays differ in length");
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f32::max)
+}
+
+/// Options for a quick run in `out`: npy only, tiny chunks.
+pub fn quick_options(speech: &Path, model: &Path, out: &Path) -> hava_animate::AnimateOptions {
+    let mut o = hava_animate::AnimateOptions::new(speech);
+    o.template = Some(default_face());
+    o.model = Some(model.to_path_buf());
+    o.out = out.to_path_buf();
+    o.formats = hava_animate::Format::parse_list("npy").unwrap();
+    o.chunk_frames = 16;
+    o
+}

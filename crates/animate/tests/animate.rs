@@ -556,3 +556,63 @@ fn missing_default_model_says_how_to_get_one() {
             .ends_with("canonical_face.obj")
     );
 }
+
+#[test]
+fn head_rigs_come_from_the_template_rig_or_the_default_pivot() {
+    use hava_animate::PoseWeights;
+    use hava_animate::template::{find_rig, head_rig};
+    // Default face: rig.toml beside it puts neck_pivot at (0, 0.006731, -0.024359) moved
+    // by (0, -50, -20) mm, and the face is a mask without a neck, so it turns rigidly.
+    let face = Mesh::load(default_face()).unwrap();
+    let rig = find_rig(&default_face(), face.num_vertices(), None)
+        .unwrap()
+        .expect("rig.toml beside the face");
+    let head = head_rig(&face, Some(&rig), &PoseWeights::Auto).unwrap();
+    let expected = [0.0f32, 0.006731 - 0.050, -0.024359 - 0.020];
+    for a in 0..3 {
+        assert!(
+            (head.pivot[a] - expected[a]).abs() < 1e-5,
+            "{:?} vs {expected:?}",
+            head.pivot
+        );
+    }
+    assert!(head.weights.is_none(), "{}", head.description);
+    // No rig: hava-pose's default pivot and the height falloff.
+    let bare = head_rig(&face, None, &PoseWeights::Auto).unwrap();
+    assert_eq!(
+        bare.pivot,
+        hava_pose::default_pivot(&face.vertices).unwrap()
+    );
+    let w = bare.weights.unwrap();
+    assert!(w.iter().any(|&x| x == 1.0) && w.iter().fold(1.0f32, |a, &b| a.min(b)) < 0.25);
+    // FLAME with hava-synth's rig: the neck region gets reduced weights.
+    let flame = flame_sample();
+    let flame_rig = Path::new(env!("CARGO_MANIFEST_DIR")).join("../synth/rigs/flame.toml");
+    if !flame.exists() || !flame_rig.exists() {
+        eprintln!(
+            "SKIPPED: FLAME head rig: {} or {} not found",
+            flame.display(),
+            flame_rig.display()
+        );
+        return;
+    }
+    let mesh = Mesh::load(&flame).unwrap();
+    let rig = find_rig(&flame, mesh.num_vertices(), Some(&flame_rig))
+        .unwrap()
+        .unwrap();
+    let head = head_rig(&mesh, Some(&rig), &PoseWeights::Auto).unwrap();
+    let w = head.weights.expect("FLAME has a neck: weights fall off");
+    let lowest = (0..w.len())
+        .min_by(|&a, &b| mesh.vertices[a][1].total_cmp(&mesh.vertices[b][1]))
+        .unwrap();
+    assert!(
+        (w[lowest] - 0.2).abs() < 1e-6,
+        "lowest vertex weight {}",
+        w[lowest]
+    );
+    let top = (0..w.len())
+        .max_by(|&a, &b| mesh.vertices[a][1].total_cmp(&mesh.vertices[b][1]))
+        .unwrap();
+    assert_eq!(w[top], 1.0);
+    assert!(head.pivot[1] < mesh.vertices[top][1] && head.pivot[1] > mesh.vertices[lowest][1]);
+}

@@ -584,7 +584,7 @@ fn head_rigs_come_from_the_template_rig_or_the_default_pivot() {
         hava_pose::default_pivot(&face.vertices).unwrap()
     );
     let w = bare.weights.unwrap();
-    assert!(w.iter().any(|&x| x == 1.0) && w.iter().fold(1.0f32, |a, &b| a.min(b)) < 0.25);
+    assert!(w.contains(&1.0) && w.iter().fold(1.0f32, |a, &b| a.min(b)) < 0.25);
     // FLAME with hava-synth's rig: the neck region gets reduced weights.
     let flame = flame_sample();
     let flame_rig = Path::new(env!("CARGO_MANIFEST_DIR")).join("../synth/rigs/flame.toml");

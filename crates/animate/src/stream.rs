@@ -4,8 +4,8 @@
 //! A backend whose frames sit on a whole number of samples (log-mel: `hop_length`;
 //! Whisper: 320) is run on segments of the audio, each widened by a context margin on both
 //! sides; only frames at least a margin away from a cut are used. For log-mel the margin
-//! covers the FFT window (`n_fft / 2`), so every used frame is bit-for-bit the one-pass
-//! frame. For Whisper (whose attention spans its 30 s window) one segment is one encoder
+//! covers the FFT window (`n_fft / 2`), so every used frame is the one-pass frame (the
+//! whole pipeline agrees with one pass to within 1e-6 in the tests). For Whisper (whose attention spans its 30 s window) one segment is one encoder
 //! window and the 2 s margin keeps used frames clear of the window edges, as Whisper's own
 //! stitching does. Precomputed features (a file per sequence) are read whole.
 //!

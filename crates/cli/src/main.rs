@@ -2,6 +2,7 @@
 //! one clear message and a non-zero exit. No pipeline logic lives here.
 
 mod commands;
+mod progress;
 
 use std::io::IsTerminal;
 use std::process::ExitCode;
@@ -28,10 +29,24 @@ struct Cli {
 enum Command {
     /// Describe files: audio, meshes, npy/npz arrays, pickles.
     Info(commands::info::InfoArgs),
-    /// Dataset tools: check.
+    /// Fetch and verify the pretrained speech model (Whisper base) into the cache.
+    Setup(commands::setup::SetupArgs),
+    /// Dataset tools: check, synth.
     Data(commands::data::DataArgs),
+    /// Train stage 1 (face motion) or stage 2 (head pose) on a dataset.
+    Train(commands::train::TrainArgs),
+    /// Attach head pose tracks from 2D face trackers to a dataset (pose augmentation).
+    AugmentPose(commands::augment::AugmentArgs),
+    /// Precompute speech-content features for a dataset.
+    Features(commands::features::FeaturesArgs),
+    /// Evaluate checkpoints and baselines with the paper's metrics.
+    Eval(commands::eval::EvalArgs),
     /// Model tools: summary.
     Model(commands::model::ModelArgs),
+    /// Benchmark the inference engine against the generic path and PyTorch.
+    Bench(commands::bench::BenchArgs),
+    /// Transcribe speech with Whisper base (checks the speech model).
+    Transcribe(commands::transcribe::TranscribeArgs),
 }
 
 fn init_logging(verbose: u8) {
@@ -56,8 +71,15 @@ fn main() -> ExitCode {
     init_logging(cli.verbose);
     let result = match cli.command {
         Command::Info(args) => commands::info::run(&args),
+        Command::Setup(args) => commands::setup::run(&args),
         Command::Data(args) => commands::data::run(&args),
+        Command::Train(args) => commands::train::run(&args),
+        Command::AugmentPose(args) => commands::augment::run(&args),
+        Command::Features(args) => commands::features::run(&args),
+        Command::Eval(args) => commands::eval::run(&args),
         Command::Model(args) => commands::model::run(&args),
+        Command::Bench(args) => commands::bench::run(&args),
+        Command::Transcribe(args) => commands::transcribe::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -16,6 +16,8 @@ pub enum DataCommand {
     /// Validate a dataset (VOCASET, FaceFormer/CodeTalker or MeshTalk layout) and report
     /// subjects, sequences, frames, missing files, duration and vertex-count mismatches, NaNs.
     Check(CheckArgs),
+    /// Generate a synthetic talking-head corpus (FaceFormer layout plus pose tracks).
+    Synth(super::synth::SynthArgs),
 }
 
 #[derive(Args)]
@@ -33,6 +35,7 @@ pub struct CheckArgs {
 pub fn run(args: &DataArgs) -> Result<()> {
     match &args.command {
         DataCommand::Check(check) => run_check(check),
+        DataCommand::Synth(synth) => super::synth::run(synth),
     }
 }
 

@@ -1,5 +1,13 @@
 //! One module per subcommand.
 
+pub mod augment;
+pub mod bench;
 pub mod data;
+pub mod eval;
+pub mod features;
 pub mod info;
 pub mod model;
+pub mod setup;
+pub mod synth;
+pub mod train;
+pub mod transcribe;

@@ -1,0 +1,73 @@
+//! `hava features DIR`: precompute speech-content features for every sequence of a
+//! dataset, so training and evaluation do not rerun the encoder.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::Args;
+use hava::features::precompute::{self, AudioSource, FeatureJob};
+
+use crate::progress;
+
+#[derive(Args)]
+pub struct FeaturesArgs {
+    /// The dataset folder (any layout `hava data check` accepts).
+    pub dir: PathBuf,
+    /// Feature backend: whisper-base or log-mel.
+    #[arg(long, default_value = "whisper-base")]
+    pub backend: String,
+    /// Output folder (default: DIR/features/BACKEND, where training looks for them).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Cache folder holding the speech model (see `hava setup`).
+    #[arg(long)]
+    pub cache_dir: Option<PathBuf>,
+}
+
+pub fn run(args: &FeaturesArgs) -> Result<()> {
+    let dataset = hava::data::Dataset::open(&args.dir)?;
+    let cache = hava::features::setup::resolve_cache_dir(args.cache_dir.as_deref())?;
+    let dim = match args.backend.as_str() {
+        "whisper-base" => 512,
+        _ => 80,
+    };
+    let features =
+        hava::features::open_backend(&args.backend, dim, &Default::default(), Some(&cache))?;
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| args.dir.join("features").join(&args.backend));
+    // One sequence at a time, so memory holds one clip's audio, not the dataset's.
+    let bar = progress::bar(dataset.len() as u64, "features");
+    let (mut computed, mut skipped, mut audio_seconds, mut compute_seconds) = (0, 0, 0.0, 0.0);
+    for (seq, info) in dataset.sequences().iter().enumerate() {
+        bar.set_message(info.key());
+        let audio = dataset
+            .audio(seq)
+            .with_context(|| format!("sequence {}", info.key()))?;
+        let job = FeatureJob {
+            name: info.key(),
+            audio: AudioSource::Samples {
+                samples: audio.samples,
+                sample_rate: audio.sample_rate,
+            },
+        };
+        let summary = precompute::precompute(features.as_ref(), &[job], &out, &mut |_| {})?;
+        computed += summary.computed;
+        skipped += summary.skipped;
+        audio_seconds += summary.audio_seconds;
+        compute_seconds += summary.compute_seconds;
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    println!(
+        "{} features in {}: {} computed, {} already there, {:.1} s of audio in {:.1} s",
+        args.backend,
+        out.display(),
+        computed,
+        skipped,
+        audio_seconds,
+        compute_seconds
+    );
+    Ok(())
+}

@@ -1,0 +1,67 @@
+//! `hava data synth`: a synthetic talking-head corpus (espeak-ng speech, phoneme-driven
+//! visemes on a rigged template, blinks, prosody-driven head pose) in the FaceFormer layout.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use clap::Args;
+use hava::synth::SynthOptions;
+
+use crate::progress;
+
+#[derive(Args)]
+pub struct SynthArgs {
+    /// Template mesh (OBJ/PLY).
+    #[arg(long)]
+    pub template: PathBuf,
+    /// Rig description (TOML) for the template.
+    #[arg(long)]
+    pub rig: PathBuf,
+    /// Region masks the rig refers to (FLAME_masks.pkl for the FLAME rig).
+    #[arg(long)]
+    pub regions: Option<PathBuf>,
+    /// Output dataset folder.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Sentences per subject.
+    #[arg(long, default_value_t = 40)]
+    pub sentences: usize,
+    /// espeak-ng voices, comma separated (e.g. en-us,fr-fr+m1); default: 10 voices in 5 languages.
+    #[arg(long, value_delimiter = ',')]
+    pub voices: Vec<String>,
+    /// Subjects (template shapes) per voice.
+    #[arg(long, default_value_t = 1)]
+    pub subjects_per_voice: usize,
+    /// Mesh frame rate.
+    #[arg(long, default_value_t = 60.0)]
+    pub fps: f64,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+pub fn run(args: &SynthArgs) -> Result<()> {
+    let mut options = SynthOptions::new(args.template.clone(), args.rig.clone(), args.out.clone());
+    options.regions = args.regions.clone();
+    options.sentences = args.sentences;
+    options.voices = args.voices.clone();
+    options.subjects_per_voice = args.subjects_per_voice;
+    options.fps = args.fps;
+    options.seed = args.seed;
+    let bar = progress::bar(0, "synth");
+    let summary = hava::synth::generate(&options, &mut |p| {
+        bar.set_length(p.total as u64);
+        bar.set_position(p.done as u64);
+        bar.set_message(p.item.to_string());
+    })?;
+    bar.finish_and_clear();
+    println!(
+        "{}: {} subjects, {} sequences, {} frames, {:.1} s of speech in {:.1} s",
+        args.out.display(),
+        summary.subjects.len(),
+        summary.sequences,
+        summary.frames,
+        summary.audio_seconds,
+        summary.elapsed_seconds
+    );
+    Ok(())
+}

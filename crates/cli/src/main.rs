@@ -27,6 +27,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Animate a talking head from speech: mesh sequences, npy, GLB, preview video.
+    Animate(commands::animate::AnimateArgs),
     /// Describe files: audio, meshes, npy/npz arrays, pickles.
     Info(commands::info::InfoArgs),
     /// Fetch and verify the pretrained speech model (Whisper base) into the cache.
@@ -70,6 +72,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     init_logging(cli.verbose);
     let result = match cli.command {
+        Command::Animate(args) => commands::animate::run(&args),
         Command::Info(args) => commands::info::run(&args),
         Command::Setup(args) => commands::setup::run(&args),
         Command::Data(args) => commands::data::run(&args),

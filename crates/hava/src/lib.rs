@@ -1,4 +1,5 @@
 //! hava: speech in, an animated 3D talking head with controllable head pose out.
+//! [`animate`] is the whole pipeline in one call (`hava animate`).
 //!
 //! The modules follow the pipeline: [`audio`] (decode, resample, features) -> [`model`]
 //! (stage 1 face motion, stage 2 head pose) -> [`pose`] (applied to the mesh) -> export.
@@ -11,6 +12,7 @@
 //!
 //! Each module is its own crate so that it can be built, tested and read on its own.
 
+pub use hava_animate as animate;
 pub use hava_audio as audio;
 pub use hava_augment as augment;
 pub use hava_data as data;

@@ -1,5 +1,6 @@
 //! One module per subcommand.
 
+pub mod animate;
 pub mod augment;
 pub mod bench;
 pub mod data;

@@ -1,12 +1,8 @@
-//! Atomic file writes: write to a temporary name in the target's directory, then rename,
-//! so a reader (or a crash) never sees a half-written picture under the final name.
+//! Temporary names for atomic writes of videos: ffmpeg picks its container from the file
+//! extension, so the temporary name keeps it. (Plain file writes use `hava_io::atomic`.)
 
-use std::fs::File;
-use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
-
-use crate::error::{RenderError, Result};
 
 static TEMP_COUNTER: AtomicU64 = AtomicU64::new(0);
 
@@ -27,24 +23,4 @@ pub(crate) fn temp_path_for(path: &Path) -> PathBuf {
         None => format!(".{stem}.tmp-{}-{unique}", std::process::id()),
     };
     path.with_file_name(name)
-}
-
-/// Writes `path` atomically; `write` receives a buffered writer on the temporary file.
-pub(crate) fn write_atomically(
-    path: &Path,
-    write: impl FnOnce(&mut BufWriter<File>) -> std::io::Result<()>,
-) -> Result<()> {
-    let temp = temp_path_for(path);
-    let result = (|| {
-        let mut writer = BufWriter::new(File::create(&temp)?);
-        write(&mut writer)?;
-        writer.flush()?;
-        writer.get_ref().sync_all()?;
-        std::fs::rename(&temp, path)
-    })();
-    if let Err(source) = result {
-        let _ = std::fs::remove_file(&temp);
-        return Err(RenderError::io(path, source));
-    }
-    Ok(())
 }

@@ -5,8 +5,8 @@
 use std::io::Write;
 use std::path::Path;
 
-use crate::atomic::write_atomically;
 use crate::error::{RenderError, Result};
+use hava_io::atomic::write_atomically;
 
 /// Largest accepted side in pixels; keeps a typo (or a wrapped negative number) from
 /// asking for gigabytes.
@@ -204,6 +204,7 @@ impl RgbaImage {
             self.write_png_to(w)
                 .map_err(|e| std::io::Error::other(format!("PNG encoding failed: {e}")))
         })
+        .map_err(|source| RenderError::io(path, source))
     }
 
     fn write_png_to(&self, w: impl Write) -> std::result::Result<(), png::EncodingError> {

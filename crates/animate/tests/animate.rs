@@ -372,6 +372,11 @@ fn every_format_is_written_and_reads_back() {
             assert!(text.contains("video") && text.contains("audio"), "{text}");
         }
     } else {
+        // .ci/run sets this: in CI a missing tool is a failure, not a skip.
+        assert!(
+            std::env::var_os("HAVA_REQUIRE_TOOLS").is_none(),
+            "HAVA_REQUIRE_TOOLS is set but a required tool is missing (mp4 check, ffmpeg not installed)"
+        );
         eprintln!("SKIPPED: mp4 check, ffmpeg not installed (PNG frames checked below)");
     }
     // Without ffmpeg (here: forced) the preview is PNG frames, and the report says so.

@@ -21,6 +21,11 @@ fn model() -> Option<&'static WhisperModel> {
         })
         .as_ref()
         .or_else(|| {
+            // .ci/run sets this: in CI a missing tool is a failure, not a skip.
+            assert!(
+                std::env::var_os("HAVA_REQUIRE_TOOLS").is_none(),
+                "HAVA_REQUIRE_TOOLS is set but a required tool is missing (Whisper base weights not installed)"
+            );
             eprintln!("SKIPPED: Whisper base weights not installed: run `hava setup` (or set HAVA_CACHE_DIR)");
             None
         })
@@ -54,6 +59,11 @@ fn transcribes_espeak_speech() {
         .arg(sentence)
         .status();
     if !matches!(status, Ok(s) if s.success()) {
+        // .ci/run sets this: in CI a missing tool is a failure, not a skip.
+        assert!(
+            std::env::var_os("HAVA_REQUIRE_TOOLS").is_none(),
+            "HAVA_REQUIRE_TOOLS is set but a required tool is missing (espeak-ng is not installed)"
+        );
         eprintln!("SKIPPED: espeak-ng is not installed (apt-get install -y espeak-ng)");
         return;
     }

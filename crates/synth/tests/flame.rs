@@ -44,6 +44,11 @@ fn espeak_ok() -> bool {
     if espeak::is_available() {
         true
     } else {
+        // .ci/run sets this: in CI a missing tool is a failure, not a skip.
+        assert!(
+            std::env::var_os("HAVA_REQUIRE_TOOLS").is_none(),
+            "HAVA_REQUIRE_TOOLS is set but a required tool is missing (espeak-ng not available)"
+        );
         eprintln!(
             "SKIPPED: espeak-ng not available ({}); install the Debian package espeak-ng",
             espeak::sample_rate().unwrap_err()

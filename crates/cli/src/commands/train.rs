@@ -93,9 +93,10 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         summary.steps,
         summary.epochs_completed,
         summary.epochs,
+        // Epochs count from 0 inside the run, from 1 in what people read.
         summary
             .best_epoch
-            .map_or("-".to_string(), |e| e.to_string()),
+            .map_or("-".to_string(), |e| (e + 1).to_string()),
         summary.baseline_val.total,
         summary.frames_per_second
     );

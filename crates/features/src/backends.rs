@@ -475,6 +475,16 @@ pub fn open_backend(
     }
 }
 
+/// The values per frame a computing backend gives with its default settings (`None` for
+/// the precomputed backends, whose width is whatever their files hold).
+pub fn default_dim(backend: &str) -> Option<usize> {
+    match backend {
+        "log-mel" => Some(MelConfig::default().n_mels),
+        "whisper-base" => Some(whisper::WhisperDims::base().n_audio_state),
+        _ => None,
+    }
+}
+
 /// [`open_backend`] for a model config's `[features]` section.
 pub fn open_from_config(
     config: &hava_model::config::FeatureConfig,

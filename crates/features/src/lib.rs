@@ -16,6 +16,6 @@ pub mod transcribe;
 pub mod whisper;
 pub mod windows;
 
-pub use backends::{SpeechFeatures, open_backend, open_from_config};
+pub use backends::{SpeechFeatures, default_dim, open_backend, open_from_config};
 pub use error::{Error, Result};
 pub use windows::{FeatureWindows, mesh_windows};

@@ -246,3 +246,18 @@ fn precompute_reports_unreadable_audio_with_its_path() {
         .to_string();
     assert!(err.contains("/nonexistent/speech.wav"), "{err}");
 }
+
+#[test]
+fn default_dim_is_what_each_computing_backend_gives_with_default_settings() {
+    let empty = toml::Table::new();
+    for backend in ["log-mel", "whisper-base"] {
+        let dim = hava_features::default_dim(backend).expect("a computing backend");
+        // Whisper's weights load on first use, so opening needs no `hava setup`.
+        let opened =
+            hava_features::open_backend(backend, dim, &empty, Some(Path::new("/nonexistent")))
+                .unwrap_or_else(|e| panic!("{backend}: {e}"));
+        assert_eq!(opened.dim(), dim, "{backend}");
+    }
+    assert_eq!(hava_features::default_dim("precomputed"), None);
+    assert_eq!(hava_features::default_dim("no-such-backend"), None);
+}

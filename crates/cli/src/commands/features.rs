@@ -27,10 +27,12 @@ pub struct FeaturesArgs {
 pub fn run(args: &FeaturesArgs) -> Result<()> {
     let dataset = hava::data::Dataset::open(&args.dir)?;
     let cache = hava::features::setup::resolve_cache_dir(args.cache_dir.as_deref())?;
-    let dim = match args.backend.as_str() {
-        "whisper-base" => 512,
-        _ => 80,
-    };
+    let dim = hava::features::default_dim(&args.backend).with_context(|| {
+        format!(
+            "--backend {}: only computing backends (whisper-base, log-mel) can be precomputed",
+            args.backend
+        )
+    })?;
     let features =
         hava::features::open_backend(&args.backend, dim, &Default::default(), Some(&cache))?;
     let out = args

@@ -33,10 +33,18 @@ struct LstmLayer {
     in_dim: usize,
 }
 
+/// `psm.input_norm.{mean,std}` when the weights carry them: `(x - mean) * inv_std`.
+#[derive(Debug, Clone)]
+struct InputNorm {
+    mean: Vec<f32>,
+    inv_std: Vec<f32>,
+}
+
 /// Stage 2 on plain f32 buffers. Built once per set of weights; one [`PsmStream`] per clip.
 #[derive(Debug, Clone)]
 pub struct PsmEngine {
     cfg: PsmConfig,
+    norm: Option<InputNorm>,
     convs: Vec<Conv>,
     lstm: Vec<LstmLayer>,
     out: Dense,
@@ -61,6 +69,8 @@ pub struct PsmStream {
     seq_b: Vec<f32>,
     /// Unused padding scratch of [`Conv::forward`] (the convolutions here are unpadded).
     pad: Vec<f32>,
+    /// `(T, M)`: the normalised chunk when there is no convolution to hold it.
+    normalized: Vec<f32>,
     frames: usize,
 }
 
@@ -84,7 +94,8 @@ impl PsmStream {
             + self.gates.capacity()
             + self.seq_a.capacity()
             + self.seq_b.capacity()
-            + self.pad.capacity())
+            + self.pad.capacity()
+            + self.normalized.capacity())
     }
 }
 
@@ -98,6 +109,22 @@ impl PsmEngine {
     pub fn new(cfg: &ModelConfig, weights: &NamedWeights) -> Result<Self> {
         cfg.validate().map_err(EngineError::Config)?;
         let p = cfg.psm.clone();
+        let norm = if weights.contains(&format!("psm.{}", hava_model::psm::INPUT_MEAN)) {
+            let get = |what: &str| weights.get(&format!("psm.{what}"), &[p.mels]);
+            let std = get(hava_model::psm::INPUT_STD)?;
+            if let Some(v) = std.iter().find(|v| **v <= 0.0) {
+                return Err(EngineError::Weights(format!(
+                    "'psm.{}' holds {v}; every band's standard deviation must be positive",
+                    hava_model::psm::INPUT_STD
+                )));
+            }
+            Some(InputNorm {
+                mean: get(hava_model::psm::INPUT_MEAN)?,
+                inv_std: std.iter().map(|s| 1.0 / s).collect(),
+            })
+        } else {
+            None
+        };
         let mut convs = Vec::with_capacity(p.conv_layers);
         let mut width = p.mels;
         for k in 0..p.conv_layers {
@@ -132,6 +159,7 @@ impl PsmEngine {
         let out = Dense::load(weights, "psm.out", width, 3)?;
         Ok(Self {
             cfg: p,
+            norm,
             convs,
             lstm,
             out,
@@ -193,6 +221,7 @@ impl PsmEngine {
             seq_a: Vec::new(),
             seq_b: Vec::new(),
             pad: Vec::new(),
+            normalized: Vec::new(),
             frames: 0,
         }
     }
@@ -265,14 +294,32 @@ impl PsmEngine {
             seq_a,
             seq_b,
             pad,
+            normalized,
             frames,
         } = stream;
 
-        // Convolutions: buffer k holds [context | chunk] of layer k's input.
-        if let Some(first) = conv_in.first_mut() {
-            first.resize((ctx + t) * m, 0.0);
-            first[ctx * m..].copy_from_slice(mels);
+        // The chunk's input rows: the first convolution's buffer behind its context, or
+        // (no convolution) their own buffer when they are normalised.
+        let input_rows: &mut [f32] = match conv_in.first_mut() {
+            Some(first) => {
+                first.resize((ctx + t) * m, 0.0);
+                &mut first[ctx * m..]
+            }
+            None => {
+                normalized.resize(t * m, 0.0);
+                &mut normalized[..]
+            }
+        };
+        input_rows.copy_from_slice(mels);
+        if let Some(norm) = &self.norm {
+            for row in input_rows.chunks_exact_mut(m) {
+                for ((x, mu), s) in row.iter_mut().zip(&norm.mean).zip(&norm.inv_std) {
+                    *x = (*x - mu) * s;
+                }
+            }
         }
+
+        // Convolutions: buffer k holds [context | chunk] of layer k's input.
         for (k, conv) in self.convs.iter().enumerate() {
             let (cur, rest) = conv_in[k..].split_first_mut().expect("one buffer per conv");
             let c_out = conv.out_dim;
@@ -299,7 +346,7 @@ impl PsmEngine {
         let hd = self.cfg.lstm_hidden;
         let g4 = 4 * hd;
         let first: &[f32] = if self.convs.is_empty() {
-            mels
+            &normalized[..]
         } else {
             conv_out
         };

@@ -107,6 +107,30 @@ pub fn reference_psm(cfg: &ModelConfig, seed: u64) -> Result<(Psm, VarMap)> {
     Ok((model, varmap))
 }
 
+/// [`reference_psm`]'s weights plus input statistics `psm.input_norm.{mean,std}`; returns
+/// the normalising model, the same weights without normalisation, and the VarMap.
+pub fn reference_psm_normalized(
+    cfg: &ModelConfig,
+    seed: u64,
+    mean: &[f32],
+    std: &[f32],
+) -> Result<(Psm, Psm, VarMap)> {
+    let (plain, varmap) = reference_psm(cfg, seed)?;
+    {
+        let mut data = varmap.data().lock().unwrap_or_else(|p| p.into_inner());
+        for (name, v) in [
+            (hava_model::psm::INPUT_MEAN, mean),
+            (hava_model::psm::INPUT_STD, std),
+        ] {
+            let t = Tensor::from_slice(v, v.len(), &Device::Cpu)?;
+            data.insert(format!("psm.{name}"), candle_core::Var::from_tensor(&t)?);
+        }
+    }
+    let vb = hava_model::init::seeded_var_builder(&varmap, seed, &Device::Cpu);
+    let normalized = Psm::new(cfg, vb.pp("psm"))?;
+    Ok((normalized, plain, varmap))
+}
+
 /// Log-mel-like frames `(frames, mels)`: values in [-4, 0), seeded.
 pub fn random_mels(mels: usize, frames: usize, seed: u64) -> Vec<f32> {
     pseudo_random(frames * mels, seed)

@@ -26,6 +26,11 @@ impl NamedWeights {
         )
     }
 
+    /// Whether a tensor named `name` is present.
+    pub fn contains(&self, name: &str) -> bool {
+        self.tensors.contains_key(name)
+    }
+
     /// The values of `name`, which must have shape `dims`, row-major.
     pub fn get(&self, name: &str, dims: &[usize]) -> Result<Vec<f32>> {
         let t = self

@@ -2,7 +2,9 @@
 //! default widths: one pass, chunked streaming over uneven chunks on both sides, odd
 //! shapes, and bad input.
 
-use hava_engine::testing::{max_abs_diff, random_mels, reference_psm, reference_psm_chunk};
+use hava_engine::testing::{
+    max_abs_diff, random_mels, reference_psm, reference_psm_chunk, reference_psm_normalized,
+};
 use hava_engine::{EngineError, NamedWeights, PsmEngine};
 use hava_model::ModelConfig;
 
@@ -60,6 +62,105 @@ fn one_pass_and_uneven_chunks_match_candle_at_default_widths() {
     assert!(chunked_vs_candle <= TOL, "{chunked_vs_candle:e}");
     assert!(max_abs_diff(&fast, &expected) <= TOL);
     assert!(chunked_vs_one_pass <= 1e-5, "{chunked_vs_one_pass:e}");
+}
+
+/// Input statistics far from zero-mean unit-scale, like raw log-mel's.
+fn statistics(m: usize) -> (Vec<f32>, Vec<f32>) {
+    let mean = (0..m).map(|k| -9.0 + 0.05 * k as f32).collect();
+    let std = (0..m).map(|k| 0.5 + 0.03 * k as f32).collect();
+    (mean, std)
+}
+
+#[test]
+fn input_statistics_normalise_like_a_hand_normalised_input_in_both_paths() {
+    let cfg = ModelConfig::default();
+    let m = cfg.psm.mels;
+    let (mean, std) = statistics(m);
+    let (normalized, plain, varmap) = reference_psm_normalized(&cfg, 17, &mean, &std).unwrap();
+    assert!(normalized.normalizes_input() && !plain.normalizes_input());
+    let frames = 41;
+    // Raw frames around the statistics, and the same frames normalised by hand.
+    let unit = random_mels(m, frames, 9);
+    let raw: Vec<f32> = unit
+        .iter()
+        .enumerate()
+        .map(|(i, u)| mean[i % m] + std[i % m] * (u + 1.0))
+        .collect();
+    let by_hand: Vec<f32> = raw
+        .iter()
+        .enumerate()
+        .map(|(i, x)| (x - mean[i % m]) / std[i % m])
+        .collect();
+    let run = |psm: &hava_model::Psm, x: &[f32]| {
+        reference_psm_chunk(psm, &mut psm.zero_state(1).unwrap(), x, m).unwrap()
+    };
+    let expected = run(&plain, &by_hand);
+    let candle = run(&normalized, &raw);
+    assert!(spread(&expected) > 0.02, "{}", spread(&expected));
+    let d = max_abs_diff(&candle, &expected);
+    eprintln!("candle normalised vs hand-normalised input: {d:e}");
+    assert!(d <= 1e-5, "{d:e}");
+    // Unnormalised, the same weights give something else: the statistics are applied.
+    assert!(max_abs_diff(&run(&plain, &raw), &expected) > 1e-2);
+
+    let engine = PsmEngine::from_varmap(&cfg, &varmap).unwrap();
+    let fast = engine.forward(&raw).unwrap();
+    let d = max_abs_diff(&fast, &expected);
+    eprintln!("fast normalised vs hand-normalised input: {d:e}");
+    assert!(d <= TOL, "{d:e}");
+    // Chunked streaming normalises every chunk, context included.
+    let mut stream = engine.new_stream();
+    let mut chunked = Vec::new();
+    for piece in raw.chunks(7 * m) {
+        let mut out = vec![0f32; piece.len() / m * 3];
+        engine.forward_chunk(&mut stream, piece, &mut out).unwrap();
+        chunked.extend(out);
+    }
+    assert!(max_abs_diff(&chunked, &fast) <= 1e-5);
+
+    // No convolutions: the normalised rows feed the first LSTM layer directly.
+    let mut cfg = cfg;
+    cfg.psm.conv_layers = 0;
+    let (normalized, plain, varmap) = reference_psm_normalized(&cfg, 3, &mean, &std).unwrap();
+    let engine = PsmEngine::from_varmap(&cfg, &varmap).unwrap();
+    let expected = run(&plain, &by_hand);
+    assert!(max_abs_diff(&run(&normalized, &raw), &expected) <= 1e-5);
+    assert!(max_abs_diff(&engine.forward(&raw).unwrap(), &expected) <= TOL);
+}
+
+#[test]
+fn a_non_positive_input_std_is_refused_by_both_paths() {
+    let cfg = ModelConfig::default();
+    let m = cfg.psm.mels;
+    let (mean, mut std) = statistics(m);
+    std[3] = 0.0;
+    let err = match reference_psm_normalized(&cfg, 1, &mean, &std) {
+        Ok(_) => panic!("a zero std was accepted by the candle model"),
+        Err(e) => e.to_string(),
+    };
+    assert!(err.contains("input_norm.std"), "{err}");
+    let (_, varmap) = reference_psm(&cfg, 1).unwrap();
+    let weights = |std: &[f32]| {
+        let mut tensors = hava_model::checkpoint::varmap_tensors(&varmap)
+            .into_iter()
+            .collect::<std::collections::HashMap<_, _>>();
+        let dev = candle_core::Device::Cpu;
+        tensors.insert(
+            "psm.input_norm.mean".into(),
+            candle_core::Tensor::from_slice(&mean, m, &dev).unwrap(),
+        );
+        tensors.insert(
+            "psm.input_norm.std".into(),
+            candle_core::Tensor::from_slice(std, m, &dev).unwrap(),
+        );
+        NamedWeights::new(tensors)
+    };
+    let err = PsmEngine::new(&cfg, &weights(&std))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("input_norm.std"), "{err}");
+    std[3] = 1.0;
+    assert!(PsmEngine::new(&cfg, &weights(&std)).is_ok());
 }
 
 #[test]

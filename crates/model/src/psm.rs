@@ -14,6 +14,12 @@
 //! layer's (h, c) from one chunk to the next, and chunked output equals one pass.
 //! Weights: `psm.conv{k}.{weight,bias}`, `psm.lstm.{weight,bias}_{ih,hh}_l{k}` (the names of
 //! one PyTorch `nn.LSTM(num_layers=2)`), `psm.out`.
+//!
+//! Input normalisation: a checkpoint may carry `psm.input_norm.{mean,std}` (`M` values
+//! each, the training corpus's per-band statistics); the input is then `(mels - mean) / std`
+//! before the first layer. Raw log-mel (natural log, floor about -23) is far from zero-mean
+//! unit-scale, and with it Adam at lr 1e-3 collapses the PsM to the zero predictor. The
+//! statistics are constants, never trained; checkpoints without them take raw input.
 
 use candle_core::{DType, Module, Tensor};
 use candle_nn::{Init, Linear, VarBuilder};
@@ -103,6 +109,72 @@ impl LstmLayer {
     }
 }
 
+/// Names of the input statistics under the `psm` path.
+pub const INPUT_MEAN: &str = "input_norm.mean";
+pub const INPUT_STD: &str = "input_norm.std";
+
+/// Smallest standard deviation a band is divided by (a constant band stays finite).
+pub const MIN_INPUT_STD: f32 = 1e-3;
+
+/// Per-band mean and standard deviation of `rows` (each `m` values), as PsM's input
+/// normalisation stores them; `None` when there are no rows. Accumulated in f64.
+pub fn input_statistics<'a>(
+    m: usize,
+    rows: impl IntoIterator<Item = &'a [f32]>,
+) -> Option<(Vec<f32>, Vec<f32>)> {
+    let mut n = 0usize;
+    let mut sum = vec![0f64; m];
+    let mut sq = vec![0f64; m];
+    for row in rows {
+        for ((s, q), &v) in sum.iter_mut().zip(&mut sq).zip(row) {
+            *s += f64::from(v);
+            *q += f64::from(v) * f64::from(v);
+        }
+        n += 1;
+    }
+    if n == 0 {
+        return None;
+    }
+    let mean: Vec<f64> = sum.iter().map(|s| s / n as f64).collect();
+    let std = sq
+        .iter()
+        .zip(&mean)
+        .map(|(q, mu)| ((q / n as f64 - mu * mu).max(0.0).sqrt() as f32).max(MIN_INPUT_STD))
+        .collect();
+    Some((mean.iter().map(|&v| v as f32).collect(), std))
+}
+
+/// `(x - mean) / std` per band, shapes `(1, 1, M)`; detached from any training variable.
+#[derive(Debug, Clone)]
+struct InputNorm {
+    mean: Tensor,
+    inv_std: Tensor,
+}
+
+impl InputNorm {
+    fn load(mels: usize, vb: &VarBuilder) -> Result<Option<Self>> {
+        if !vb.contains_tensor(INPUT_MEAN) {
+            return Ok(None);
+        }
+        let mean = vb.get(mels, INPUT_MEAN)?.detach();
+        let std = vb.get(mels, INPUT_STD)?.detach();
+        let values = std.to_vec1::<f32>()?;
+        if let Some(v) = values.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
+            return Err(ModelError::Input(format!(
+                "psm.{INPUT_STD} holds {v}; every band's standard deviation must be positive"
+            )));
+        }
+        Ok(Some(Self {
+            mean: mean.reshape((1, 1, mels))?,
+            inv_std: std.recip()?.reshape((1, 1, mels))?,
+        }))
+    }
+
+    fn apply(&self, x: &Tensor) -> Result<Tensor> {
+        Ok(x.broadcast_sub(&self.mean)?.broadcast_mul(&self.inv_std)?)
+    }
+}
+
 /// What PsM carries from one chunk to the next.
 #[derive(Debug, Clone)]
 pub struct PsmState {
@@ -122,6 +194,7 @@ impl PsmState {
 
 #[derive(Debug, Clone)]
 pub struct Psm {
+    norm: Option<InputNorm>,
     convs: Vec<TimeConv>,
     conv_in: Vec<usize>,
     kernel: usize,
@@ -131,13 +204,15 @@ pub struct Psm {
 }
 
 impl Psm {
-    /// `vb` is the `psm` path of the model.
+    /// `vb` is the `psm` path of the model. Input statistics are used when `vb` holds
+    /// them (a training run inserts them into its VarMap before building the model).
     pub fn new(cfg: &ModelConfig, vb: VarBuilder) -> Result<Self> {
         cfg.validate().map_err(|message| ModelError::Config {
             origin: "<in memory>".into(),
             message,
         })?;
         let p = &cfg.psm;
+        let norm = InputNorm::load(p.mels, &vb)?;
         let mut convs = Vec::with_capacity(p.conv_layers);
         let mut conv_in = Vec::with_capacity(p.conv_layers);
         let mut width = p.mels;
@@ -161,6 +236,7 @@ impl Psm {
         // Zero-initialised: an untrained model predicts the zero pose.
         let out = crate::fsm::linear_init(width, 3, Init::Const(0.0), vb.pp("out"))?;
         Ok(Self {
+            norm,
             convs,
             conv_in,
             kernel: p.kernel,
@@ -170,7 +246,13 @@ impl Psm {
         })
     }
 
-    /// The state before the first frame of `batch` clips: silence before the start.
+    /// Whether the input is normalised by stored per-band statistics.
+    pub fn normalizes_input(&self) -> bool {
+        self.norm.is_some()
+    }
+
+    /// The state before the first frame of `batch` clips: zero input frames before the
+    /// start (after normalisation: the training corpus's mean frame).
     pub fn zero_state(&self, batch: usize) -> Result<PsmState> {
         let device = self.out.weight().device();
         let conv_context = self
@@ -222,7 +304,10 @@ impl Psm {
             return Ok(Tensor::zeros((b, 0, 3), DType::F32, mels.device())?);
         }
         let ctx = self.kernel - 1;
-        let mut x = mels.clone();
+        let mut x = match &self.norm {
+            Some(norm) => norm.apply(mels)?,
+            None => mels.clone(),
+        };
         for (conv, context) in self.convs.iter().zip(state.conv_context.iter_mut()) {
             let input = if ctx > 0 {
                 Tensor::cat(&[&*context, &x], 1)?
@@ -247,5 +332,22 @@ impl Psm {
     /// The LSTM layers, in order.
     pub fn lstm_layers(&self) -> &[LstmLayer] {
         &self.lstm
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn input_statistics_are_the_population_mean_and_std_per_band() {
+        // Band 0: 1, 2, 3, 6 -> mean 3, variance (4 + 1 + 0 + 9) / 4 = 3.5.
+        // Band 1: constant -> std floored at MIN_INPUT_STD.
+        let rows = [[1.0f32, -5.0], [2.0, -5.0], [3.0, -5.0], [6.0, -5.0]];
+        let (mean, std) = input_statistics(2, rows.iter().map(|r| &r[..])).unwrap();
+        assert_eq!(mean, vec![3.0, -5.0]);
+        assert!((std[0] - 3.5f32.sqrt()).abs() < 1e-6, "{}", std[0]);
+        assert_eq!(std[1], MIN_INPUT_STD);
+        assert!(input_statistics(2, std::iter::empty()).is_none());
     }
 }

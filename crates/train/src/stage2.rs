@@ -14,6 +14,7 @@ use candle_nn::VarMap;
 use hava_data::Dataset;
 use hava_model::checkpoint::{Checkpoint, Expected};
 use hava_model::init::seeded_var_builder;
+use hava_model::psm::{INPUT_MEAN, INPUT_STD, input_statistics};
 use hava_model::train::stage2_loss;
 use hava_model::{ModelConfig, Psm};
 use hava_pose::Rotation;
@@ -254,6 +255,7 @@ fn task(
 pub fn train(options: &TrainOptions, seed: u64, progress: &Progress) -> Result<RunSummary> {
     let p = prepare(options, seed, progress)?;
     let varmap = VarMap::new();
+    insert_input_statistics(&varmap, &p.inputs.mels, &p.dataset, &p.split.train, options)?;
     let vb = seeded_var_builder(&varmap, seed, &options.device);
     let model = Psm::new(&p.cfg, vb.pp("psm"))?;
     let mut task = task(&p.dataset, &p.split, &p.cfg, p.inputs, model, seed, options)?;
@@ -272,12 +274,40 @@ pub fn train(options: &TrainOptions, seed: u64, progress: &Progress) -> Result<R
         topology_hash: 0,
         provenance_extra: json!({
             "psm_input": "log-mel (hava-features LogMel, 16 kHz, n_fft 512, hop 160, win 400), \
-                          linearly interpolated to the mesh frame rate",
+                          linearly interpolated to the mesh frame rate, normalised per band \
+                          by the training frames' mean and std (psm.input_norm.*)",
             "target": "rotation vector of p_0^-1 p_i, p_0 = first frame of each window",
             "sequences_skipped": p.skipped,
         }),
     };
     lp.run(&mut task, progress)
+}
+
+/// Puts the per-band mean and standard deviation of the training sequences' log-mel rows
+/// into `varmap` as `psm.input_norm.*`, so the PsM normalises its input (see
+/// `hava_model::psm`) and the checkpoint carries the statistics inference needs.
+fn insert_input_statistics(
+    varmap: &VarMap,
+    mels: &RowStore,
+    dataset: &Dataset,
+    train: &[usize],
+    options: &TrainOptions,
+) -> Result<()> {
+    let m = mels.dim();
+    let mut values = Vec::new();
+    for (seq, frames) in with_frames(dataset, train)? {
+        let start = values.len();
+        values.resize(start + frames * m, 0.0);
+        mels.read(seq, 0..frames, &mut values[start..])?;
+    }
+    let (mean, std) = input_statistics(m, values.chunks_exact(m))
+        .ok_or_else(|| TrainError::Options("stage 2 has no training frames".into()))?;
+    let mut data = varmap.data().lock().unwrap_or_else(|e| e.into_inner());
+    for (name, v) in [(INPUT_MEAN, mean), (INPUT_STD, std)] {
+        let t = Tensor::from_vec(v, m, &options.device)?;
+        data.insert(format!("psm.{name}"), candle_core::Var::from_tensor(&t)?);
+    }
+    Ok(())
 }
 
 /// The validation losses of a stage-2 checkpoint on the validation split `options` select.

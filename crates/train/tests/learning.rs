@@ -81,4 +81,19 @@ fn stage2_cuts_the_zero_pose_error_by_half() {
     );
     assert!(summary.steps >= 300, "{} steps", summary.steps);
     assert!(best < 0.5 * baseline, "val {best} vs zero pose {baseline}");
+    // The checkpoint carries the input statistics inference normalises with: finite,
+    // positive spreads, means inside log-mel's range (natural log, floor ln 1e-10).
+    let ck = hava_model::Checkpoint::load(
+        &dir.path().join("run").join("best.safetensors"),
+        &hava_model::Expected::default(),
+        &candle_core::Device::Cpu,
+    )
+    .unwrap();
+    assert!(ck.psm().unwrap().normalizes_input());
+    let values = |name: &str| ck.tensors[name].to_vec1::<f32>().unwrap();
+    let (mean, std) = (values("psm.input_norm.mean"), values("psm.input_norm.std"));
+    assert_eq!(mean.len(), std.len());
+    assert!(mean.iter().all(|m| (-23.1..10.0).contains(m)), "{mean:?}");
+    assert!(std.iter().all(|s| s.is_finite() && *s > 0.0), "{std:?}");
+    assert!(std.iter().any(|s| *s > 0.1), "{std:?}");
 }

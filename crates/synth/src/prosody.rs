@@ -148,6 +148,20 @@ fn bump(t: f64, centre: f64, sigma: f64) -> f64 {
     (-0.5 * ((t - centre) / sigma).powi(2)).exp()
 }
 
+/// Seconds from an accent to the top of its nod.
+const NOD_PEAK_S: f64 = 0.25;
+
+/// A nod's course `since` seconds after its onset: 0 before, rising smoothly (zero slope at
+/// the onset) to 1 at [`NOD_PEAK_S`], back to 10% by about 0.7 s (a gamma-shaped impulse
+/// response, `x^2 e^{2(1-x)}` with `x = since / NOD_PEAK_S`).
+fn nod_response(since: f64) -> f64 {
+    if since <= 0.0 {
+        return 0.0;
+    }
+    let x = since / NOD_PEAK_S;
+    x * x * (2.0 * (1.0 - x)).exp()
+}
+
 /// Brow raise per frame: follows pitch above the speaker's median (smoothed) plus a raise
 /// on some accents; small, in about -0.2..1.
 pub fn brows(rng: &mut Rng, pitch: &[Option<f64>], accents: &[(f64, f64)], fps: f64) -> Vec<f64> {
@@ -184,8 +198,13 @@ pub fn brows(rng: &mut Rng, pitch: &[Option<f64>], accents: &[(f64, f64)], fps: 
 }
 
 /// Head pose (rotation vectors, radians, relative to the first frame): a nod at each accent
-/// (down then back, ~1-3 degrees with prominence), slow random drift of a few degrees per
-/// axis, a small lift with loudness; smoothed.
+/// (down then back, ~1-2.5 degrees with prominence), slow random drift of about a degree
+/// per axis, a small lift with loudness; smoothed.
+///
+/// Each nod *follows* its accent ([`nod_response`]: it starts at the stressed vowel's energy
+/// peak and peaks 0.25 s later), as listeners' heads do, so a causal pose network that has
+/// heard the accent can predict the nod; the drift, which nothing in the audio predicts, is
+/// kept smaller than the nods.
 pub fn head_pose(
     rng: &mut Rng,
     accents: &[(f64, f64)],
@@ -194,7 +213,7 @@ pub fn head_pose(
 ) -> Result<PoseTrack> {
     let frames = energy_db.len().max(1);
     let deg = std::f64::consts::PI / 180.0;
-    let drift: Vec<[(f64, f64, f64); 3]> = [1.0, 1.6, 0.7]
+    let drift: Vec<[(f64, f64, f64); 3]> = [0.5, 0.8, 0.35]
         .iter()
         .map(|&amp| {
             std::array::from_fn(|_| {
@@ -224,7 +243,7 @@ pub fn head_pose(
                     / 3.0_f64.sqrt();
             }
             for &(c, a, yaw_share) in &nods {
-                let b = bump(t, c, 0.11);
+                let b = nod_response(t - c);
                 r[0] += a * b; // +x pitches the face down (nod)
                 r[1] += a * yaw_share * b;
             }
@@ -235,4 +254,44 @@ pub fn head_pose(
     let track = PoseTrack::new(raw, fps)?;
     let smoothing = GaussianSmoothing::new(2.0, 13, Boundary::Nearest)?;
     Ok(track.smoothed(&smoothing).relative_to_first())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_nod_follows_its_accent_and_never_anticipates_it() {
+        let fps = 60.0;
+        let energy = vec![-30.0; 180];
+        // Same seed: the drift and lift are identical, so the difference is the nod alone.
+        let still = head_pose(&mut Rng::new(7), &[], &energy, fps).unwrap();
+        let nodding = head_pose(&mut Rng::new(7), &[(1.0, 1.0)], &energy, fps).unwrap();
+        let pitch: Vec<f64> = still
+            .rotvecs()
+            .iter()
+            .zip(nodding.rotvecs())
+            .map(|(a, b)| b[0] - a[0])
+            .collect();
+        // The smoothing window (13 frames) lets the nod's onset spread 6 frames earlier, not
+        // more; the nod's delay after the accent (up to 80 ms) only moves it later.
+        let before = &pitch[..60 - 6];
+        assert!(before.iter().all(|d| d.abs() < 1e-12), "{before:?}");
+        let (peak, top) = pitch
+            .iter()
+            .enumerate()
+            .fold((0, 0.0f64), |m, (i, &d)| if d > m.1 { (i, d) } else { m });
+        let peak_s = peak as f64 / fps;
+        assert!(
+            (1.0 + NOD_PEAK_S - 0.02..=1.0 + NOD_PEAK_S + 0.1).contains(&peak_s),
+            "peak at {peak_s} s"
+        );
+        assert!(
+            (0.9f64.to_radians()..2.6f64.to_radians()).contains(&top),
+            "nod of {} deg",
+            top.to_degrees()
+        );
+        // Mostly gone 0.8 s after the peak.
+        assert!(pitch[peak + 48] < 0.15 * top, "{}", pitch[peak + 48]);
+    }
 }

@@ -170,6 +170,7 @@ fn quick_synth_experiment_writes_a_complete_report() {
         }
     }
     assert_eq!(settings.len(), 12);
+    resume_keeps_the_work_and_refuses_other_settings(&out, &face, &json);
     // The split file the libraries read, and the corpus's cross-language voices.
     let split = std::fs::read_to_string(out.join("split.txt")).unwrap();
     for lang in ["fr-be", "de+m5", "ja+m3", "es-419"] {
@@ -184,4 +185,59 @@ fn quick_synth_experiment_writes_a_complete_report() {
             subject["name"].as_str().unwrap()
         )));
     }
+}
+
+/// `--resume` on the finished folder: the corpus and the trainings are kept (identical
+/// losses), evaluation and the report are redone; other settings, or no `--resume`, are
+/// refused without touching the folder.
+fn resume_keeps_the_work_and_refuses_other_settings(out: &Path, face: &Path, first: &Value) {
+    let run = |extra: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_hava"))
+            .args(["experiment", "synth", "--quick", "--out"])
+            .arg(out)
+            .arg("--template")
+            .arg(face.join("canonical_face.obj"))
+            .arg("--rig")
+            .arg(face.join("rig.toml"))
+            .args(extra)
+            .output()
+            .expect("run hava")
+    };
+    let refused = run(&[]);
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(
+        !refused.status.success() && stderr.contains("--resume"),
+        "{stderr}"
+    );
+    let refused = run(&["--resume", "--seed", "5"]);
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(
+        !refused.status.success() && stderr.contains("other settings"),
+        "{stderr}"
+    );
+
+    let started = std::time::Instant::now();
+    let resumed = run(&["--resume"]);
+    let stderr = String::from_utf8_lossy(&resumed.stderr);
+    assert!(resumed.status.success(), "{stderr}");
+    assert!(stderr.contains("corpus: kept"), "{stderr}");
+    eprintln!("resumed: {:.0} s", started.elapsed().as_secs_f64());
+    let json: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let losses = |j: &Value| -> Vec<(String, f64, u64)> {
+        j["training"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|t| {
+                (
+                    t["name"].as_str().unwrap().to_string(),
+                    t["best_val"]["total"].as_f64().unwrap(),
+                    t["steps"].as_u64().unwrap(),
+                )
+            })
+            .collect()
+    };
+    assert_eq!(losses(&json), losses(first), "trainings were not kept");
+    assert_eq!(json["corpus"], first["corpus"]);
 }

@@ -19,6 +19,12 @@
 //!
 //! Whatever the numbers are is what the report says. Progress goes through [`Progress`];
 //! this crate prints nothing.
+//!
+//! Resuming ([`ExperimentOptions::resume`]) continues an interrupted run in the same folder
+//! with the same settings (`experiment.json` holds them): a finished corpus
+//! (`corpus.json`) is kept, features already written are skipped, each training resumes
+//! from its last epoch (a finished one is read back as it is), and evaluation and the
+//! report are redone.
 
 mod error;
 pub mod plan;
@@ -64,7 +70,7 @@ impl Progress for () {}
 /// What to run.
 #[derive(Debug, Clone)]
 pub struct ExperimentOptions {
-    /// Output folder; must be empty or absent.
+    /// Output folder; must be empty or absent unless resuming.
     pub out: PathBuf,
     /// Base template and its rig.
     pub template: PathBuf,
@@ -82,6 +88,8 @@ pub struct ExperimentOptions {
     pub train_progress: hava_train::Progress,
     /// The command line, for the report.
     pub command_line: Vec<String>,
+    /// Continue the run already in `out` (same settings) instead of requiring it empty.
+    pub resume: bool,
 }
 
 impl ExperimentOptions {
@@ -103,6 +111,7 @@ impl ExperimentOptions {
             cache_dir: None,
             train_progress: hava_train::Progress::hidden(),
             command_line: Vec::new(),
+            resume: false,
         }
     }
 }
@@ -209,19 +218,67 @@ pub struct ExperimentSummary {
     pub outcome: Outcome,
 }
 
-fn prepare_out(out: &Path) -> Result<()> {
+/// What a resumed run must share with the run it continues.
+fn settings_json(options: &ExperimentOptions, features: &FeatureChoice) -> serde_json::Value {
+    serde_json::json!({
+        "format": "hava-experiment-settings/1",
+        "quick": options.quick,
+        "seed": options.seed,
+        "sizes": options.sizes,
+        "features": features.backend,
+        "template": options.template,
+        "rig": options.rig,
+    })
+}
+
+const SETTINGS_FILE: &str = "experiment.json";
+const CORPUS_FILE: &str = "corpus.json";
+
+/// Creates `out` (a fresh run: absent or empty) or checks it holds a run with `settings`.
+fn prepare_out(out: &Path, resume: bool, settings: &serde_json::Value) -> Result<()> {
+    let settings_path = out.join(SETTINGS_FILE);
     if out.exists() {
         let mut entries = std::fs::read_dir(out)
             .map_err(|e| ExperimentError::io(out, "cannot read output folder", e))?;
-        if entries.next().is_some() {
+        let empty = entries.next().is_none();
+        if resume && !empty {
+            let text = std::fs::read_to_string(&settings_path).map_err(|e| {
+                ExperimentError::io(&settings_path, "cannot resume: no experiment settings", e)
+            })?;
+            let saved: serde_json::Value = serde_json::from_str(&text).map_err(|e| {
+                ExperimentError::Options(format!("{}: {e}", settings_path.display()))
+            })?;
+            if &saved != settings {
+                return Err(ExperimentError::Options(format!(
+                    "{} was started with other settings ({}); resume with the same ones, or choose a new folder",
+                    out.display(),
+                    saved
+                )));
+            }
+            return Ok(());
+        }
+        if !empty {
             return Err(ExperimentError::Options(format!(
-                "{} is not empty: choose a new folder for the experiment",
+                "{} is not empty: choose a new folder for the experiment, or pass --resume to continue the run in it",
                 out.display()
             )));
         }
     }
     std::fs::create_dir_all(out)
-        .map_err(|e| ExperimentError::io(out, "cannot create output folder", e))
+        .map_err(|e| ExperimentError::io(out, "cannot create output folder", e))?;
+    write_text(&settings_path, &settings.to_string())
+}
+
+/// The corpus summary a previous run of a resumed experiment left, if it finished.
+fn finished_corpus(out: &Path) -> Result<Option<hava_synth::SynthSummary>> {
+    let path = out.join(CORPUS_FILE);
+    match std::fs::read_to_string(&path) {
+        Ok(text) => serde_json::from_str(&text)
+            .map(Some)
+            .map_err(|e| ExperimentError::Options(format!("{}: {e}", path.display()))),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(ExperimentError::io(&path, "cannot read", e)),
+    }
 }
 
 pub(crate) fn write_text(path: &Path, text: &str) -> Result<()> {
@@ -243,7 +300,7 @@ pub fn run(options: &ExperimentOptions, progress: &dyn Progress) -> Result<Exper
             options.rig.display()
         )));
     }
-    prepare_out(&out)?;
+    prepare_out(&out, options.resume, &settings_json(options, &features))?;
     if let Some(note) = &features.note {
         progress.note(note);
     }
@@ -258,9 +315,32 @@ pub fn run(options: &ExperimentOptions, progress: &dyn Progress) -> Result<Exper
     let mut synth = hava_synth::SynthOptions::new(&options.template, &options.rig, &corpus_dir);
     synth.seed = options.seed;
     synth.fps = options.sizes.fps;
-    let corpus = hava_synth::generate_plan(&synth, &plan.synth_plan(), &mut |p| {
-        progress.step(p.done, p.total, p.item)
-    })?;
+    let previous = if options.resume {
+        finished_corpus(&out)?
+    } else {
+        None
+    };
+    let corpus = match previous {
+        Some(corpus) => {
+            progress.note("corpus: kept from the interrupted run");
+            corpus
+        }
+        None => {
+            if corpus_dir.exists() {
+                // A corpus cut short: generation starts over in an empty folder.
+                std::fs::remove_dir_all(&corpus_dir)
+                    .map_err(|e| ExperimentError::io(&corpus_dir, "cannot clear", e))?;
+            }
+            let corpus = hava_synth::generate_plan(&synth, &plan.synth_plan(), &mut |p| {
+                progress.step(p.done, p.total, p.item)
+            })?;
+            let json = serde_json::to_string(&corpus).map_err(|e| {
+                ExperimentError::Options(format!("cannot serialise the corpus summary: {e}"))
+            })?;
+            write_text(&out.join(CORPUS_FILE), &json)?;
+            corpus
+        }
+    };
     let split_file = out.join("split.txt");
     write_text(&split_file, &plan.split_file())?;
     phase("corpus", t);
@@ -281,7 +361,7 @@ pub fn run(options: &ExperimentOptions, progress: &dyn Progress) -> Result<Exper
         ..OpenOptions::default()
     };
     let dataset = Dataset::open_with(&corpus_dir, &open)?;
-    let feature_dir = corpus_dir.join("features").join(&features.backend);
+    let feature_dir = hava_features::dataset_feature_dir(&corpus_dir, &features.backend);
     let total = dataset.len();
     for (seq, info) in dataset.sequences().iter().enumerate() {
         let audio = dataset.audio(seq)?;
@@ -318,6 +398,7 @@ pub fn run(options: &ExperimentOptions, progress: &dyn Progress) -> Result<Exper
         o.topology = Some(options.template.clone());
         o.cache_dir = options.cache_dir.clone();
         o.command_line = options.command_line.clone();
+        o.resume = options.resume && o.out.join(hava_train::state::STATE_FILE).is_file();
         o
     };
     let mut training = Vec::new();

@@ -127,7 +127,9 @@ impl Sizes {
     /// epochs over VOCASET's ~100k frames: the corpus is at 30 fps (the paper's second
     /// dataset's rate), and the schedule trades the paper's batch 64 at lr 1e-4 for more,
     /// smaller steps at a higher rate (as hava-train's learning tests found short runs
-    /// need).
+    /// need). Stage 2 is cheap (thousands of frames per second) but its corpus holds only
+    /// ~15 batches per epoch, so it gets many epochs; at lr 1e-3 hava's PsM stays at the
+    /// zero predictor, at 3e-4 it learns (the default model's stage-2 runs).
     pub fn full() -> Self {
         Sizes {
             train_voices: 10,
@@ -143,8 +145,8 @@ impl Sizes {
             stage1_epochs: 3,
             stage1_batch: 32,
             stage1_lr: 3e-4,
-            stage2_epochs: 10,
-            stage2_lr: 1e-3,
+            stage2_epochs: 100,
+            stage2_lr: 3e-4,
         }
     }
 
@@ -165,7 +167,7 @@ impl Sizes {
             stage1_batch: 32,
             stage1_lr: 3e-4,
             stage2_epochs: 1,
-            stage2_lr: 1e-3,
+            stage2_lr: 3e-4,
         }
     }
 

@@ -19,7 +19,7 @@ use std::time::Instant;
 
 use hava_mesh::Mesh;
 use hava_pose::{HeightFalloff, PoseRig, PoseTrack};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::corpus;
 use crate::error::{Result, SynthError};
@@ -108,7 +108,7 @@ pub struct Progress<'a> {
 }
 
 /// One subject as written to the manifest.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SubjectInfo {
     pub name: String,
     pub voice: Voice,
@@ -117,7 +117,7 @@ pub struct SubjectInfo {
     pub sequences: Vec<SequenceInfo>,
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SequenceInfo {
     pub id: String,
     pub text: String,
@@ -128,7 +128,7 @@ pub struct SequenceInfo {
 }
 
 /// What [`generate`] wrote.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SynthSummary {
     pub subjects: Vec<SubjectInfo>,
     pub sequences: usize,

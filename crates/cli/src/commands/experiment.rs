@@ -30,7 +30,7 @@ pub struct SynthExperimentArgs {
     /// Every condition on a tiny corpus with few epochs (minutes; what CI runs).
     #[arg(long)]
     pub quick: bool,
-    /// Output folder (must be empty or absent): report.md, report.json and the work.
+    /// Output folder (empty or absent unless --resume): report.md, report.json and the work.
     #[arg(long, default_value = "experiment-synth")]
     pub out: PathBuf,
     /// Speech-content features: whisper-base (default) or log-mel (faster). Without the
@@ -50,6 +50,10 @@ pub struct SynthExperimentArgs {
     /// Cache folder holding the speech model (see `hava setup`).
     #[arg(long)]
     pub cache_dir: Option<PathBuf>,
+    /// Continue an interrupted run in --out (same settings): the corpus, features and
+    /// finished epochs are kept; evaluation and the report are redone.
+    #[arg(long)]
+    pub resume: bool,
 }
 
 /// Phases as lines on stderr, items on a bar.
@@ -113,6 +117,7 @@ fn synth(args: &SynthExperimentArgs) -> Result<()> {
     options.cache_dir = args.cache_dir.clone();
     options.train_progress = hava::train::Progress::terminal();
     options.command_line = std::env::args().collect();
+    options.resume = args.resume;
     let terminal = Terminal {
         bar: RefCell::new(None),
         started: Instant::now(),

@@ -4,7 +4,6 @@
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use hava_audio::mel::MelConfig;
 use hava_engine::{PsmEngine, Stage1Engine, Workspace};
 use hava_export::{
     Animation, GlbOptions, HeadPose, NpyFrames, NpyStreamWriter, SequenceOptions, write_glb,
@@ -650,13 +649,8 @@ fn run_psm(
     plan: SegmentPlan,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<(Vec<[f64; 3]>, usize)> {
-    // PsM's input as hava-train defines it: librosa-exact log-mel, 16 kHz, n_fft 512,
-    // hop 160, window 400, interpolated to one row per model frame.
-    let backend = LogMel::new(MelConfig {
-        n_mels: psm.mels(),
-        ..MelConfig::default()
-    })
-    .map_err(|e| AnimateError::Features {
+    // PsM's input as training defines it, interpolated to one row per model frame.
+    let backend = LogMel::pose_input(psm.mels()).map_err(|e| AnimateError::Features {
         audio: speech.to_path_buf(),
         backend: "log-mel (pose module input)".into(),
         message: e.to_string(),

@@ -21,7 +21,6 @@ use std::path::{Path, PathBuf};
 
 use candle_core::{Device, Tensor};
 use hava_audio::FrameMatrix;
-use hava_audio::mel::MelConfig;
 use hava_audio::noise::{NoiseScaling, add_white_noise};
 use hava_data::{Dataset, OpenOptions, SplitSpec};
 use hava_features::SpeechFeatures;
@@ -560,13 +559,9 @@ fn load_network(
     let csr = hava_mesh::Csr::from_faces(vertices, faces)?;
     let stage1 = checkpoint.stage1(&csr.offsets, &csr.indices)?;
     let cfg = &checkpoint.meta.config;
-    let has_psm = checkpoint.tensors.keys().any(|k| k.starts_with("psm."));
+    let has_psm = checkpoint.has_psm();
     let (psm, mel) = if has_psm && options.pose {
-        let mel = LogMel::new(MelConfig {
-            n_mels: cfg.psm.mels,
-            ..MelConfig::default()
-        })
-        .map_err(|e| EvalError::Features {
+        let mel = LogMel::pose_input(cfg.psm.mels).map_err(|e| EvalError::Features {
             backend: "log-mel (stage 2 input)".into(),
             message: e.to_string(),
         })?;
@@ -588,33 +583,19 @@ fn load_network(
     })
 }
 
-/// The checkpoint's speech-feature backend. As in training, a dataset folder
-/// `features/<backend>/` (filled by `hava features`) is read, or used as a cache, when the
-/// settings name no folder of their own.
+/// The checkpoint's speech-feature backend, opened for the dataset as training opens it.
 fn stage1_features(
     options: &EvalOptions,
     cfg: &hava_model::ModelConfig,
 ) -> Result<Box<dyn SpeechFeatures>> {
-    let mut features = cfg.features.clone();
-    let dir = options.data.join("features").join(&features.backend);
-    if dir.is_dir()
-        && !features.settings.contains_key("dir")
-        && !features.settings.contains_key("features_dir")
-    {
-        let key = match features.backend.as_str() {
-            "precomputed" | "deepspeech" => "dir",
-            _ => "features_dir",
-        };
-        features.settings.insert(
-            key.into(),
-            toml::Value::String(dir.to_string_lossy().into_owned()),
-        );
-    }
-    hava_features::open_from_config(&features, options.feature_cache_dir.as_deref()).map_err(|e| {
-        EvalError::Features {
-            backend: cfg.features.backend.clone(),
-            message: e.to_string(),
-        }
+    hava_features::open_for_dataset(
+        &cfg.features,
+        &options.data,
+        options.feature_cache_dir.as_deref(),
+    )
+    .map_err(|e| EvalError::Features {
+        backend: cfg.features.backend.clone(),
+        message: e.to_string(),
     })
 }
 

@@ -211,6 +211,16 @@ pub struct LogMel {
 }
 
 impl LogMel {
+    /// The pose module's (stage 2's) input, defined once for training, evaluation and
+    /// inference: librosa-exact log-mel (`ln(max(S, 1e-10))`, 16 kHz, n_fft 512, hop 160,
+    /// window 400: [`MelConfig`]'s defaults) with `mels` bands.
+    pub fn pose_input(mels: usize) -> Result<Self> {
+        Self::new(MelConfig {
+            n_mels: mels,
+            ..MelConfig::default()
+        })
+    }
+
     /// A log-mel backend for `config` (its `sample_rate` must be 16000).
     pub fn new(config: MelConfig) -> Result<Self> {
         if config.sample_rate != SAMPLE_RATE {
@@ -491,4 +501,34 @@ pub fn open_from_config(
     cache_dir: Option<&Path>,
 ) -> Result<Box<dyn SpeechFeatures>> {
     open_backend(&config.backend, config.dim, &config.settings, cache_dir)
+}
+
+/// Where a dataset keeps features `hava features` precomputed for `backend`.
+pub fn dataset_feature_dir(data: &Path, backend: &str) -> std::path::PathBuf {
+    data.join("features").join(backend)
+}
+
+/// [`open_from_config`] for a dataset: when `data` has `features/<backend>/` and the
+/// settings name no folder of their own, that folder is read (precomputed backends) or used
+/// as a cache (computing backends). Training and evaluation open stage 1's features this
+/// way; the folder is not written into checkpoints (it belongs to this machine).
+pub fn open_for_dataset(
+    config: &hava_model::config::FeatureConfig,
+    data: &Path,
+    cache_dir: Option<&Path>,
+) -> Result<Box<dyn SpeechFeatures>> {
+    let mut config = config.clone();
+    let dir = dataset_feature_dir(data, &config.backend);
+    let settings = &mut config.settings;
+    if dir.is_dir() && !settings.contains_key("dir") && !settings.contains_key("features_dir") {
+        let key = match config.backend.as_str() {
+            "precomputed" | "deepspeech" => "dir",
+            _ => "features_dir",
+        };
+        settings.insert(
+            key.into(),
+            toml::Value::String(dir.to_string_lossy().into_owned()),
+        );
+    }
+    open_from_config(&config, cache_dir)
 }

@@ -16,6 +16,9 @@ pub mod transcribe;
 pub mod whisper;
 pub mod windows;
 
-pub use backends::{SpeechFeatures, default_dim, open_backend, open_from_config};
+pub use backends::{
+    SpeechFeatures, dataset_feature_dir, default_dim, open_backend, open_for_dataset,
+    open_from_config,
+};
 pub use error::{Error, Result};
 pub use windows::{FeatureWindows, mesh_windows};

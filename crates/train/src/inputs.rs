@@ -7,10 +7,9 @@
 //! a memory map, so a Whisper-sized feature set over VOCASET never sits in memory.
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use hava_audio::FrameMatrix;
-use hava_audio::mel::MelConfig;
 use hava_data::Dataset;
 use hava_features::SpeechFeatures;
 use hava_features::backends::LogMel;
@@ -19,49 +18,25 @@ use hava_model::ModelConfig;
 
 use crate::error::{Result, TrainError};
 
-/// Where a dataset keeps features `hava features` precomputed for backend `backend`.
-pub fn dataset_feature_dir(data: &Path, backend: &str) -> PathBuf {
-    data.join("features").join(backend)
-}
-
-/// The stage-1 feature backend for `cfg`; when the dataset has `features/<backend>/` and
-/// the settings name no folder of their own, that folder is read (precomputed backends)
-/// or used as a cache (computing backends). The folder is not written into the config
-/// that checkpoints store: it is a property of this machine, not of the model.
+/// The stage-1 feature backend for `cfg` on dataset `data` (see
+/// [`hava_features::open_for_dataset`]).
 pub fn stage1_backend(
     cfg: &ModelConfig,
     data: &Path,
     cache_dir: Option<&Path>,
 ) -> Result<Box<dyn SpeechFeatures>> {
-    let mut features = cfg.features.clone();
-    let dir = dataset_feature_dir(data, &features.backend);
-    let settings = &mut features.settings;
-    if dir.is_dir() {
-        let key = match features.backend.as_str() {
-            "precomputed" | "deepspeech" => "dir",
-            _ => "features_dir",
-        };
-        if !settings.contains_key("dir") && !settings.contains_key("features_dir") {
-            settings.insert(
-                key.into(),
-                toml::Value::String(dir.to_string_lossy().into_owned()),
-            );
+    hava_features::open_for_dataset(&cfg.features, data, cache_dir).map_err(|e| {
+        TrainError::Features {
+            backend: cfg.features.backend.clone(),
+            message: e.to_string(),
         }
-    }
-    hava_features::open_from_config(&features, cache_dir).map_err(|e| TrainError::Features {
-        backend: cfg.features.backend.clone(),
-        message: e.to_string(),
     })
 }
 
-/// PsM's input definition: librosa-exact log-mel (`ln(max(S, 1e-10))`, 16 kHz, n_fft 512,
-/// hop 160, window 400, `mels` bands), linearly interpolated to the mesh frame rate.
+/// PsM's input ([`LogMel::pose_input`]), linearly interpolated to the mesh frame rate by
+/// the callers.
 pub fn psm_mel_backend(mels: usize) -> Result<LogMel> {
-    LogMel::new(MelConfig {
-        n_mels: mels,
-        ..MelConfig::default()
-    })
-    .map_err(|e| TrainError::Features {
+    LogMel::pose_input(mels).map_err(|e| TrainError::Features {
         backend: "log-mel (stage 2 input)".into(),
         message: e.to_string(),
     })

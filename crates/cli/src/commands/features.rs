@@ -38,7 +38,7 @@ pub fn run(args: &FeaturesArgs) -> Result<()> {
     let out = args
         .out
         .clone()
-        .unwrap_or_else(|| args.dir.join("features").join(&args.backend));
+        .unwrap_or_else(|| hava::features::dataset_feature_dir(&args.dir, &args.backend));
     // One sequence at a time, so memory holds one clip's audio, not the dataset's.
     let bar = progress::bar(dataset.len() as u64, "features");
     let (mut computed, mut skipped, mut audio_seconds, mut compute_seconds) = (0, 0, 0.0, 0.0);

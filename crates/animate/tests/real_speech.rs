@@ -8,9 +8,9 @@
 //! - the lip opening in silent spans (>= 150 ms below 6% of the envelope's 95th percentile)
 //!   relative to the mean opening while speaking;
 //! - jitter: the 95th percentile of per-frame vertex acceleration |x[t+1] - 2 x[t] + x[t-1]|;
-//! - head motion: the largest rotation-vector magnitude and the 95th percentile of the
-//!   frame-to-frame rotation change (smooth, plausible range); its spread is printed but
-//!   not bounded below: the default PsM barely moves the head (see the README).
+//! - head motion: the spread of the rotation-vector magnitude (the head moves), its largest
+//!   value and the 95th percentile of the frame-to-frame rotation change (smooth, plausible
+//!   range).
 //!
 //! The figures are printed for every file. A still face, a face that follows noise, or one
 //! frozen open fails these; bounds leave room for the differences between voices.
@@ -317,6 +317,13 @@ fn real_speech_drives_the_default_face() {
             format!(
                 "p95 vertex acceleration {:.3} mm/frame² > 0.5",
                 f.accel_p95_mm
+            ),
+        );
+        check(
+            f.rotation_std_deg >= 0.1,
+            format!(
+                "the head barely moves: rotation spread {:.3}° < 0.1°",
+                f.rotation_std_deg
             ),
         );
         check(

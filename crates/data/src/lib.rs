@@ -19,7 +19,8 @@
 //!   `subj_seq_to_idx.pkl` (the folder itself or its `training_data/`). 60 fps, metres.
 //! - [`faceformer`]: `wav/<subj>_<sent>.wav`, `vertices_npy/<subj>_<sent>.npy`,
 //!   `templates.pkl`, optional `poses_npy/<subj>_<sent>.npy`. 60 fps (25 fps for BIWI's
-//!   23370-vertex meshes), metres.
+//!   23370-vertex meshes; the rate in `synth.json` for corpora `hava data synth` wrote),
+//!   metres.
 //! - [`meshtalk`]: a folder per subject with a wav per sentence and a folder of per-frame
 //!   meshes (OBJ or raw float32 `.bin`), a neutral template OBJ, weighted region masks.
 //!   30 fps, millimetres.
@@ -380,7 +381,11 @@ impl Dataset {
             Layout::Vocaset => 60.0,
             Layout::FaceFormer => {
                 let biwi = scan.entries.iter().any(|e| e.vertices == BIWI_VERTICES);
-                if biwi { 25.0 } else { 60.0 }
+                match faceformer::manifest_fps(dir) {
+                    Some(fps) => fps,
+                    None if biwi => 25.0,
+                    None => 60.0,
+                }
             }
             Layout::MeshTalk => 30.0,
         });

@@ -246,6 +246,28 @@ fn fps_is_a_parameter_and_a_wrong_one_is_reported() {
 }
 
 #[test]
+fn a_synth_manifest_states_the_frame_rate() {
+    let tmp = copy_fixture("faceformer_25fps");
+    let data = tmp.path();
+    std::fs::write(
+        data.join("synth.json"),
+        r#"{"format": "hava-synth/1 (FaceFormer layout)", "fps": 25.0}"#,
+    )
+    .unwrap();
+    let read = Dataset::open(data).unwrap();
+    assert_eq!(read.fps(), 25.0);
+    assert!(read.problems().is_empty(), "{:?}", read.problems());
+    // An explicit rate still wins, and a manifest without a usable rate changes nothing.
+    let options = OpenOptions {
+        fps: Some(50.0),
+        ..OpenOptions::default()
+    };
+    assert_eq!(Dataset::open_with(data, &options).unwrap().fps(), 50.0);
+    std::fs::write(data.join("synth.json"), r#"{"fps": -1}"#).unwrap();
+    assert_eq!(Dataset::open(data).unwrap().fps(), 60.0);
+}
+
+#[test]
 fn audio_16k_resamples_to_the_feature_rate() {
     let dataset = Dataset::open(fixture("vocaset")).unwrap();
     let native = dataset.audio(0).unwrap();

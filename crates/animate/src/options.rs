@@ -135,13 +135,14 @@ pub enum PoseWeights {
     File(PathBuf),
 }
 
-/// Which implementation runs stage 1.
+/// Which implementation runs stage 1 (and the Whisper encoder feeding it).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Stage1Path {
-    /// hava-engine's dedicated CPU kernels (fast).
+    /// hava-engine's dedicated CPU kernels (fast), Whisper's encoder included.
     #[default]
     Engine,
-    /// hava-model's generic candle graph (the reference the engine is tested against).
+    /// hava-model's generic candle graph and hava-features' candle Whisper (the references
+    /// the engine is tested against).
     Reference,
 }
 

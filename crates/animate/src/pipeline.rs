@@ -339,12 +339,18 @@ pub fn run(options: &AnimateOptions, progress: &mut dyn FnMut(Progress)) -> Resu
                 Stage1Runner::Reference(Box::new(model), t)
             }
         };
-    let backend = hava_features::open_from_config(&cfg.features, options.cache_dir.as_deref())
-        .map_err(|e| AnimateError::Features {
-            audio: options.speech.clone(),
-            backend: cfg.features.backend.clone(),
-            message: e.to_string(),
-        })?;
+    // The engine path also encodes speech with the engine (Whisper's fast encoder); the
+    // reference path keeps every stage on candle, so the two can be compared end to end.
+    let cache_dir = options.cache_dir.as_deref();
+    let backend = match options.stage1 {
+        Stage1Path::Engine => hava_engine::whisper::open_from_config(&cfg.features, cache_dir),
+        Stage1Path::Reference => hava_features::open_from_config(&cfg.features, cache_dir),
+    }
+    .map_err(|e| AnimateError::Features {
+        audio: options.speech.clone(),
+        backend: cfg.features.backend.clone(),
+        message: e.to_string(),
+    })?;
     let mut stream = FeatureStream::new(backend.as_ref(), &samples, &options.speech, plan)?;
     let setup_time = t.elapsed();
 

@@ -4,7 +4,7 @@
 //! layers, time and memory from 1 s to 60 s of audio, and, when PyTorch is importable,
 //! the identical network in PyTorch eager (scripts/bench/torch_stage1.py) on the same
 //! weights and input. It then times every other stage of `hava animate` per second of
-//! audio (the Whisper base encoder and PsM's log-mel, stage 2 fast and candle, posing,
+//! audio (the Whisper base encoder and stage 2, each fast and candle, PsM's log-mel, posing,
 //! the NPY stream writers) and sums them into the end-to-end real-time factor. The machine
 //! is shared and its speed drifts, so every comparison is reported as a ratio of figures
 //! taken in this one run.
@@ -26,6 +26,7 @@ use crate::testing::{
     max_abs_diff, random_features, random_mels, reference_forward, reference_psm,
     reference_psm_chunk, reference_stage1,
 };
+use crate::whisper::WhisperEncoderEngine;
 
 /// What to measure.
 #[derive(Debug, Clone)]
@@ -86,15 +87,24 @@ const WHISPER_CONTEXT_S: f64 = 2.0;
 /// Width of Whisper base's encoder states (stage 1's input with that backend).
 const WHISPER_DIM: usize = 512;
 
-/// The Whisper base encoder's speed.
+/// The Whisper base encoder's speed: hava-features' candle model and the fast path
+/// ([`WhisperEncoderEngine`]) on the same window.
 #[derive(Debug, Clone, PartialEq)]
 pub struct WhisperResult {
-    /// One full 30 s window (best of the runs).
+    /// candle: one full 30 s window (best of the runs).
     pub window: Duration,
     /// Audio seconds `hava animate` uses from each window.
     pub used_seconds: f64,
-    /// Encoder seconds per second of audio in `hava animate`'s streaming.
+    /// candle: encoder seconds per second of audio in `hava animate`'s streaming.
     pub real_time_factor: f64,
+    /// The fast path: one full window (best of the runs, after a warm-up).
+    pub fast_window: Duration,
+    pub fast_real_time_factor: f64,
+    /// The fast path's FLOP rate over the whole window (mel front end included).
+    pub fast_gflops: f64,
+    /// Max |fast - candle| over the window's states, and the largest |state|.
+    pub max_abs_diff_vs_candle: f64,
+    pub max_abs_state: f64,
 }
 
 /// Stage 2: the fast pose module beside hava-model's candle `Psm`, streamed in chunks.
@@ -296,17 +306,29 @@ fn bench_whisper(opts: &BenchOptions) -> std::result::Result<WhisperResult, Stri
     }
     let model = hava_features::whisper::WhisperModel::load(&dir, &Device::Cpu)
         .map_err(|e| format!("failed: {e}"))?;
+    let fast = WhisperEncoderEngine::load(&dir).map_err(|e| format!("failed: {e}"))?;
     let window_s = WHISPER_WINDOW_FRAMES as f64 / WHISPER_FPS;
     let audio = test_audio(window_s);
-    let (window, _) = best_of(opts.whisper_runs, || {
+    let (window, expected) = best_of(opts.whisper_runs, || {
         Ok(model.encode_window(&audio, WHISPER_WINDOW_FRAMES)?)
     })
     .map_err(|e| format!("failed: {e}"))?;
+    // One more run than candle: the first also allocates the reused buffers.
+    let (fast_window, got) = best_of(opts.whisper_runs + 1, || {
+        fast.encode_window(&audio, WHISPER_WINDOW_FRAMES)
+    })
+    .map_err(|e| format!("failed: {e}"))?;
     let used_seconds = window_s - 2.0 * WHISPER_CONTEXT_S;
+    let states = expected.as_slice();
     Ok(WhisperResult {
         window,
         used_seconds,
         real_time_factor: window.as_secs_f64() / used_seconds,
+        fast_window,
+        fast_real_time_factor: fast_window.as_secs_f64() / used_seconds,
+        fast_gflops: fast.flops_per_window(WHISPER_WINDOW_FRAMES) / fast_window.as_secs_f64() / 1e9,
+        max_abs_diff_vs_candle: max_abs_diff(got.as_slice(), states) as f64,
+        max_abs_state: states.iter().fold(0f32, |a, v| a.max(v.abs())) as f64,
     })
 }
 
@@ -315,10 +337,7 @@ fn bench_speech(opts: &BenchOptions) -> Result<SpeechBench> {
     let whisper = bench_whisper(opts);
 
     let cfg = ModelConfig::default();
-    let mel = hava_features::backends::LogMel::new(hava_audio::mel::MelConfig {
-        n_mels: cfg.psm.mels,
-        ..hava_audio::mel::MelConfig::default()
-    })?;
+    let mel = hava_features::backends::LogMel::pose_input(cfg.psm.mels)?;
     let seconds = 5.0;
     let audio = test_audio(seconds);
     let (t, _) = best_of(3, || {
@@ -496,7 +515,12 @@ fn bench_mesh(
     };
 
     // The rest of the pipeline, per second of audio, and the sum.
-    let whisper_rtf = speech.whisper.as_ref().ok().map(|w| w.real_time_factor);
+    // The fast encoder: the one `hava animate` runs (hava_engine::whisper::open_from_config).
+    let whisper_rtf = speech
+        .whisper
+        .as_ref()
+        .ok()
+        .map(|w| w.fast_real_time_factor);
     let (stage1_e2e, stage1_feature_dim) = match whisper_rtf {
         Some(_) => {
             let mut wcfg = cfg.clone();
@@ -681,12 +705,18 @@ impl fmt::Display for BenchReport {
         match &sp.whisper {
             Ok(w) => writeln!(
                 f,
-                "  Whisper base encoder  RTF {:.4}  (one 30 s window {:.2} s; animate uses {:.0} s of each)",
+                "  Whisper base encoder: fast path RTF {:.4} ({:.1} GFLOP/s), candle RTF {:.4} -> fast path is {:.1}x faster (max |diff| {:.2e}, states up to {:.1}); one 30 s window {:.2} s vs {:.2} s, animate uses {:.0} s of each",
+                w.fast_real_time_factor,
+                w.fast_gflops,
                 w.real_time_factor,
+                w.real_time_factor / w.fast_real_time_factor,
+                w.max_abs_diff_vs_candle,
+                w.max_abs_state,
+                w.fast_window.as_secs_f64(),
                 w.window.as_secs_f64(),
                 w.used_seconds
             )?,
-            Err(why) => writeln!(f, "  Whisper base encoder  {why}")?,
+            Err(why) => writeln!(f, "  Whisper base encoder: {why}")?,
         }
         writeln!(f, "  log-mel (PsM input)   RTF {:.4}", sp.log_mel_rtf)?;
         let s2 = &sp.stage2;
@@ -758,7 +788,7 @@ impl fmt::Display for BenchReport {
             )?;
             let share = |x: f64| 100.0 * x / p.end_to_end_rtf;
             let features_note = if p.includes_whisper {
-                "Whisper encoder + log-mel"
+                "Whisper encoder fast path + log-mel"
             } else {
                 "log-mel only: Whisper skipped"
             };

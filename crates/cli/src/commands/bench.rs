@@ -1,6 +1,7 @@
-//! `hava bench`: the fast stage-1 and stage-2 engines beside the generic candle graphs, the
-//! machine's GEMM rate, (when PyTorch is installed) the PyTorch eager twin, and every other
-//! stage of `hava animate` per second of audio with the end-to-end sum, in one run.
+//! `hava bench`: the fast stage-1, stage-2 and Whisper-encoder engines beside the generic
+//! candle graphs, the machine's GEMM rate, (when PyTorch is installed) the PyTorch eager
+//! twin, and every other stage of `hava animate` per second of audio with the end-to-end
+//! sum, in one run.
 
 use std::path::PathBuf;
 
@@ -12,7 +13,8 @@ pub struct BenchArgs {
     /// Skip the PyTorch twin.
     #[arg(long)]
     pub no_torch: bool,
-    /// Only 1 s of audio in the scaling table, one timed Whisper window.
+    /// Only 1 s of audio in the scaling table, one timed Whisper window (candle; the fast
+    /// encoder gets one more, the first warming up).
     #[arg(long)]
     pub quick: bool,
     /// Where `hava setup` put the Whisper weights (default: $HAVA_CACHE_DIR, else the

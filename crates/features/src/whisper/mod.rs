@@ -11,6 +11,7 @@ pub mod model;
 pub mod stitch;
 pub mod tokenizer;
 
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use candle_core::{DType, Device, Tensor};
@@ -117,8 +118,9 @@ pub struct WhisperModel {
     device: Device,
 }
 
-/// Reads the dims stored in a converted safetensors file's metadata.
-fn dims_from_safetensors(bytes: &[u8], path: &Path) -> Result<WhisperDims> {
+/// Reads the dims stored in a converted safetensors file's metadata (`path` names the file
+/// in errors).
+pub fn dims_from_safetensors(bytes: &[u8], path: &Path) -> Result<WhisperDims> {
     let (_, metadata) = safetensors::SafeTensors::read_metadata(bytes)
         .map_err(|e| Error::model_file(path, format!("not a safetensors file: {e}")))?;
     let json = metadata
@@ -191,6 +193,27 @@ impl WhisperModel {
         })
     }
 
+    /// A model from named tensors with OpenAI's names (e.g. random test weights), without a
+    /// folder: [`WhisperModel::dir`] is empty.
+    pub fn from_tensors(
+        dims: WhisperDims,
+        tensors: HashMap<String, Tensor>,
+        vocabulary: Vocabulary,
+        device: &Device,
+    ) -> Result<Self> {
+        dims.validate().map_err(Error::Input)?;
+        let vb = VarBuilder::from_tensors(tensors, DType::F32, device);
+        let net = WhisperNet::new(&dims, vb)?;
+        Ok(Self {
+            dims,
+            net,
+            vocabulary,
+            decoding: DecodingConfig::default(),
+            dir: PathBuf::new(),
+            device: device.clone(),
+        })
+    }
+
     /// The folder the model was loaded from.
     pub fn dir(&self) -> &Path {
         &self.dir
@@ -206,26 +229,7 @@ impl WhisperModel {
     /// full windows), and the states of the whole padded window are returned,
     /// `window_frames x n_audio_state`.
     pub fn encode_window(&self, samples_16k: &[f32], window_frames: usize) -> Result<FrameMatrix> {
-        let window_samples = window_frames * SAMPLES_PER_FRAME;
-        if samples_16k.len() > window_samples
-            || window_frames == 0
-            || window_frames > self.dims.n_audio_ctx
-        {
-            return Err(Error::Input(format!(
-                "a window holds 1..={} frames and at most {window_samples} samples, got {window_frames} frames, {} samples",
-                self.dims.n_audio_ctx,
-                samples_16k.len()
-            )));
-        }
-        let mel =
-            hava_audio::mel::whisper_log_mel(samples_16k, window_samples - samples_16k.len())?;
-        if mel.dim() != self.dims.n_mels {
-            return Err(Error::Input(format!(
-                "the model wants {} mels, the front end gives {}",
-                self.dims.n_mels,
-                mel.dim()
-            )));
-        }
+        let mel = window_log_mel(&self.dims, samples_16k, window_frames)?;
         let (frames, mels) = mel.shape();
         let mel = Tensor::from_vec(mel.into_vec(), (1, frames, mels), &self.device)?
             .transpose(1, 2)?
@@ -242,19 +246,78 @@ impl WhisperModel {
     /// Encoder states of audio of any length, `ceil(len / 320) x n_audio_state` at 50 fps,
     /// processed window by window per `stitch`.
     pub fn encode(&self, samples_16k: &[f32], stitch: &StitchConfig) -> Result<FrameMatrix> {
-        stitch.validate(self.dims.n_audio_ctx)?;
-        check_samples(samples_16k)?;
-        stitch::stitch_windows(
-            samples_16k.len(),
-            self.dims.n_audio_state,
-            stitch,
-            |start_frame, end_frame| {
-                let start = start_frame * SAMPLES_PER_FRAME;
-                let end = (end_frame * SAMPLES_PER_FRAME).min(samples_16k.len());
-                self.encode_window(&samples_16k[start..end], stitch.window_frames)
-            },
-        )
+        encode_stitched(self, samples_16k, stitch)
     }
+}
+
+/// Anything that turns one window of audio into encoder states the way
+/// [`WhisperModel::encode_window`] does (another implementation of the same encoder), so
+/// [`encode_stitched`] cuts and blends its windows exactly as the candle model's.
+pub trait WindowEncoder {
+    /// The model's dimensions.
+    fn dims(&self) -> &WhisperDims;
+    /// States of one window, `window_frames x n_audio_state` (see
+    /// [`WhisperModel::encode_window`]).
+    fn encode_window(&self, samples_16k: &[f32], window_frames: usize) -> Result<FrameMatrix>;
+}
+
+impl WindowEncoder for WhisperModel {
+    fn dims(&self) -> &WhisperDims {
+        &self.dims
+    }
+    fn encode_window(&self, samples_16k: &[f32], window_frames: usize) -> Result<FrameMatrix> {
+        WhisperModel::encode_window(self, samples_16k, window_frames)
+    }
+}
+
+/// Encoder states of audio of any length, `ceil(len / 320) x n_audio_state` at 50 fps,
+/// `encoder` run window by window per `stitch` ([`WhisperModel::encode`]).
+pub fn encode_stitched<E: WindowEncoder + ?Sized>(
+    encoder: &E,
+    samples_16k: &[f32],
+    stitch: &StitchConfig,
+) -> Result<FrameMatrix> {
+    let dims = encoder.dims();
+    stitch.validate(dims.n_audio_ctx)?;
+    check_samples(samples_16k)?;
+    stitch::stitch_windows(
+        samples_16k.len(),
+        dims.n_audio_state,
+        stitch,
+        |start_frame, end_frame| {
+            let start = start_frame * SAMPLES_PER_FRAME;
+            let end = (end_frame * SAMPLES_PER_FRAME).min(samples_16k.len());
+            encoder.encode_window(&samples_16k[start..end], stitch.window_frames)
+        },
+    )
+}
+
+/// The encoder's input for one window: checks the window fits the model, zero-pads the
+/// samples to `window_frames` encoder frames and returns Whisper's log-mel,
+/// `2 window_frames x n_mels`.
+pub fn window_log_mel(
+    dims: &WhisperDims,
+    samples_16k: &[f32],
+    window_frames: usize,
+) -> Result<FrameMatrix> {
+    let window_samples = window_frames * SAMPLES_PER_FRAME;
+    if samples_16k.len() > window_samples || window_frames == 0 || window_frames > dims.n_audio_ctx
+    {
+        return Err(Error::Input(format!(
+            "a window holds 1..={} frames and at most {window_samples} samples, got {window_frames} frames, {} samples",
+            dims.n_audio_ctx,
+            samples_16k.len()
+        )));
+    }
+    let mel = hava_audio::mel::whisper_log_mel(samples_16k, window_samples - samples_16k.len())?;
+    if mel.dim() != dims.n_mels {
+        return Err(Error::Input(format!(
+            "the model wants {} mels, the front end gives {}",
+            dims.n_mels,
+            mel.dim()
+        )));
+    }
+    Ok(mel)
 }
 
 /// Rejects empty or non-finite audio.

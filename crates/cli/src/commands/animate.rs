@@ -49,7 +49,7 @@ pub struct AnimateArgs {
     /// Formats to write: obj,ply,npy,glb,mp4 (or all).
     #[arg(long, default_value = "all")]
     pub formats: String,
-    /// Use the generic (reference) stage-1 path instead of the fast engine.
+    /// Use the generic candle paths (stage 1 and the Whisper encoder) instead of the fast engine.
     #[arg(long)]
     pub reference: bool,
     /// Cache folder holding the speech model (see `hava setup`).

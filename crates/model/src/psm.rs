@@ -116,32 +116,54 @@ pub const INPUT_STD: &str = "input_norm.std";
 /// Smallest standard deviation a band is divided by (a constant band stays finite).
 pub const MIN_INPUT_STD: f32 = 1e-3;
 
-/// Per-band mean and standard deviation of `rows` (each `m` values), as PsM's input
-/// normalisation stores them; `None` when there are no rows. Accumulated in f64.
-pub fn input_statistics<'a>(
-    m: usize,
-    rows: impl IntoIterator<Item = &'a [f32]>,
-) -> Option<(Vec<f32>, Vec<f32>)> {
-    let mut n = 0usize;
-    let mut sum = vec![0f64; m];
-    let mut sq = vec![0f64; m];
-    for row in rows {
-        for ((s, q), &v) in sum.iter_mut().zip(&mut sq).zip(row) {
-            *s += f64::from(v);
-            *q += f64::from(v) * f64::from(v);
+/// Per-band mean and standard deviation of log-mel rows, as PsM's input normalisation
+/// stores them, accumulated (in f64) a block of rows at a time so a corpus never has to be
+/// in memory at once.
+#[derive(Debug, Clone)]
+pub struct InputStatistics {
+    n: usize,
+    sum: Vec<f64>,
+    sq: Vec<f64>,
+}
+
+impl InputStatistics {
+    /// No rows yet, `mels` bands.
+    pub fn new(mels: usize) -> Self {
+        Self {
+            n: 0,
+            sum: vec![0.0; mels],
+            sq: vec![0.0; mels],
         }
-        n += 1;
     }
-    if n == 0 {
-        return None;
+
+    /// Adds `rows` (whole rows of `mels` values, row after row).
+    pub fn add(&mut self, rows: &[f32]) {
+        let m = self.sum.len();
+        for row in rows.chunks_exact(m) {
+            for ((s, q), &v) in self.sum.iter_mut().zip(&mut self.sq).zip(row) {
+                *s += f64::from(v);
+                *q += f64::from(v) * f64::from(v);
+            }
+            self.n += 1;
+        }
     }
-    let mean: Vec<f64> = sum.iter().map(|s| s / n as f64).collect();
-    let std = sq
-        .iter()
-        .zip(&mean)
-        .map(|(q, mu)| ((q / n as f64 - mu * mu).max(0.0).sqrt() as f32).max(MIN_INPUT_STD))
-        .collect();
-    Some((mean.iter().map(|&v| v as f32).collect(), std))
+
+    /// `(mean, std)` per band (population std, at least [`MIN_INPUT_STD`]); `None` when no
+    /// row was added.
+    pub fn finish(&self) -> Option<(Vec<f32>, Vec<f32>)> {
+        if self.n == 0 {
+            return None;
+        }
+        let n = self.n as f64;
+        let mean: Vec<f64> = self.sum.iter().map(|s| s / n).collect();
+        let std = self
+            .sq
+            .iter()
+            .zip(&mean)
+            .map(|(q, mu)| ((q / n - mu * mu).max(0.0).sqrt() as f32).max(MIN_INPUT_STD))
+            .collect();
+        Some((mean.iter().map(|&v| v as f32).collect(), std))
+    }
 }
 
 /// `(x - mean) / std` per band, shapes `(1, 1, M)`; detached from any training variable.
@@ -343,11 +365,14 @@ mod tests {
     fn input_statistics_are_the_population_mean_and_std_per_band() {
         // Band 0: 1, 2, 3, 6 -> mean 3, variance (4 + 1 + 0 + 9) / 4 = 3.5.
         // Band 1: constant -> std floored at MIN_INPUT_STD.
-        let rows = [[1.0f32, -5.0], [2.0, -5.0], [3.0, -5.0], [6.0, -5.0]];
-        let (mean, std) = input_statistics(2, rows.iter().map(|r| &r[..])).unwrap();
+        // Added in two blocks, as training adds one sequence at a time.
+        let mut stats = InputStatistics::new(2);
+        assert!(stats.finish().is_none());
+        stats.add(&[1.0, -5.0, 2.0, -5.0]);
+        stats.add(&[3.0, -5.0, 6.0, -5.0]);
+        let (mean, std) = stats.finish().unwrap();
         assert_eq!(mean, vec![3.0, -5.0]);
         assert!((std[0] - 3.5f32.sqrt()).abs() < 1e-6, "{}", std[0]);
         assert_eq!(std[1], MIN_INPUT_STD);
-        assert!(input_statistics(2, std::iter::empty()).is_none());
     }
 }

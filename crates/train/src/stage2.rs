@@ -14,7 +14,7 @@ use candle_nn::VarMap;
 use hava_data::Dataset;
 use hava_model::checkpoint::{Checkpoint, Expected};
 use hava_model::init::seeded_var_builder;
-use hava_model::psm::{INPUT_MEAN, INPUT_STD, input_statistics};
+use hava_model::psm::{INPUT_MEAN, INPUT_STD, InputStatistics};
 use hava_model::train::stage2_loss;
 use hava_model::{ModelConfig, Psm};
 use hava_pose::Rotation;
@@ -294,13 +294,16 @@ fn insert_input_statistics(
     options: &TrainOptions,
 ) -> Result<()> {
     let m = mels.dim();
-    let mut values = Vec::new();
+    // One sequence at a time: rows kept on disk (over the memory budget) stay there.
+    let mut stats = InputStatistics::new(m);
+    let mut rows = Vec::new();
     for (seq, frames) in with_frames(dataset, train)? {
-        let start = values.len();
-        values.resize(start + frames * m, 0.0);
-        mels.read(seq, 0..frames, &mut values[start..])?;
+        rows.resize(frames * m, 0.0);
+        mels.read(seq, 0..frames, &mut rows)?;
+        stats.add(&rows);
     }
-    let (mean, std) = input_statistics(m, values.chunks_exact(m))
+    let (mean, std) = stats
+        .finish()
         .ok_or_else(|| TrainError::Options("stage 2 has no training frames".into()))?;
     let mut data = varmap.data().lock().unwrap_or_else(|e| e.into_inner());
     for (name, v) in [(INPUT_MEAN, mean), (INPUT_STD, std)] {

@@ -1,5 +1,7 @@
-//! Criterion benchmarks of the fast paths: one fused GraphConv layer (CSR neighbour sum,
-//! one product against the stacked `[W0 + I; W1]`, bias + LeakyReLU epilogue), stage 1
+//! Criterion benchmarks of the fast paths: one GraphConv layer (CSR neighbour sum, one
+//! product against the stacked `[W0 + I; W1]`, bias + LeakyReLU epilogue) as the fused
+//! kernel for every instruction set the CPU has and as the earlier three passes over the
+//! gemm crate, the machine's GEMM rate on the same gemm crate, stage 1
 //! per chunk of frames and stage 2 (PsM) per chunk, at the default face size (468
 //! vertices). `HAVA_BENCH_FLAME=1` adds the FLAME size (5023 vertices), which takes
 //! several times longer. `cargo bench -p hava-engine` runs them; `hava bench` prints the
@@ -9,6 +11,7 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use hava_engine::fused::{self, GraphConvParams, Isa};
 use hava_engine::kernels::{Csr, MatRef, graph_conv_epilogue, matmul};
 use hava_engine::mesh::{self, Template};
 use hava_engine::stage1::DEFAULT_CHUNK_FRAMES;
@@ -44,8 +47,10 @@ fn graph_conv_layer(c: &mut Criterion) {
         let b1 = pseudo_random(h, 3);
         let mut a = pseudo_random(n * stride, 4);
         let mut y = vec![0f32; n * stride];
-        group.throughput(Throughput::Elements(n as u64));
-        group.bench_function(label, |bench| {
+        // Throughput in FLOP (2 per multiply-add of the product), comparable with the
+        // GEMM group's.
+        group.throughput(Throughput::Elements((2 * n * 2 * h * h) as u64));
+        group.bench_function(format!("{label}/gemm_3_pass"), |bench| {
             bench.iter(|| {
                 csr.neighbour_sum_in_place(&mut a, stride, h);
                 matmul(
@@ -60,7 +65,55 @@ fn graph_conv_layer(c: &mut Criterion) {
                 black_box(&y);
             })
         });
+        let x = pseudo_random(n * h, 4);
+        let mut y = vec![0f32; n * h];
+        let params = GraphConvParams {
+            w: &w,
+            k: h,
+            h,
+            edges: true,
+            row_const: None,
+            b0: &b0,
+            b1: Some(&b1),
+            slope: 0.2,
+        };
+        for isa in Isa::available() {
+            group.bench_function(format!("{label}/fused_{}", isa.name()), |bench| {
+                bench.iter(|| {
+                    fused::graph_conv_layer(isa, &csr, &params, &x, h, &mut y, h);
+                    black_box(&y);
+                })
+            });
+        }
     }
+    group.finish();
+}
+
+/// The same gemm crate on a square product one thread runs (the GraphConv layers run one
+/// frame per thread), for the rate the layers are compared with.
+fn gemm_rate(c: &mut Criterion) {
+    let n = 512;
+    let a = pseudo_random(n * n, 8);
+    let b = pseudo_random(n * n, 9);
+    let mut out = vec![0f32; n * n];
+    let mut group = c.benchmark_group("gemm");
+    group
+        .sample_size(20)
+        .measurement_time(Duration::from_secs(3))
+        .throughput(Throughput::Elements((2 * n * n * n) as u64));
+    group.bench_function(format!("{n}x{n}x{n}_1_thread"), |bench| {
+        bench.iter(|| {
+            matmul(
+                &mut out,
+                n,
+                MatRef::dense(&a, n, n),
+                MatRef::dense(&b, n, n),
+                false,
+                1,
+            );
+            black_box(&out);
+        })
+    });
     group.finish();
 }
 
@@ -116,5 +169,11 @@ fn stage2_chunk(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, graph_conv_layer, stage1_chunk, stage2_chunk);
+criterion_group!(
+    benches,
+    gemm_rate,
+    graph_conv_layer,
+    stage1_chunk,
+    stage2_chunk
+);
 criterion_main!(benches);

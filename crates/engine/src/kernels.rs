@@ -232,6 +232,102 @@ impl Csr {
         &self.degrees
     }
 
+    /// The neighbours of vertex `i` (each below [`Csr::vertex_count`]).
+    #[inline]
+    pub fn neighbours(&self, i: usize) -> &[u32] {
+        &self.indices[self.offsets[i] as usize..self.offsets[i + 1] as usize]
+    }
+
+    /// A vertex order with a small index bandwidth (reverse Cuthill-McKee: breadth-first
+    /// from a low-degree vertex of each connected part, lower degrees first, reversed):
+    /// `order[new] = old`. Meshes are often numbered so that neighbours lie anywhere in the
+    /// vertex array (FLAME: a quarter of the edges span more than 340 rows, some 3800);
+    /// in this order a vertex's neighbours lie within a few hundred rows of it, so the
+    /// neighbour sums read rows that are still in cache.
+    pub fn bandwidth_order(&self) -> Vec<u32> {
+        let n = self.vertex_count();
+        let degree = |i: usize| self.offsets[i + 1] - self.offsets[i];
+        let mut by_degree: Vec<u32> = (0..n as u32).collect();
+        by_degree.sort_by_key(|&i| (degree(i as usize), i));
+        let mut seen = vec![false; n];
+        let mut order = Vec::with_capacity(n);
+        let mut next = Vec::new();
+        for &start in &by_degree {
+            if seen[start as usize] {
+                continue;
+            }
+            seen[start as usize] = true;
+            let mut head = order.len();
+            order.push(start);
+            while head < order.len() {
+                let v = order[head] as usize;
+                head += 1;
+                next.clear();
+                next.extend(
+                    self.neighbours(v)
+                        .iter()
+                        .copied()
+                        .filter(|&j| !seen[j as usize]),
+                );
+                next.sort_by_key(|&j| (degree(j as usize), j));
+                next.dedup();
+                for &j in &next {
+                    seen[j as usize] = true;
+                    order.push(j);
+                }
+            }
+        }
+        order.reverse();
+        order
+    }
+
+    /// The same graph with vertex `new` being vertex `order[new]` of this one (`order` a
+    /// permutation, as [`Csr::bandwidth_order`] gives). Neighbour lists keep their order.
+    pub fn permuted(&self, order: &[u32]) -> crate::Result<Self> {
+        let n = self.vertex_count();
+        let mut inverse = vec![u32::MAX; n];
+        if order.len() != n {
+            return Err(crate::EngineError::Graph(format!(
+                "a vertex order of {} entries for {n} vertices",
+                order.len()
+            )));
+        }
+        for (new, &old) in order.iter().enumerate() {
+            match inverse.get_mut(old as usize) {
+                Some(slot) if *slot == u32::MAX => *slot = new as u32,
+                _ => {
+                    return Err(crate::EngineError::Graph(format!(
+                        "vertex order is not a permutation (entry {new} = {old})"
+                    )));
+                }
+            }
+        }
+        let mut offsets = Vec::with_capacity(n + 1);
+        let mut indices = Vec::with_capacity(self.indices.len());
+        offsets.push(0u32);
+        for &old in order {
+            indices.extend(
+                self.neighbours(old as usize)
+                    .iter()
+                    .map(|&j| inverse[j as usize]),
+            );
+            offsets.push(indices.len() as u32);
+        }
+        Self::new(&offsets, &indices)
+    }
+
+    /// The largest `|i - j|` over all edges.
+    pub fn bandwidth(&self) -> usize {
+        (0..self.vertex_count())
+            .flat_map(|i| {
+                self.neighbours(i)
+                    .iter()
+                    .map(move |&j| i.abs_diff(j as usize))
+            })
+            .max()
+            .unwrap_or(0)
+    }
+
     /// `dst[i, dst_col..dst_col + width] = sum_{j in N(i)} src[j, src_col..src_col + width]`
     /// over vertex rows (`src` and `dst` may be the same buffer's two column halves: pass
     /// the buffer once through [`Csr::neighbour_sum_in_place`]).

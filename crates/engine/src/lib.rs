@@ -12,6 +12,7 @@
 
 pub mod bench;
 pub mod error;
+pub mod fused;
 pub mod kernels;
 pub mod mesh;
 pub mod stage1;

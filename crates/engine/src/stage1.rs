@@ -1,9 +1,10 @@
 //! The dedicated CPU path of stage 1: the same maths as `hava_model::Stage1` (all four
 //! ablation variants), restructured for speed and tested against it.
 //!
-//! - Every GraphConv layer `k >= 1` is one product `[x | S x] [W0 + I; W1]` (the residual
-//!   folded into `W0`), then one in-place pass adding `b0 + deg_i b1` and the LeakyReLU,
-//!   then the CSR neighbour sum writing `S y` beside `y` for the next layer.
+//! - Every GraphConv layer `k >= 1` is one pass of the fused kernel
+//!   ([`crate::fused::graph_conv_layer`]): per block of vertices the CSR neighbour sum
+//!   into an L1 buffer, the product `[x | S x] [W0 + I; W1]` (the residual folded into
+//!   `W0`) and `b0 + deg_i b1` + LeakyReLU on the accumulators before the store.
 //! - Layer 0's input `[local | global | mlm]` is split: the MLM part is the same for every
 //!   frame, so `W0_m m_i + W1_m (S m)_i + b0 + deg_i b1` is precomputed once per template;
 //!   the global feature is the same for every vertex, so `W0_g g` and `W1_g g` are computed
@@ -19,9 +20,8 @@ use hava_model::{ModelConfig, Variant};
 use rayon::prelude::*;
 
 use crate::error::{EngineError, Result};
-use crate::kernels::{
-    Csr, MatRef, add_row_bias, graph_conv_epilogue, leaky_rows, matmul, relu_rows, tanh_rows,
-};
+use crate::fused::{GraphConvParams, Isa, graph_conv_layer};
+use crate::kernels::{Csr, MatRef, add_row_bias, matmul, relu_rows, tanh_rows};
 use crate::weights::{Conv, Dense, NamedWeights, transpose};
 
 /// Default number of frames processed together (bounds the working memory).
@@ -56,11 +56,9 @@ struct GcnLayer {
 /// Per-thread buffers of the per-frame work, reused across frames, chunks and calls.
 #[derive(Debug, Default)]
 struct FrameScratch {
-    /// `(N, 2H)` each: `[x | S x]` of the current and the next layer.
+    /// `(N, H)` each: the activations of the current and the next layer.
     a: Vec<f32>,
     b: Vec<f32>,
-    /// `(N, 2 c_local)`: `[l | S l]`.
-    local: Vec<f32>,
     /// Time-window scratch of the audio convolutions.
     conv_x: Vec<f32>,
     conv_y: Vec<f32>,
@@ -143,7 +141,6 @@ impl Workspace {
                 let s = s.lock().unwrap_or_else(|p| p.into_inner());
                 s.a.capacity()
                     + s.b.capacity()
-                    + s.local.capacity()
                     + s.conv_x.capacity()
                     + s.conv_y.capacity()
                     + s.conv_pad.capacity()
@@ -177,6 +174,10 @@ pub struct Stage1Engine {
     layers: Vec<GcnLayer>,
     out: Dense,
     slope: f32,
+    /// `(H)` zeros: layer 0's per-frame term without the global module.
+    zeros: Vec<f32>,
+    /// The fused kernel's instruction set.
+    isa: Isa,
 }
 
 fn check_supported(cfg: &ModelConfig) -> Result<()> {
@@ -366,7 +367,21 @@ impl Stage1Engine {
             layers,
             out,
             slope: cfg.fsm.leaky_slope as f32,
+            zeros: vec![0f32; h],
+            isa: Isa::detect(),
         })
+    }
+
+    /// The same engine with the fused GraphConv kernel compiled for `isa` (the scalar
+    /// kernel where this CPU lacks it); the default is the best the CPU has.
+    pub fn with_isa(mut self, isa: Isa) -> Self {
+        self.isa = if isa.is_available() { isa } else { Isa::Scalar };
+        self
+    }
+
+    /// The instruction set the fused GraphConv kernel runs with.
+    pub fn isa(&self) -> Isa {
+        self.isa
     }
 
     /// The engine for a training VarMap's current weights.
@@ -506,15 +521,11 @@ impl Stage1Engine {
         // Every thread's buffers at full size up front, so memory does not depend on
         // which threads happened to get work.
         let conv_cap = self.conv_scratch_len();
-        let local_width = 2 * self.cfg.alm.c_local;
         for s in &ws.scratch {
             let mut guard = s.lock().unwrap_or_else(|p| p.into_inner());
             let s = &mut *guard;
-            s.a.resize(n * 2 * h, 0.0);
-            s.b.resize(n * 2 * h, 0.0);
-            if self.alm.is_some() {
-                s.local.resize(n * local_width, 0.0);
-            }
+            s.a.resize(n * h, 0.0);
+            s.b.resize(n * h, 0.0);
             for buf in [&mut s.conv_x, &mut s.conv_y, &mut s.conv_pad] {
                 buf.reserve(conv_cap.saturating_sub(buf.len()));
             }
@@ -638,86 +649,46 @@ impl Stage1Engine {
         let n = self.vertex_count();
         let h = self.cfg.fsm.hidden;
         let edges = self.cfg.variant.has_edges();
-        let stride = 2 * h;
-        s.a.resize(n * stride, 0.0);
-        s.b.resize(n * stride, 0.0);
+        s.a.resize(n * h, 0.0);
+        s.b.resize(n * h, 0.0);
 
-        // Layer 0.
-        match (local, &self.local_to_layer0) {
-            (Some(l), Some(w)) => {
-                let cl = self.cfg.alm.c_local;
-                let lw = if edges { 2 * cl } else { cl };
-                s.local.resize(n * lw, 0.0);
-                for i in 0..n {
-                    s.local[i * lw..i * lw + cl].copy_from_slice(&l[i * cl..(i + 1) * cl]);
-                }
-                if edges {
-                    self.csr.neighbour_sum_in_place(&mut s.local, lw, cl);
-                }
-                matmul(
-                    &mut s.a,
-                    stride,
-                    MatRef::dense(&s.local, n, lw),
-                    MatRef::dense(w, lw, h),
-                    false,
-                    1,
-                );
-                for i in 0..n {
-                    for (y, c) in s.a[i * stride..i * stride + h]
-                        .iter_mut()
-                        .zip(&self.layer0_constant[i * h..(i + 1) * h])
-                    {
-                        *y += c;
-                    }
-                }
-            }
-            _ => {
-                for i in 0..n {
-                    s.a[i * stride..i * stride + h]
-                        .copy_from_slice(&self.layer0_constant[i * h..(i + 1) * h]);
-                }
-            }
-        }
-        if let Some(g) = global {
-            let (u, v) = g.split_at(h);
-            for (i, &deg) in self.csr.degrees().iter().enumerate() {
-                let row = &mut s.a[i * stride..i * stride + h];
-                if edges {
-                    for ((y, &a), &b) in row.iter_mut().zip(u).zip(v) {
-                        *y += a + deg * b;
-                    }
-                } else {
-                    for (y, &a) in row.iter_mut().zip(u) {
-                        *y += a;
-                    }
-                }
-            }
-        }
-        leaky_rows(&mut s.a, n, h, stride, self.slope);
+        // Layer 0: leaky([l | S l] [W0_l; W1_l] + c_i + u + deg_i v), where the per-vertex
+        // constant c holds the MLM part and the biases, and [u | v] the global feature's.
+        let (x, w, k) = match (local, &self.local_to_layer0) {
+            (Some(l), Some(w)) => (l, w.as_slice(), self.cfg.alm.c_local),
+            _ => (&[][..], &[][..], 0),
+        };
+        let (u, v) = match global {
+            Some(g) if edges => (&g[..h], Some(&g[h..2 * h])),
+            Some(g) => (&g[..h], None),
+            None => (self.zeros.as_slice(), None),
+        };
+        let layer0 = GraphConvParams {
+            w,
+            k,
+            h,
+            edges: edges && k > 0,
+            row_const: Some(&self.layer0_constant),
+            b0: u,
+            b1: v,
+            slope: self.slope,
+        };
+        graph_conv_layer(self.isa, &self.csr, &layer0, x, k, &mut s.a, h);
         let t1 = Instant::now();
 
-        // Layers 1.., each [x | S x] [W0 + I; W1] then bias + LeakyReLU.
-        let k = if edges { 2 * h } else { h };
+        // Layers 1.., each leaky([x | S x] [W0 + I; W1] + b0 + deg_i b1), fused.
         for layer in &self.layers {
-            if edges {
-                self.csr.neighbour_sum_in_place(&mut s.a, stride, h);
-            }
-            matmul(
-                &mut s.b,
-                stride,
-                MatRef::strided(&s.a, n, k, stride),
-                MatRef::dense(&layer.w, k, h),
-                false,
-                1,
-            );
-            graph_conv_epilogue(
-                &mut s.b,
-                stride,
-                self.csr.degrees(),
-                &layer.b0,
-                layer.b1.as_deref(),
-                self.slope,
-            );
+            let params = GraphConvParams {
+                w: &layer.w,
+                k: h,
+                h,
+                edges,
+                row_const: None,
+                b0: &layer.b0,
+                b1: layer.b1.as_deref(),
+                slope: self.slope,
+            };
+            graph_conv_layer(self.isa, &self.csr, &params, &s.a, h, &mut s.b, h);
             std::mem::swap(&mut s.a, &mut s.b);
         }
         let t2 = Instant::now();
@@ -726,7 +697,7 @@ impl Stage1Engine {
         matmul(
             out,
             3,
-            MatRef::strided(&s.a, n, h, stride),
+            MatRef::dense(&s.a, n, h),
             MatRef::dense(&self.out.wt, h, 3),
             false,
             1,

@@ -1,7 +1,9 @@
 //! The fast stage-1 path against hava-model's generic candle graph (the reference), at
 //! the default widths, for every ablation variant, on the FLAME template and on a
-//! generated mesh; and chunked streaming against one pass.
+//! generated mesh; and chunked streaming against one pass. Each check runs the fused
+//! GraphConv kernel for every instruction set this CPU has (AVX-512, AVX2, scalar).
 
+use hava_engine::fused::Isa;
 use hava_engine::mesh::{self, Template};
 use hava_engine::testing::{max_abs_diff, random_features, reference_forward, reference_stage1};
 use hava_engine::{Stage1Engine, Workspace};
@@ -19,29 +21,35 @@ fn check(template: &Template, variant: Variant, frames: usize) {
         Stage1Engine::from_varmap(&cfg, &template.offsets, &template.indices, &varmap).unwrap();
     let features = random_features(&cfg, frames, 5);
     let expected = reference_forward(&model, &cfg, template, &features).unwrap();
-    let mut ws = Workspace::new(4);
-    let got = engine
-        .forward(&mut ws, &features, Some(&template.vertices))
-        .unwrap();
-    let diff = max_abs_diff(&got, &expected);
     // Displacement scale, so a zero network cannot pass.
     let spread = expected
         .iter()
         .zip(template.vertices.iter().cycle())
         .map(|(y, t)| (y - t).abs())
         .fold(0f32, f32::max);
-    eprintln!(
-        "{} {} N={}: max |fast - candle| = {diff:e}, max |displacement| = {spread}",
-        template.source,
-        variant.name(),
-        template.vertex_count()
-    );
     assert!(spread > 0.1, "displacements are trivially small ({spread})");
-    assert!(
-        diff <= TOL,
-        "{}: max difference {diff:e} > {TOL:e}",
-        variant.name()
-    );
+    for isa in Isa::available() {
+        let engine = engine.clone().with_isa(isa);
+        assert_eq!(engine.isa(), isa);
+        let mut ws = Workspace::new(4);
+        let got = engine
+            .forward(&mut ws, &features, Some(&template.vertices))
+            .unwrap();
+        let diff = max_abs_diff(&got, &expected);
+        eprintln!(
+            "{} {} N={} {}: max |fast - candle| = {diff:e}, max |displacement| = {spread}",
+            template.source,
+            variant.name(),
+            template.vertex_count(),
+            isa.name()
+        );
+        assert!(
+            diff <= TOL,
+            "{} ({}): max difference {diff:e} > {TOL:e}",
+            variant.name(),
+            isa.name()
+        );
+    }
 }
 
 fn flame() -> Option<Template> {

@@ -570,40 +570,12 @@ fn run_torch_twin(
     features: &[f32],
     fast_out: &[f32],
 ) -> std::result::Result<TorchResult, String> {
-    let probe = Command::new(&opts.python)
-        .args(["-c", "import torch"])
-        .output();
-    match probe {
-        Ok(o) if o.status.success() => {}
-        Ok(_) => {
-            return Err(format!(
-                "skipped: `{} -c \"import torch\"` fails",
-                opts.python
-            ));
-        }
-        Err(e) => return Err(format!("skipped: cannot run {}: {e}", opts.python)),
-    }
-    if !opts.torch_script.exists() {
-        return Err(format!(
-            "skipped: {} not found",
-            opts.torch_script.display()
-        ));
-    }
+    torch_available(&opts.python, &opts.torch_script)?;
     let dir = tempfile::tempdir().map_err(|e| format!("cannot make a temporary folder: {e}"))?;
-    write_twin_inputs(dir.path(), cfg, template, varmap, features, fast_out)
+    let weights = hava_model::checkpoint::varmap_tensors(varmap);
+    write_twin_inputs(dir.path(), cfg, template, &weights, features, fast_out)
         .map_err(|e| format!("cannot write the twin's inputs: {e}"))?;
-    let out = Command::new(&opts.python)
-        .arg(&opts.torch_script)
-        .arg(dir.path())
-        .output()
-        .map_err(|e| format!("cannot run {}: {e}", opts.torch_script.display()))?;
-    if !out.status.success() {
-        let err = String::from_utf8_lossy(&out.stderr);
-        let last = err.lines().last().unwrap_or("").to_string();
-        return Err(format!("{} failed: {last}", opts.torch_script.display()));
-    }
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout)
-        .map_err(|e| format!("{} printed no JSON: {e}", opts.torch_script.display()))?;
+    let v = run_twin_script(&opts.python, &opts.torch_script, dir.path())?;
     let num = |k: &str| {
         v[k].as_f64()
             .ok_or_else(|| format!("{}: JSON lacks '{k}'", opts.torch_script.display()))
@@ -620,18 +592,53 @@ fn run_torch_twin(
     })
 }
 
-fn write_twin_inputs(
+/// `Ok` when `python` imports torch and the twin `script` exists; otherwise why not.
+pub(crate) fn torch_available(python: &str, script: &Path) -> std::result::Result<(), String> {
+    match Command::new(python).args(["-c", "import torch"]).output() {
+        Ok(o) if o.status.success() => {}
+        Ok(_) => return Err(format!("skipped: `{python} -c \"import torch\"` fails")),
+        Err(e) => return Err(format!("skipped: cannot run {python}: {e}")),
+    }
+    if !script.exists() {
+        return Err(format!("skipped: {} not found", script.display()));
+    }
+    Ok(())
+}
+
+/// Runs a twin script on `dir` and parses the one JSON object it prints.
+pub(crate) fn run_twin_script(
+    python: &str,
+    script: &Path,
+    dir: &Path,
+) -> std::result::Result<serde_json::Value, String> {
+    let out = Command::new(python)
+        .arg(script)
+        .arg(dir)
+        .output()
+        .map_err(|e| format!("cannot run {}: {e}", script.display()))?;
+    if !out.status.success() {
+        let err = String::from_utf8_lossy(&out.stderr);
+        let last = err.lines().last().unwrap_or("").to_string();
+        return Err(format!("{} failed: {last}", script.display()));
+    }
+    serde_json::from_slice(&out.stdout)
+        .map_err(|e| format!("{} printed no JSON: {e}", script.display()))
+}
+
+/// The twins' inputs: weights (hava-model names), features, template, graph and the fast
+/// path's output, and the widths as JSON.
+pub(crate) fn write_twin_inputs(
     dir: &Path,
     cfg: &ModelConfig,
     template: &Template,
-    varmap: &candle_nn::VarMap,
+    weights: &std::collections::BTreeMap<String, Tensor>,
     features: &[f32],
     fast_out: &[f32],
 ) -> Result<()> {
     let dev = Device::Cpu;
-    let weights = hava_model::checkpoint::varmap_tensors(varmap);
     let wpath = dir.join("weights.safetensors");
-    candle_core::safetensors::save(&weights.into_iter().collect(), &wpath)?;
+    let weights: std::collections::HashMap<_, _> = weights.clone().into_iter().collect();
+    candle_core::safetensors::save(&weights, &wpath)?;
     let (w, d) = (cfg.features.window, cfg.features.dim);
     let frames = features.len() / (w * d);
     let n = template.vertex_count();

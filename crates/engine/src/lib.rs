@@ -12,12 +12,14 @@
 
 pub mod bench;
 pub mod error;
+pub mod fsm_op;
 pub mod fused;
 pub mod kernels;
 pub mod mesh;
 pub mod stage1;
 pub mod stage2;
 pub mod testing;
+pub mod train_bench;
 pub mod weights;
 pub mod whisper;
 

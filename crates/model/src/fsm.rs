@@ -52,6 +52,16 @@ pub(crate) fn linear_rows(linear: &Linear, x: &Tensor) -> Result<Tensor> {
 }
 
 impl GraphConv {
+    /// The Linear applied to each vertex's own feature.
+    pub fn w0(&self) -> &Linear {
+        &self.w0
+    }
+
+    /// The Linear applied to the neighbours' features (None without edges).
+    pub fn w1(&self) -> Option<&Linear> {
+        self.w1.as_ref()
+    }
+
     pub fn new(in_dim: usize, out_dim: usize, use_edges: bool, vb: VarBuilder) -> Result<Self> {
         let w0 = linear_init(in_dim, out_dim, GRAPH_CONV_INIT, vb.pp("w0"))?;
         let w1 = if use_edges {
@@ -117,6 +127,54 @@ impl Fsm {
 
     /// Per-vertex features `(B, N, fsm_in_dim)` -> displacements `(B, N, 3)`.
     pub fn forward(&self, x: &Tensor, graph: &NeighbourGraph) -> Result<Tensor> {
+        self.reference_forward(x, graph)
+    }
+
+    /// [`Fsm::forward`] on layer 0's input given in parts (see
+    /// [`crate::graph::FusedFsm`]): the graph's fused op when it carries one, otherwise
+    /// the parts concatenated and the layers composed from candle ops.
+    pub fn forward_parts(
+        &self,
+        local: Option<&Tensor>,
+        global: Option<&Tensor>,
+        mlm: &Tensor,
+        graph: &NeighbourGraph,
+    ) -> Result<Tensor> {
+        if let Some(fused) = graph.fused() {
+            return fused.forward(
+                local,
+                global,
+                mlm,
+                &self.layers,
+                &self.out,
+                self.leaky_slope,
+            );
+        }
+        let frames = match (local, global) {
+            (Some(l), _) => l.dim(0)?,
+            (None, Some(g)) => g.dim(0)?,
+            (None, None) => {
+                return Err(crate::ModelError::Input(
+                    "FsM needs a local or a global feature".into(),
+                ));
+            }
+        };
+        let (n, m) = mlm.dims2()?;
+        let mut parts = Vec::with_capacity(3);
+        if let Some(l) = local {
+            parts.push(l.clone());
+        }
+        if let Some(g) = global {
+            let s = g.dim(1)?;
+            parts.push(g.unsqueeze(1)?.broadcast_as((frames, n, s))?);
+        }
+        parts.push(mlm.unsqueeze(0)?.broadcast_as((frames, n, m))?);
+        self.reference_forward(&Tensor::cat(&parts, 2)?, graph)
+    }
+
+    /// FsM composed from candle ops, whatever the graph carries (the reference the fused
+    /// op is tested against).
+    pub fn reference_forward(&self, x: &Tensor, graph: &NeighbourGraph) -> Result<Tensor> {
         let mut x = x.clone();
         for k in 0..self.layers.len() {
             x = self.layer_forward(k, &x, graph)?;

@@ -4,10 +4,36 @@
 //! The sum is built on `index_select` + `index_add`, whose backward passes are correct in
 //! candle 0.11 (its `scatter_add` backward is not; DESIGN.md §5). The tests check the
 //! gradient by finite differences.
+//!
+//! A graph may also carry a [`FusedFsm`]: the whole fusion module (GraphConv layers and
+//! output Linear) as one differentiable op (hava-engine's fused kernels), which
+//! [`crate::fsm::Fsm`] then uses instead of composing candle ops; the composite path stays
+//! the reference it is tested against.
+
+use std::sync::Arc;
 
 use candle_core::{Device, Tensor};
+use candle_nn::Linear;
 
 use crate::error::{ModelError, Result};
+use crate::fsm::GraphConv;
+
+/// FsM as one differentiable op: the GraphConv `layers` (LeakyReLU after each, residual
+/// from layer 1) then the `out` Linear, on layer 0's input `[local | global | mlm]` given
+/// in parts (`local (B, N, c)`, `global (B, s)` for every vertex, `mlm (N, m)` for every
+/// frame; at least one of `local` and `global`), `-> (B, N, out)`, with gradients for
+/// `local`, `global` and every weight.
+pub trait FusedFsm: std::fmt::Debug + Send + Sync {
+    fn forward(
+        &self,
+        local: Option<&Tensor>,
+        global: Option<&Tensor>,
+        mlm: &Tensor,
+        layers: &[GraphConv],
+        out: &Linear,
+        leaky_slope: f64,
+    ) -> Result<Tensor>;
+}
 
 /// Neighbour lists of a mesh, in CSR form, ready for the neighbour sum.
 #[derive(Debug, Clone)]
@@ -18,6 +44,7 @@ pub struct NeighbourGraph {
     sources: Tensor,
     /// For every stored pair: the row (accumulated into).
     targets: Tensor,
+    fused: Option<Arc<dyn FusedFsm>>,
 }
 
 impl NeighbourGraph {
@@ -69,7 +96,19 @@ impl NeighbourGraph {
             directed_edges: indices.len(),
             sources: Tensor::new(indices, device)?,
             targets: Tensor::new(targets.as_slice(), device)?,
+            fused: None,
         })
+    }
+
+    /// The same graph, whose FsM runs as `fused` (built for this mesh).
+    pub fn with_fused(mut self, fused: Arc<dyn FusedFsm>) -> Self {
+        self.fused = Some(fused);
+        self
+    }
+
+    /// The fused FsM op, when one is attached.
+    pub fn fused(&self) -> Option<&dyn FusedFsm> {
+        self.fused.as_deref()
     }
 
     /// Number of vertices N.

@@ -27,7 +27,7 @@ pub use candle_nn::{VarBuilder, VarMap};
 pub use checkpoint::{Checkpoint, CheckpointMeta, Expected};
 pub use config::{ModelConfig, Variant};
 pub use error::{ModelError, Result};
-pub use graph::NeighbourGraph;
+pub use graph::{FusedFsm, NeighbourGraph};
 pub use psm::{Psm, PsmState};
 pub use stage1::Stage1;
 pub use summary::ModelSummary;

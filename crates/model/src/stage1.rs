@@ -3,6 +3,8 @@
 //! `[ALM(d) | AGM(d) broadcast | MLM] -> FsM -> displacement; output = template + it`.
 //! Which of ALM / AGM / graph edges take part is the config's `variant`.
 
+use std::sync::Arc;
+
 use candle_core::{DType, Device, Tensor};
 use candle_nn::VarBuilder;
 
@@ -11,7 +13,7 @@ use crate::alm::Alm;
 use crate::config::ModelConfig;
 use crate::error::{ModelError, Result};
 use crate::fsm::Fsm;
-use crate::graph::NeighbourGraph;
+use crate::graph::{FusedFsm, NeighbourGraph};
 use crate::mlm::fourier_embedding;
 
 #[derive(Debug, Clone)]
@@ -63,6 +65,13 @@ impl Stage1 {
         })
     }
 
+    /// The same model with its FsM run as `fused` (see [`crate::graph::FusedFsm`]);
+    /// weights are shared, not copied.
+    pub fn with_fused_fsm(mut self, fused: Arc<dyn FusedFsm>) -> Self {
+        self.graph = self.graph.with_fused(fused);
+        self
+    }
+
     pub fn config(&self) -> &ModelConfig {
         &self.cfg
     }
@@ -103,16 +112,23 @@ impl Stage1 {
         }
     }
 
-    /// The per-vertex feature fed to FsM: `(B, N, fsm_in_dim)`.
+    /// The parts of FsM's per-vertex input: the local feature `(B, N, c_local)` and the
+    /// global one `(B, s)` (each None when the variant lacks its module).
+    fn feature_parts(&self, features: &Tensor) -> Result<(Option<Tensor>, Option<Tensor>)> {
+        self.check_features(features)?;
+        let local = self.alm.as_ref().map(|a| a.forward(features)).transpose()?;
+        let global = self.agm.as_ref().map(|a| a.forward(features)).transpose()?;
+        Ok((local, global))
+    }
+
+    /// The per-vertex feature fed to FsM: `(B, N, fsm_in_dim)`, `[local | global | mlm]`.
     pub fn fused_features(&self, features: &Tensor) -> Result<Tensor> {
         let b = self.check_features(features)?;
         let n = self.vertex_count();
+        let (local, global) = self.feature_parts(features)?;
         let mut parts = Vec::with_capacity(3);
-        if let Some(alm) = &self.alm {
-            parts.push(alm.forward(features)?);
-        }
-        if let Some(agm) = &self.agm {
-            let g = agm.forward(features)?;
+        parts.extend(local);
+        if let Some(g) = global {
             let s = g.dim(1)?;
             parts.push(g.unsqueeze(1)?.broadcast_as((b, n, s))?);
         }
@@ -121,10 +137,12 @@ impl Stage1 {
         Ok(Tensor::cat(&parts, 2)?)
     }
 
-    /// Speech-feature windows `(B, W, D)` -> vertex displacements `(B, N, 3)`.
+    /// Speech-feature windows `(B, W, D)` -> vertex displacements `(B, N, 3)` (through the
+    /// graph's fused FsM when it carries one).
     pub fn displacement(&self, features: &Tensor) -> Result<Tensor> {
-        let x = self.fused_features(features)?;
-        self.fsm.forward(&x, &self.graph)
+        let (local, global) = self.feature_parts(features)?;
+        self.fsm
+            .forward_parts(local.as_ref(), global.as_ref(), &self.mlm, &self.graph)
     }
 
     /// Speech-feature windows `(B, W, D)` and template `(N, 3)` -> vertices `(B, N, 3)`.

@@ -1,7 +1,8 @@
 //! Stage-1 training throughput (mesh frames per second of Adam steps) at a given vertex
-//! count with the default widths, through the public `run()` API on a generated dataset.
+//! count with the default widths, through the public `run()` API on a generated dataset,
+//! with the fused GraphConv op and with the composite candle layers side by side.
 //!
-//! `cargo run -p hava-train --example throughput -- VERTICES [BATCH] [STEPS] [MICRO]`
+//! `cargo run --release -p hava-train --example throughput -- VERTICES [BATCH] [STEPS] [MICRO]`
 //! (defaults: 5023 vertices, batch 64, 4 steps, whole batch per pass; MICRO frames per
 //! forward/backward pass with gradient accumulation). The dataset is one sequence of noise
 //! audio and a strip-triangulated mesh; only the cost matters here, not what is learnt.
@@ -94,20 +95,35 @@ fn main() {
     let mut cfg = ModelConfig::default();
     cfg.features.backend = "log-mel".into();
     cfg.features.dim = 80;
-    let mut o = TrainOptions::new(Stage::Stage1, &data, dir.path().join("run"), cfg);
-    o.topology = Some(topology);
-    o.batch = Some(batch);
-    o.split = hava_train::SplitChoice::Holdout;
-    o.holdout_fraction = 0.5;
-    o.stop_after = Some(steps);
-    o.micro_batch = micro;
-    let start = std::time::Instant::now();
-    let summary = run(&o, &Progress::terminal()).expect("training runs");
+    let mut rates = Vec::new();
+    for fused in [true, false] {
+        let mut o = TrainOptions::new(
+            Stage::Stage1,
+            &data,
+            dir.path().join(if fused { "fused" } else { "reference" }),
+            cfg.clone(),
+        );
+        o.topology = Some(topology.clone());
+        o.batch = Some(batch);
+        o.split = hava_train::SplitChoice::Holdout;
+        o.holdout_fraction = 0.5;
+        o.stop_after = Some(steps);
+        o.micro_batch = micro;
+        o.fused_graph_conv = fused;
+        let start = std::time::Instant::now();
+        let summary = run(&o, &Progress::terminal()).expect("training runs");
+        println!(
+            "{} GraphConv: {n} vertices, batch {batch} (micro-batch {micro:?}): {} steps, {:.2} frames/s of step time ({:.2} s per step); wall {:.1} s",
+            if fused { "fused" } else { "composite" },
+            summary.steps,
+            summary.frames_per_second,
+            batch as f64 / summary.frames_per_second,
+            start.elapsed().as_secs_f64()
+        );
+        rates.push(summary.frames_per_second);
+    }
     println!(
-        "{n} vertices, batch {batch} (micro-batch {micro:?}): {} steps, {:.2} frames/s of step time ({:.2} s per step); wall {:.1} s",
-        summary.steps,
-        summary.frames_per_second,
-        batch as f64 / summary.frames_per_second,
-        start.elapsed().as_secs_f64()
+        "fused / composite training speed: {:.2}x",
+        rates[0] / rates[1]
     );
 }

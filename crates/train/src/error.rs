@@ -53,6 +53,9 @@ pub enum TrainError {
     #[error(transparent)]
     Model(#[from] hava_model::ModelError),
 
+    #[error(transparent)]
+    Engine(#[from] hava_engine::EngineError),
+
     #[error("tensor error: {0}")]
     Candle(#[from] candle_core::Error),
 }

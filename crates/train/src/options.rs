@@ -76,6 +76,10 @@ pub struct TrainOptions {
     /// batch's; only peak memory shrinks (FLAME at batch 64 needs more than 16 GB in one
     /// pass). `None`: the whole batch at once.
     pub micro_batch: Option<usize>,
+    /// Stage 1's GraphConv layers as hava-engine's fused op (forward and backward in one
+    /// pass each, CPU only); `false`, or a non-CPU device: composed from candle ops, the
+    /// reference the fused op is tested against.
+    pub fused_graph_conv: bool,
     pub split: SplitChoice,
     pub train_split: String,
     pub val_split: String,
@@ -127,6 +131,7 @@ impl TrainOptions {
             lr: None,
             seq_len: None,
             micro_batch: None,
+            fused_graph_conv: true,
             split: SplitChoice::Auto,
             train_split: "train".into(),
             val_split: "val".into(),

@@ -4,10 +4,12 @@
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
+use std::sync::Arc;
 
 use candle_core::{Device, Tensor};
 use candle_nn::VarMap;
 use hava_data::Dataset;
+use hava_engine::fsm_op::FusedFsmOp;
 use hava_mesh::{Csr, Mesh};
 use hava_model::checkpoint::{Checkpoint, Expected};
 use hava_model::init::seeded_var_builder;
@@ -415,9 +417,14 @@ pub fn train(options: &TrainOptions, seed: u64, progress: &Progress) -> Result<R
     let p = prepare(options, seed, progress)?;
     let varmap = VarMap::new();
     let vb = seeded_var_builder(&varmap, seed, &options.device);
-    let model = Stage1::new(&p.cfg, &p.topology.csr.offsets, &p.topology.csr.indices, vb)?;
+    let (offsets, indices) = (&p.topology.csr.offsets, &p.topology.csr.indices);
+    let mut model = Stage1::new(&p.cfg, offsets, indices, vb)?;
+    let fused = options.fused_graph_conv && options.device.is_cpu();
+    if fused {
+        model = model.with_fused_fsm(Arc::new(FusedFsmOp::new(offsets, indices)?));
+    }
     let provenance_extra = json!({"topology": p.topology.source, "features": p.backend_settings,
-        "inputs_on_disk": p.inputs.on_disk()});
+        "inputs_on_disk": p.inputs.on_disk(), "fused_graph_conv": fused});
     let mut task = task(&p.dataset, &p.split, &p.cfg, p.inputs, model, seed, options)?;
     let train_frames = task.train.iter().map(|t| t.1).sum();
     let lp = Loop {

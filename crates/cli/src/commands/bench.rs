@@ -1,7 +1,8 @@
 //! `hava bench`: the fast stage-1, stage-2 and Whisper-encoder engines beside the generic
 //! candle graphs, the machine's GEMM rate, (when PyTorch is installed) the PyTorch eager
 //! twin, and every other stage of `hava animate` per second of audio with the end-to-end
-//! sum, in one run.
+//! sum, then one stage-1 training step with the fused FsM op, the composite candle layers
+//! and PyTorch, in one run.
 
 use std::path::PathBuf;
 
@@ -21,6 +22,9 @@ pub struct BenchArgs {
     /// XDG cache folder). Without them the encoder is reported as skipped.
     #[arg(long)]
     pub cache_dir: Option<PathBuf>,
+    /// Skip the training-step comparison (fused FsM op, composite candle layers, PyTorch).
+    #[arg(long)]
+    pub no_train: bool,
 }
 
 pub fn run(args: &BenchArgs) -> Result<()> {
@@ -35,5 +39,12 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     }
     let report = hava::engine::bench::run(&options).context("benchmark failed")?;
     println!("{report}");
+    if !args.no_train {
+        let mut train = hava::engine::train_bench::TrainStepOptions::standard()?;
+        train.torch = !args.no_torch;
+        let report =
+            hava::engine::train_bench::run(&train).context("training-step benchmark failed")?;
+        println!("{report}");
+    }
     Ok(())
 }

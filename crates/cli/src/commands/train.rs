@@ -53,6 +53,13 @@ pub struct TrainArgs {
     /// Cache folder holding the speech model (see `hava setup`).
     #[arg(long)]
     pub cache_dir: Option<PathBuf>,
+    /// Stage 1: frames per forward/backward pass inside a batch (gradients summed before
+    /// the step: the same update, less memory).
+    #[arg(long)]
+    pub micro_batch: Option<usize>,
+    /// Stage 1: compose GraphConv from candle ops (the reference) instead of the fused op.
+    #[arg(long)]
+    pub reference_graph_conv: bool,
 }
 
 pub fn run(args: &TrainArgs) -> Result<()> {
@@ -76,6 +83,8 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     }
     options.topology = args.topology.clone();
     options.cache_dir = args.cache_dir.clone();
+    options.micro_batch = args.micro_batch;
+    options.fused_graph_conv = !args.reference_graph_conv;
     options.command_line = std::env::args().collect();
     let summary = hava::train::run(&options, &Progress::terminal())?;
     let best = summary

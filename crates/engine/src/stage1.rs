@@ -693,21 +693,20 @@ impl Stage1Engine {
         }
         let t2 = Instant::now();
 
-        // Output layer: (N, H) -> (N, 3), plus bias and template.
-        matmul(
-            out,
-            3,
-            MatRef::dense(&s.a, n, h),
-            MatRef::dense(&self.out.wt, h, 3),
-            false,
-            1,
-        );
-        add_row_bias(out, n, 3, &self.out.bias);
-        if let Some(t) = template {
-            for (o, v) in out.iter_mut().zip(t) {
-                *o += v;
-            }
-        }
+        // Output layer: (N, H) -> (N, 3), plus bias and template: the fused kernel with
+        // no neighbour term, the template as its per-vertex addend and slope 1 (LeakyReLU
+        // with slope 1 is the identity); a general GEMM is slow at 3 output columns.
+        let output = GraphConvParams {
+            w: &self.out.wt,
+            k: h,
+            h: 3,
+            edges: false,
+            row_const: template,
+            b0: &self.out.bias,
+            b1: None,
+            slope: 1.0,
+        };
+        graph_conv_layer(self.isa, &self.csr, &output, &s.a, h, out, 3);
         let t3 = Instant::now();
         s.graph_conv += t2 - t1;
         s.other += (t1 - t0) + (t3 - t2);

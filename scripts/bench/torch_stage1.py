@@ -94,7 +94,7 @@ class Stage1(torch.nn.Module):
             if k > 0:
                 y = y + x
             x = F.leaky_relu(y, self.cfg["leaky_slope"])
-        return self.lin(x, "fsm.out") + self.template
+        return self.lin(x, "fsm.out") * self.cfg.get("output_scale", 1.0) + self.template
 
 
 def best_time(model, d, repeats=3):

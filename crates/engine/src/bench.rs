@@ -689,6 +689,7 @@ fn twin_config_json(cfg: &ModelConfig) -> String {
         "mlm_frequencies": cfg.mlm.frequencies,
         "fsm_layers": cfg.fsm.layers,
         "leaky_slope": cfg.fsm.leaky_slope,
+        "output_scale": cfg.fsm.output_scale,
     })
     .to_string()
 }

@@ -356,7 +356,13 @@ impl Stage1Engine {
             };
             layers.push(GcnLayer { w, b0, b1 });
         }
-        let out = Dense::load(weights, "fsm.out", h, 3)?;
+        let mut out = Dense::load(weights, "fsm.out", h, 3)?;
+        // fsm.output_scale folded into the output layer once.
+        let scale = cfg.fsm.output_scale as f32;
+        out.wt
+            .iter_mut()
+            .chain(out.bias.iter_mut())
+            .for_each(|v| *v *= scale);
         Ok(Self {
             cfg: cfg.clone(),
             csr,

@@ -108,8 +108,16 @@ fn fsm_and_its_gradients_match_the_composite_layers_on_an_asymmetric_graph() {
     let graph = NeighbourGraph::from_csr(&offsets, &indices, &Device::Cpu).unwrap();
     let op = Arc::new(FusedFsmOp::new(&offsets, &indices).unwrap());
     let fused_graph = graph.clone().with_fused(op);
-    for variant in [Variant::LgGcn, Variant::LGcn, Variant::GGcn, Variant::LgMlp] {
-        let cfg = small_config(variant);
+    let variants = [Variant::LgGcn, Variant::LGcn, Variant::GGcn, Variant::LgMlp];
+    // Odd widths too, so no kernel relies on whole SIMD vectors.
+    let widths = [(8, 16), (4, 16), (3, 5)];
+    for (variant, (c_local, hidden)) in variants
+        .iter()
+        .flat_map(|&v| widths.iter().map(move |&w| (v, w)))
+    {
+        let mut cfg = small_config(variant);
+        cfg.alm.c_local = c_local;
+        cfg.fsm.hidden = hidden;
         let varmap = VarMap::new();
         let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
         let fsm = Fsm::new(&cfg, vb.pp("fsm")).unwrap();
@@ -245,4 +253,35 @@ fn wrong_shapes_are_errors_not_panics() {
     assert!(err.contains("frames"), "{err}");
     // Broken neighbour lists are refused when the op is built.
     assert!(FusedFsmOp::new(&[0, 2], &[0, 5]).is_err());
+}
+
+#[test]
+fn the_output_scale_is_applied_alike_by_both_paths_and_the_engine() {
+    let template = Template::grid(150).unwrap();
+    let mut scaled_cfg = small_config(Variant::LgGcn);
+    scaled_cfg.fsm.output_scale = 0.01;
+    let plain_cfg = small_config(Variant::LgGcn);
+    let (scaled, varmap) = reference_stage1(&scaled_cfg, &template, 5).unwrap();
+    let (plain, _) = reference_stage1(&plain_cfg, &template, 5).unwrap();
+    let op = FusedFsmOp::new(&template.offsets, &template.indices).unwrap();
+    let fused = scaled.clone().with_fused_fsm(Arc::new(op));
+    let (w, d) = (scaled_cfg.features.window, scaled_cfg.features.dim);
+    let flat = random_features(&scaled_cfg, 3, 9);
+    let features = Tensor::from_vec(flat.clone(), (3, w, d), &Device::Cpu).unwrap();
+    let plain_d = values(&plain.displacement(&features).unwrap());
+    let scaled_d = values(&scaled.displacement(&features).unwrap());
+    let fused_d = values(&fused.displacement(&features).unwrap());
+    let expected: Vec<f32> = plain_d.iter().map(|v| v * 0.01).collect();
+    assert!(relative_diff(&scaled_d, &expected) < 1e-6);
+    assert!(relative_diff(&fused_d, &expected) < 1e-5);
+    let engine = hava_engine::Stage1Engine::from_varmap(
+        &scaled_cfg,
+        &template.offsets,
+        &template.indices,
+        &varmap,
+    )
+    .unwrap();
+    let mut ws = hava_engine::Workspace::new(2);
+    let got = engine.forward(&mut ws, &flat, None).unwrap();
+    assert!(relative_diff(&got, &expected) < 1e-4);
 }

@@ -180,6 +180,12 @@ pub struct FsmConfig {
     pub hidden: usize,
     /// Negative slope of the LeakyReLU after every GraphConv layer.
     pub leaky_slope: f64,
+    /// The displacement is the output Linear's result times this: the unit the network
+    /// predicts in, in mesh units (0.001 on a metre mesh: millimetres). Adam moves weights
+    /// by about the learning rate per step whatever the loss's scale, so an output layer
+    /// working in metres overshoots sub-millimetre motion (FLAME's); 1 keeps mesh units
+    /// (checkpoints written before this key existed).
+    pub output_scale: f64,
 }
 
 impl Default for FsmConfig {
@@ -188,6 +194,7 @@ impl Default for FsmConfig {
             layers: 8,
             hidden: 64,
             leaky_slope: 0.2,
+            output_scale: 1.0,
         }
     }
 }
@@ -439,6 +446,12 @@ impl ModelConfig {
             return Err(format!(
                 "fsm.leaky_slope = {}: must be in [0, 1)",
                 s.leaky_slope
+            ));
+        }
+        if !(s.output_scale.is_finite() && s.output_scale > 0.0) {
+            return Err(format!(
+                "fsm.output_scale = {}: must be a positive number",
+                s.output_scale
             ));
         }
 

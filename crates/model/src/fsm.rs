@@ -87,6 +87,7 @@ pub struct Fsm {
     layers: Vec<GraphConv>,
     out: Linear,
     leaky_slope: f64,
+    output_scale: f64,
 }
 
 impl Fsm {
@@ -110,6 +111,7 @@ impl Fsm {
             layers,
             out,
             leaky_slope: s.leaky_slope,
+            output_scale: s.output_scale,
         })
     }
 
@@ -141,14 +143,15 @@ impl Fsm {
         graph: &NeighbourGraph,
     ) -> Result<Tensor> {
         if let Some(fused) = graph.fused() {
-            return fused.forward(
+            let d = fused.forward(
                 local,
                 global,
                 mlm,
                 &self.layers,
                 &self.out,
                 self.leaky_slope,
-            );
+            )?;
+            return self.scaled(d);
         }
         let frames = match (local, global) {
             (Some(l), _) => l.dim(0)?,
@@ -179,6 +182,14 @@ impl Fsm {
         for k in 0..self.layers.len() {
             x = self.layer_forward(k, &x, graph)?;
         }
-        linear_rows(&self.out, &x)
+        self.scaled(linear_rows(&self.out, &x)?)
+    }
+
+    /// The output Linear's result in mesh units (`fsm.output_scale`).
+    fn scaled(&self, d: Tensor) -> Result<Tensor> {
+        if self.output_scale == 1.0 {
+            return Ok(d);
+        }
+        Ok(d.affine(self.output_scale, 0.0)?)
     }
 }

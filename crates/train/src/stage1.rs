@@ -419,7 +419,8 @@ pub fn train(options: &TrainOptions, seed: u64, progress: &Progress) -> Result<R
     let vb = seeded_var_builder(&varmap, seed, &options.device);
     let (offsets, indices) = (&p.topology.csr.offsets, &p.topology.csr.indices);
     let mut model = Stage1::new(&p.cfg, offsets, indices, vb)?;
-    let fused = options.fused_graph_conv && options.device.is_cpu();
+    // The fused op reads LeakyReLU's slope off the output's sign, which needs slope > 0.
+    let fused = options.fused_graph_conv && options.device.is_cpu() && p.cfg.fsm.leaky_slope > 0.0;
     if fused {
         model = model.with_fused_fsm(Arc::new(FusedFsmOp::new(offsets, indices)?));
     }

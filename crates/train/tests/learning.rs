@@ -3,11 +3,12 @@
 //! reconstruction error of the static template by at least half, stage 2 the squared
 //! rotation error of the zero pose likewise.
 //!
-//! The learning rates are raised (stage 1: 3e-4, stage 2: 1e-3) from the paper's 1e-4,
-//! which is for full widths and 50 epochs over ~100k frames: these tiny networks need a
-//! higher rate to show progress in a few hundred steps, and the suite must stay fast.
-//! Stage 1 does not get more: its targets are millimetres in metres (as on VOCASET), and
-//! at 1e-3 Adam's steps shake the output by more than the motion to be learnt.
+//! The learning rates are raised (1e-3) from the paper's 1e-4, which is for full widths
+//! and 50 epochs over ~100k frames: these tiny networks need a higher rate to show
+//! progress in a few hundred steps, and the suite must stay fast. Stage 1's targets are
+//! millimetres in metres (as on VOCASET), so its output layer works in millimetres
+//! (`fsm.output_scale = 0.001`): in metres, Adam's steps shake the output by more than the
+//! motion to be learnt, and whether a run learns at all depends on the seed.
 
 mod common;
 
@@ -25,15 +26,24 @@ fn stage1_cuts_the_static_template_error_by_half() {
         with_pose: false,
     };
     let topology = write_dataset(&data, &spec, 11);
-    let mut o = options(
-        Stage::Stage1,
-        &data,
-        &dir.path().join("run"),
-        &topology,
-        3e-4,
-    );
-    o.epochs = Some(4);
-    let summary = run(&o, &quiet()).unwrap();
+    // The fused FsM op (what `hava train` uses) and the composite candle layers.
+    for fused in [true, false] {
+        let mut o = options(
+            Stage::Stage1,
+            &data,
+            &dir.path().join(format!("run-{fused}")),
+            &topology,
+            1e-3,
+        );
+        o.epochs = Some(4);
+        o.config.fsm.output_scale = 1e-3;
+        o.fused_graph_conv = fused;
+        stage1_learns(&o, fused);
+    }
+}
+
+fn stage1_learns(o: &hava_train::TrainOptions, fused: bool) {
+    let summary = run(o, &quiet()).unwrap();
     assert!(summary.finished);
     let baseline = summary.baseline_val.part("reconstruction").unwrap();
     let best = summary
@@ -43,7 +53,7 @@ fn stage1_cuts_the_static_template_error_by_half() {
         .part("reconstruction")
         .unwrap();
     eprintln!(
-        "stage 1: {} steps, val L1 {best:.3e} vs static template {baseline:.3e}, {:.0} frames/s",
+        "stage 1 (fused FsM: {fused}): {} steps, val L1 {best:.3e} vs static template {baseline:.3e}, {:.0} frames/s",
         summary.steps, summary.frames_per_second
     );
     assert!(summary.steps >= 300, "{} steps", summary.steps);

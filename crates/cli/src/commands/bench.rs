@@ -23,8 +23,11 @@ pub struct BenchArgs {
     #[arg(long)]
     pub cache_dir: Option<PathBuf>,
     /// Skip the training-step comparison (fused FsM op, composite candle layers, PyTorch).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "train_only")]
     pub no_train: bool,
+    /// Only the training-step comparison.
+    #[arg(long)]
+    pub train_only: bool,
 }
 
 pub fn run(args: &BenchArgs) -> Result<()> {
@@ -37,8 +40,10 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         options.seconds = vec![1.0];
         options.whisper_runs = 1;
     }
-    let report = hava::engine::bench::run(&options).context("benchmark failed")?;
-    println!("{report}");
+    if !args.train_only {
+        let report = hava::engine::bench::run(&options).context("benchmark failed")?;
+        println!("{report}");
+    }
     if !args.no_train {
         let mut train = hava::engine::train_bench::TrainStepOptions::standard()?;
         train.torch = !args.no_torch;

@@ -32,7 +32,7 @@ use rayon::prelude::*;
 use std::sync::Arc;
 
 use crate::fused::{GraphConvParams, Isa, graph_conv_layer};
-use crate::kernels::{Csr, MatRef, matmul};
+use crate::kernels::{Csr, MatRef, matmul, matmul_transposed_lhs};
 
 /// The fused FsM op for one mesh: its neighbour lists and their transpose.
 #[derive(Debug, Clone)]
@@ -281,49 +281,15 @@ fn with_f32<R>(
     f(contiguous_f32(cpu, layout, what)?)
 }
 
-/// `dst (m, n) += lhs^T rhs` for row-major `lhs (k, m)` and `rhs (k, n)`, `dst` rows
-/// `dst_stride` apart: weight gradients without materialising a transpose.
+/// `dst (m, n) += lhs^T rhs` for `lhs (k, m)`, `rhs (k, n)`, `dst` rows `dst_stride`
+/// apart, on one thread (frames are already spread over the threads).
 fn accumulate_transposed_product(
     dst: &mut [f32],
     dst_stride: usize,
     lhs: MatRef<'_>,
     rhs: MatRef<'_>,
 ) {
-    let (k, m, n) = (lhs.rows, lhs.cols, rhs.cols);
-    assert_eq!(rhs.rows, k, "transposed product: inner dimensions differ");
-    if m == 0 || n == 0 || k == 0 {
-        return;
-    }
-    assert!(
-        n <= dst_stride && (m - 1) * dst_stride + n <= dst.len(),
-        "transposed product: destination too small"
-    );
-    // SAFETY: the asserts (and MatRef's constructors) keep every element read or written
-    // inside its slice: lhs^T is lhs read with column stride `row_stride` and row stride 1;
-    // dst is borrowed mutably, so it aliases neither input.
-    unsafe {
-        gemm::gemm(
-            m,
-            n,
-            k,
-            dst.as_mut_ptr(),
-            1,
-            dst_stride as isize,
-            true,
-            lhs.data.as_ptr(),
-            lhs.row_stride as isize,
-            1,
-            rhs.data.as_ptr(),
-            1,
-            rhs.row_stride as isize,
-            1.0,
-            1.0,
-            false,
-            false,
-            false,
-            gemm::Parallelism::None,
-        );
-    }
+    matmul_transposed_lhs(dst, dst_stride, lhs, rhs, true, 1);
 }
 
 /// Per-thread buffers.

@@ -48,7 +48,37 @@ pub fn matmul(
     accumulate: bool,
     threads: usize,
 ) {
-    let (m, k, n) = (lhs.rows, lhs.cols, rhs.cols);
+    product(dst, dst_stride, lhs, false, rhs, accumulate, threads);
+}
+
+/// [`matmul`] with `lhs (k, m)` read transposed: `dst[r, c] (+)= sum_k lhs[k, r] * rhs[k, c]`
+/// (weight gradients `x^T dz` without materialising `x^T`).
+pub fn matmul_transposed_lhs(
+    dst: &mut [f32],
+    dst_stride: usize,
+    lhs: MatRef<'_>,
+    rhs: MatRef<'_>,
+    accumulate: bool,
+    threads: usize,
+) {
+    product(dst, dst_stride, lhs, true, rhs, accumulate, threads);
+}
+
+fn product(
+    dst: &mut [f32],
+    dst_stride: usize,
+    lhs: MatRef<'_>,
+    lhs_transposed: bool,
+    rhs: MatRef<'_>,
+    accumulate: bool,
+    threads: usize,
+) {
+    let (m, k) = if lhs_transposed {
+        (lhs.cols, lhs.rows)
+    } else {
+        (lhs.rows, lhs.cols)
+    };
+    let n = rhs.cols;
     assert_eq!(rhs.rows, k, "inner dimensions differ");
     if m == 0 || n == 0 {
         return;
@@ -74,9 +104,15 @@ pub fn matmul(
     } else {
         Parallelism::None
     };
+    // (column stride, row stride) of the left operand as the product reads it.
+    let (lhs_cs, lhs_rs) = if lhs_transposed {
+        (lhs.row_stride, 1)
+    } else {
+        (1, lhs.row_stride)
+    };
     // SAFETY: the asserts above (and in MatRef's constructors) keep every element the
-    // product reads or writes inside its slice; `dst` is borrowed mutably, so it cannot
-    // alias `lhs` or `rhs`.
+    // product reads or writes inside its slice (a transposed lhs reads the same elements
+    // of the same view); `dst` is borrowed mutably, so it cannot alias `lhs` or `rhs`.
     unsafe {
         gemm::gemm(
             m,
@@ -87,8 +123,8 @@ pub fn matmul(
             dst_stride as isize,
             accumulate,
             lhs.data.as_ptr(),
-            1,
-            lhs.row_stride as isize,
+            lhs_cs as isize,
+            lhs_rs as isize,
             rhs.data.as_ptr(),
             1,
             rhs.row_stride as isize,

@@ -225,6 +225,44 @@ fn strided_matmul_matches_a_naive_product() {
 }
 
 #[test]
+fn transposed_lhs_matmul_matches_a_naive_product() {
+    // lhs is (k, m) with padded rows, read as its transpose (m, k).
+    let (m, k, n) = (13, 29, 7);
+    let lhs_stride = 17;
+    let a = pseudo_random(k * lhs_stride, 4);
+    let b = pseudo_random(k * n, 5);
+    let dst_stride = 9;
+    let start = pseudo_random(m * dst_stride, 6);
+    for (accumulate, threads) in [(false, 1), (true, 1), (true, 2)] {
+        let mut c = start.clone();
+        hava_engine::kernels::matmul_transposed_lhs(
+            &mut c,
+            dst_stride,
+            MatRef::strided(&a, k, m, lhs_stride),
+            MatRef::dense(&b, k, n),
+            accumulate,
+            threads,
+        );
+        for r in 0..m {
+            for j in 0..dst_stride {
+                let want = if j < n {
+                    let dot: f32 = (0..k).map(|q| a[q * lhs_stride + r] * b[q * n + j]).sum();
+                    dot + if accumulate {
+                        start[r * dst_stride + j]
+                    } else {
+                        0.0
+                    }
+                } else {
+                    start[r * dst_stride + j]
+                };
+                let got = c[r * dst_stride + j];
+                assert!((got - want).abs() <= 1e-5, "({r}, {j}) {got} != {want}");
+            }
+        }
+    }
+}
+
+#[test]
 fn benchmark_runs_and_checks_itself() {
     let mut opts = hava_engine::bench::BenchOptions::standard().unwrap();
     opts.torch = false;

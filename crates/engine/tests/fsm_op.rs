@@ -285,3 +285,27 @@ fn the_output_scale_is_applied_alike_by_both_paths_and_the_engine() {
     let got = engine.forward(&mut ws, &flat, None).unwrap();
     assert!(relative_diff(&got, &expected) < 1e-4);
 }
+
+#[test]
+fn the_training_step_benchmark_runs_and_checks_itself() {
+    let mut opts = hava_engine::train_bench::TrainStepOptions::standard().unwrap();
+    opts.template = Template::grid(120).unwrap();
+    opts.frames = 2;
+    opts.runs = 1;
+    opts.torch = false;
+    let report = hava_engine::train_bench::run(&opts).unwrap();
+    assert_eq!((report.vertices, report.frames), (120, 2));
+    assert!(report.fused > std::time::Duration::ZERO);
+    assert!(report.composite > std::time::Duration::ZERO);
+    assert!(
+        report.gradient_max_rel_diff < 1e-3,
+        "fused and composite gradients differ by {}",
+        report.gradient_max_rel_diff
+    );
+    assert!(report.torch.is_err(), "the twin was not asked for");
+    let text = report.to_string();
+    assert!(
+        text.contains("fused FsM op") && text.contains("skipped"),
+        "{text}"
+    );
+}

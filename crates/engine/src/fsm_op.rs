@@ -447,12 +447,9 @@ impl FsmOp {
         let mut forward_weights = Vec::with_capacity(layers.len());
         let mut backward_weights = Vec::with_capacity(layers.len());
         for (k, l) in layers.iter().enumerate() {
-            let (col, width) = if k == 0 {
-                (0, self.local_dim)
-            } else {
-                (0, l.in_dim)
-            };
-            let m = self.weight_columns(l, params, col, width);
+            // Layer 0's products cover only its local columns (the first ones).
+            let width = if k == 0 { self.local_dim } else { l.in_dim };
+            let m = self.weight_columns(l, params, 0, width);
             forward_weights.push(Self::transpose(&m, h, self.blocks() * width));
             backward_weights.push(m);
         }

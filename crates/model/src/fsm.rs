@@ -82,6 +82,36 @@ impl GraphConv {
     }
 }
 
+/// Layer 0's input `[local | global | mlm]` `(B, N, fsm_in_dim)` from its parts
+/// (`local (B, N, c)`, `global (B, s)` broadcast to every vertex, `mlm (N, m)` to every
+/// frame; at least one of `local` and `global`).
+pub fn concat_parts(
+    local: Option<&Tensor>,
+    global: Option<&Tensor>,
+    mlm: &Tensor,
+) -> Result<Tensor> {
+    let frames = match (local, global) {
+        (Some(l), _) => l.dim(0)?,
+        (None, Some(g)) => g.dim(0)?,
+        (None, None) => {
+            return Err(crate::ModelError::Input(
+                "FsM needs a local or a global feature".into(),
+            ));
+        }
+    };
+    let (n, m) = mlm.dims2()?;
+    let mut parts = Vec::with_capacity(3);
+    if let Some(l) = local {
+        parts.push(l.clone());
+    }
+    if let Some(g) = global {
+        let s = g.dim(1)?;
+        parts.push(g.unsqueeze(1)?.broadcast_as((frames, n, s))?);
+    }
+    parts.push(mlm.unsqueeze(0)?.broadcast_as((frames, n, m))?);
+    Ok(Tensor::cat(&parts, 2)?)
+}
+
 #[derive(Debug, Clone)]
 pub struct Fsm {
     layers: Vec<GraphConv>,
@@ -153,26 +183,7 @@ impl Fsm {
             )?;
             return self.scaled(d);
         }
-        let frames = match (local, global) {
-            (Some(l), _) => l.dim(0)?,
-            (None, Some(g)) => g.dim(0)?,
-            (None, None) => {
-                return Err(crate::ModelError::Input(
-                    "FsM needs a local or a global feature".into(),
-                ));
-            }
-        };
-        let (n, m) = mlm.dims2()?;
-        let mut parts = Vec::with_capacity(3);
-        if let Some(l) = local {
-            parts.push(l.clone());
-        }
-        if let Some(g) = global {
-            let s = g.dim(1)?;
-            parts.push(g.unsqueeze(1)?.broadcast_as((frames, n, s))?);
-        }
-        parts.push(mlm.unsqueeze(0)?.broadcast_as((frames, n, m))?);
-        self.reference_forward(&Tensor::cat(&parts, 2)?, graph)
+        self.reference_forward(&concat_parts(local, global, mlm)?, graph)
     }
 
     /// FsM composed from candle ops, whatever the graph carries (the reference the fused

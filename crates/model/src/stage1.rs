@@ -123,18 +123,8 @@ impl Stage1 {
 
     /// The per-vertex feature fed to FsM: `(B, N, fsm_in_dim)`, `[local | global | mlm]`.
     pub fn fused_features(&self, features: &Tensor) -> Result<Tensor> {
-        let b = self.check_features(features)?;
-        let n = self.vertex_count();
         let (local, global) = self.feature_parts(features)?;
-        let mut parts = Vec::with_capacity(3);
-        parts.extend(local);
-        if let Some(g) = global {
-            let s = g.dim(1)?;
-            parts.push(g.unsqueeze(1)?.broadcast_as((b, n, s))?);
-        }
-        let m = self.mlm.dim(1)?;
-        parts.push(self.mlm.unsqueeze(0)?.broadcast_as((b, n, m))?);
-        Ok(Tensor::cat(&parts, 2)?)
+        crate::fsm::concat_parts(local.as_ref(), global.as_ref(), &self.mlm)
     }
 
     /// Speech-feature windows `(B, W, D)` -> vertex displacements `(B, N, 3)` (through the

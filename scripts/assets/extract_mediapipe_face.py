@@ -735,6 +735,18 @@ def falloff_toml(f):
             f'to_mm = {fmt(f["to_mm"], 1)} }}')
 
 
+# Canonical-face vertices of the articulation metrics (MediaPipe's FACEMESH_LIPS inner
+# midline 13/14, outer lip corners 291/61, outer eye corners 263/33).
+ARTICULATION_LANDMARKS = [
+    ("upper_lip", 13),
+    ("lower_lip", 14),
+    ("left_corner", 291),
+    ("right_corner", 61),
+    ("left_eye", 263),
+    ("right_eye", 33),
+]
+
+
 def write_rig(path, num_vertices, points, groups, blink_deg, lip_motion, provenance):
     out = [
         f"# Rig for the project's default face: MediaPipe's canonical face mesh ({num_vertices} vertices,",
@@ -808,7 +820,14 @@ def write_rig(path, num_vertices, points, groups, blink_deg, lip_motion, provena
         "",
         "[pose]",
         'pivot = "neck_pivot"',
+        "",
+        "# What articulation metrics track (hava eval; DESIGN.md section 7): the inner-lip midline",
+        "# pair (lip gap), the outer lip corners (mouth width), the outer eye corners (the scale).",
+        "# MediaPipe's tracked landmarks carry the same indices.",
+        "[landmarks]",
     ]
+    for name, vertex in ARTICULATION_LANDMARKS:
+        out.append(f"{name} = {{ vertex = {vertex} }}")
     path.write_text("\n".join(out) + "\n")
 
 

@@ -1,33 +1,47 @@
 #!/usr/bin/env bash
 # Trains the default model (assets/models/default.safetensors) from scratch:
 # synthetic corpus of the default face -> Whisper base features -> stage 1 -> stage 2 ->
-# one f16 checkpoint. Every step is resumable: rerun the script after an interruption and
-# it continues where it stopped (training with --resume, finished steps skipped).
+# one f16 checkpoint -> the articulation gates on held-out voices. Every step is
+# resumable: rerun the script after an interruption and it continues where it stopped
+# (training with --resume, finished steps skipped).
 #
 #   scripts/train/default_model.sh [WORK_DIR]      (default: runs/default-model)
 #
 # Needs a release build of hava on PATH or HAVA_BIN, espeak-ng, and `hava setup` done.
+# About 1.5 hours on 2 cores (features 35 min, stage 1 45 min, stage 2 10 min).
 set -euo pipefail
 repo="$(cd "$(dirname "$0")/../.." && pwd)"
 work="${1:-$repo/runs/default-model}"
 hava="${HAVA_BIN:-hava}"
 config="$repo/assets/models/default.toml"
+split="$repo/assets/models/default_split.txt"
 face="$repo/assets/face"
 mkdir -p "$work"
 
-# 10 voices in 5 languages (the synth's default set), 40 sentences each, 60 fps.
+# 17 voices, 40 sentences each, 60 fps: the 10 training voices of hava-synth's default set
+# (5 languages), then 3 English voices and 4 French/German/Japanese/Spanish voices that
+# only validate and test (default_split.txt names them).
+voices="en-us,en-us+f3,en-gb+m3,en-gb-x-rp+f2,en-us+m7,en-gb-scotland+f4,fr-fr+m1,de+f2,es+m2,ja+f1"
+voices="$voices,en-029+m4,en-us-nyc+f5,en-gb-x-gbclan+m2,fr-be+f4,de+m5,ja+m3,es-419+f3"
 if [ ! -f "$work/corpus/synth.json" ]; then
   "$hava" data synth --template "$face/canonical_face.obj" --rig "$face/rig.toml" \
-    --out "$work/corpus" --sentences 40 --seed 1
+    --out "$work/corpus" --sentences 40 --seed 1 --voices "$voices"
 fi
 # Whisper states once per sequence; reruns skip the files already written.
 "$hava" features "$work/corpus" --backend whisper-base
 
 resume() { [ -f "$1/state.safetensors" ] && echo --resume || true; }
-"$hava" train stage1 --data "$work/corpus" --config "$config" \
-  --topology "$face/canonical_face.obj" --out "$work/stage1" $(resume "$work/stage1")
-"$hava" train stage2 --data "$work/corpus" --config "$config" \
+"$hava" train stage1 --data "$work/corpus" --config "$config" --split-file "$split" \
+  --topology "$face/canonical_face.obj" --rig "$face/rig.toml" \
+  --out "$work/stage1" $(resume "$work/stage1")
+"$hava" train stage2 --data "$work/corpus" --config "$config" --split-file "$split" \
   --out "$work/stage2" $(resume "$work/stage2")
 
 "$hava" model pack --stage1 "$work/stage1/best.safetensors" \
   --stage2 "$work/stage2/best.safetensors" --out "$repo/assets/models/default.safetensors" --f16
+
+# The gates (README "The default model"): articulation on voices never trained on.
+for s in test_voices test_languages; do
+  "$hava" eval --data "$work/corpus" --split-file "$split" --split "$s" \
+    --model "$repo/assets/models/default.safetensors" --model template --out "$work/eval-$s"
+done

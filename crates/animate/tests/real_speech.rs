@@ -7,6 +7,9 @@
 //!   smoothed speech envelope: Pearson correlation;
 //! - the lip opening in silent spans (>= 150 ms below 6% of the envelope's 95th percentile)
 //!   relative to the mean opening while speaking;
+//! - articulation while speaking: the mouth width's range (p95 - p5 of the outer corners'
+//!   distance, vertices 61/291: rounding and spreading) and the share of frames whose lips
+//!   are closed (the signed vertical inner-lip gap below 1 mm: bilabials, labiodentals);
 //! - jitter: the 95th percentile of per-frame vertex acceleration |x[t+1] - 2 x[t] + x[t-1]|;
 //! - head motion: the spread of the rotation-vector magnitude (the head moves), its largest
 //!   value and the 95th percentile of the frame-to-frame rotation change (smooth, plausible
@@ -25,6 +28,8 @@ use hava_mesh::Mesh;
 
 const UPPER_LIP: usize = 13;
 const LOWER_LIP: usize = 14;
+const LEFT_CORNER: usize = 291;
+const RIGHT_CORNER: usize = 61;
 const FPS: f64 = 60.0;
 
 fn shared_speech_dir() -> PathBuf {
@@ -125,6 +130,8 @@ struct Figures {
     pause_ratio: f64,
     pause_frames: usize,
     speech_opening_mm: f64,
+    width_range_mm: f64,
+    closed_share: f64,
     accel_p95_mm: f64,
     max_rotation_deg: f64,
     rotation_std_deg: f64,
@@ -177,6 +184,26 @@ fn measure(speech: &Path, out: &Path, template: &Mesh) -> Figures {
         (sel.iter().sum::<f64>() / sel.len().max(1) as f64, sel.len())
     };
     let (speech_opening_mm, _) = mean_where(false);
+    let speaking: Vec<&[f32]> = face
+        .chunks_exact(n * 3)
+        .zip(&silent)
+        .filter(|(_, s)| !**s)
+        .map(|(f, _)| f)
+        .collect();
+    let at = |p: &[f32], v: usize| [p[3 * v], p[3 * v + 1], p[3 * v + 2]].map(f64::from);
+    let mut widths: Vec<f64> = speaking
+        .iter()
+        .map(|p| {
+            let (l, r) = (at(p, LEFT_CORNER), at(p, RIGHT_CORNER));
+            (0..3).map(|k| (l[k] - r[k]).powi(2)).sum::<f64>().sqrt() * 1000.0
+        })
+        .collect();
+    let width_range_mm = percentile(&mut widths, 0.95) - percentile(&mut widths, 0.05);
+    let closed = speaking
+        .iter()
+        .filter(|p| (at(p, UPPER_LIP)[1] - at(p, LOWER_LIP)[1]) * 1000.0 < 1.0)
+        .count();
+    let closed_share = closed as f64 / speaking.len().max(1) as f64;
     let (pause_opening_mm, pause_frames) = mean_where(true);
 
     let mut accel = Vec::with_capacity(frames.saturating_sub(2) * n);
@@ -222,6 +249,8 @@ fn measure(speech: &Path, out: &Path, template: &Mesh) -> Figures {
         pause_ratio: pause_opening_mm / speech_opening_mm.max(1e-9),
         pause_frames,
         speech_opening_mm,
+        width_range_mm,
+        closed_share,
         accel_p95_mm,
         max_rotation_deg: norms.iter().copied().fold(0.0, f64::max).to_degrees(),
         rotation_std_deg: rotation_std.to_degrees(),
@@ -257,10 +286,12 @@ fn real_speech_drives_the_default_face() {
     assert!(!files.is_empty(), "no wav files in {}", dir.display());
     let tmp = tempfile::tempdir().unwrap();
     eprintln!(
-        "{:<28} {:>6} {:>8} {:>9} {:>7} {:>9} {:>8} {:>8} {:>9}",
+        "{:<28} {:>6} {:>8} {:>8} {:>7} {:>9} {:>7} {:>9} {:>8} {:>8} {:>9}",
         "file",
         "corr",
         "open mm",
+        "width mm",
+        "closed",
         "pause/sp",
         "pauses",
         "acc95 mm",
@@ -273,9 +304,11 @@ fn real_speech_drives_the_default_face() {
         let name = file.file_name().unwrap().to_string_lossy().into_owned();
         let f = measure(file, &tmp.path().join(&name), &template);
         eprintln!(
-            "{name:<28} {:>6.3} {:>8.2} {:>9.3} {:>7} {:>9.4} {:>8.2} {:>8.2} {:>9.3}",
+            "{name:<28} {:>6.3} {:>8.2} {:>8.2} {:>7.3} {:>9.3} {:>7} {:>9.4} {:>8.2} {:>8.2} {:>9.3}",
             f.correlation,
             f.speech_opening_mm,
+            f.width_range_mm,
+            f.closed_share,
             f.pause_ratio,
             f.pause_frames,
             f.accel_p95_mm,
@@ -288,18 +321,35 @@ fn real_speech_drives_the_default_face() {
                 failures.push(format!("{name}: {what}"));
             }
         };
+        // Positive, not high: lips that articulate close on the consonants inside loud
+        // speech, so the opening follows the phonemes rather than the loudness (round 4's
+        // jaw-only model reached 0.40-0.62, round 5's articulating one 0.10-0.46).
         check(
-            f.correlation >= 0.3,
+            f.correlation >= 0.05,
             format!(
-                "lip opening vs envelope correlation {:.3} < 0.3",
+                "lip opening vs envelope correlation {:.3} < 0.05",
                 f.correlation
             ),
         );
         check(
-            f.speech_opening_mm >= 0.5,
+            f.speech_opening_mm >= 1.2,
             format!(
-                "mean lip opening while speaking {:.2} mm < 0.5 mm",
+                "mean lip opening while speaking {:.2} mm < 1.2 mm",
                 f.speech_opening_mm
+            ),
+        );
+        check(
+            f.width_range_mm >= 5.0,
+            format!(
+                "mouth width range while speaking {:.2} mm < 5 mm (no rounding or spreading)",
+                f.width_range_mm
+            ),
+        );
+        check(
+            (0.05..=0.5).contains(&f.closed_share),
+            format!(
+                "lips closed in {:.0}% of speaking frames (expected 5-50%)",
+                100.0 * f.closed_share
             ),
         );
         // Only judged where the recording has pauses to judge.

@@ -43,7 +43,14 @@ fn info_describes_every_shared_asset() {
     let Some(assets) = shared_assets() else {
         return;
     };
-    let files = files_under(&assets);
+    // The formats hava reads: speech and FLAME. shared/ also holds video, the ICT-FaceKit
+    // archive and MediaPipe's models, which `hava info` rightly refuses.
+    let files: Vec<PathBuf> = ["speech", "flame"]
+        .iter()
+        .map(|d| assets.join(d))
+        .filter(|d| d.is_dir())
+        .flat_map(|d| files_under(&d))
+        .collect();
     assert!(files.len() >= 8, "expected the speech and FLAME assets");
     let args: Vec<&str> = files.iter().map(|p| p.to_str().unwrap()).collect();
     let out = hava(&[&["info"], args.as_slice()].concat());

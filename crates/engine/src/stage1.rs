@@ -22,7 +22,7 @@ use rayon::prelude::*;
 use crate::error::{EngineError, Result};
 use crate::fused::{GraphConvParams, Isa, graph_conv_layer};
 use crate::kernels::{Csr, MatRef, add_row_bias, matmul, relu_rows, tanh_rows};
-use crate::weights::{Conv, Dense, NamedWeights, transpose};
+use crate::weights::{Conv, Dense, InputNorm, NamedWeights, transpose};
 
 /// Default number of frames processed together (bounds the working memory).
 pub const DEFAULT_CHUNK_FRAMES: usize = 32;
@@ -165,6 +165,8 @@ impl Default for Workspace {
 pub struct Stage1Engine {
     cfg: ModelConfig,
     csr: Csr,
+    /// `input_norm.*`: applied to every window before the audio convolutions.
+    norm: Option<InputNorm>,
     alm: Option<Alm>,
     agm: Option<Agm>,
     /// `(2 c_local, H)` `[W0_l^T; W1_l^T]` (or `(c_local, H)` without edges).
@@ -366,6 +368,7 @@ impl Stage1Engine {
         Ok(Self {
             cfg: cfg.clone(),
             csr,
+            norm: InputNorm::load(weights, "", d)?,
             alm,
             agm,
             local_to_layer0,
@@ -546,17 +549,15 @@ impl Stage1Engine {
             ..
         } = ws;
 
+        let windows = Windows {
+            features,
+            feature_len: fl,
+            window: self.cfg.features.window,
+            norm: self.norm.as_ref(),
+        };
         if let Some(alm) = &self.alm {
             let flat = alm.convs.last().map_or(0, |c| c.out_dim) * alm.conv_out_len;
-            audio_convs(
-                &alm.convs,
-                features,
-                fl,
-                self.cfg.features.window,
-                flat,
-                mlp_a,
-                scratch,
-            );
+            audio_convs(&alm.convs, &windows, flat, mlp_a, scratch);
             let mut width = flat;
             let last = alm.fcs.len() - 1;
             for (k, fc) in alm.fcs.iter().enumerate() {
@@ -576,15 +577,7 @@ impl Stage1Engine {
         };
         if let Some(agm) = &self.agm {
             let flat = agm.convs.last().map_or(0, |c| c.out_dim) * agm.conv_out_len;
-            audio_convs(
-                &agm.convs,
-                features,
-                fl,
-                self.cfg.features.window,
-                flat,
-                mlp_a,
-                scratch,
-            );
+            audio_convs(&agm.convs, &windows, flat, mlp_a, scratch);
             dense_rows(&agm.fc0, &mlp_a[..frames * flat], frames, mlp_b);
             tanh_rows(mlp_b, frames, agm.fc0.out_dim, agm.fc0.out_dim);
             dense_rows(&agm.fc1, &mlp_b[..frames * agm.fc0.out_dim], frames, mlp_a);
@@ -719,18 +712,31 @@ impl Stage1Engine {
     }
 }
 
-/// The audio modules' convolutions for every frame of a chunk, in parallel: `features`
-/// `(frames, window, dim)` -> `flat (frames, flat_width)`, flattened channel-major like
-/// PyTorch's `(B, C, L).flatten(1)`.
-fn audio_convs(
-    convs: &[Conv],
-    features: &[f32],
+/// A chunk's speech-feature windows: `features` `(frames, window, dim)`, `feature_len =
+/// window * dim` values per frame, normalised by `norm` (if any) before the convolutions.
+struct Windows<'a> {
+    features: &'a [f32],
     feature_len: usize,
     window: usize,
+    norm: Option<&'a InputNorm>,
+}
+
+/// The audio modules' convolutions for every frame of a chunk, in parallel: the windows
+/// -> `flat (frames, flat_width)`, flattened channel-major like PyTorch's
+/// `(B, C, L).flatten(1)`.
+fn audio_convs(
+    convs: &[Conv],
+    windows: &Windows,
     flat_width: usize,
     flat: &mut Vec<f32>,
     scratch: &[Mutex<FrameScratch>],
 ) {
+    let Windows {
+        features,
+        feature_len,
+        window,
+        norm,
+    } = *windows;
     let frames = features.len() / feature_len;
     flat.clear();
     flat.resize(frames * flat_width, 0.0);
@@ -742,6 +748,9 @@ fn audio_convs(
             let s = &mut *guard;
             s.conv_x.clear();
             s.conv_x.extend_from_slice(x);
+            if let Some(norm) = norm {
+                norm.apply(&mut s.conv_x);
+            }
             let mut len = window;
             for conv in convs {
                 let out_len = conv.out_len(len);

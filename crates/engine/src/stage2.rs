@@ -17,7 +17,7 @@ use hava_model::config::PsmConfig;
 
 use crate::error::{EngineError, Result};
 use crate::kernels::{MatRef, add_row_bias, matmul, relu_rows};
-use crate::weights::{Conv, Dense, NamedWeights, transpose};
+use crate::weights::{Conv, Dense, InputNorm, NamedWeights, transpose};
 
 /// Products larger than this many multiply-adds use every rayon thread.
 const PARALLEL_MACS: usize = 1 << 22;
@@ -31,13 +31,6 @@ struct LstmLayer {
     /// `b_ih + b_hh`, `(4H)`.
     bias: Vec<f32>,
     in_dim: usize,
-}
-
-/// `psm.input_norm.{mean,std}` when the weights carry them: `(x - mean) * inv_std`.
-#[derive(Debug, Clone)]
-struct InputNorm {
-    mean: Vec<f32>,
-    inv_std: Vec<f32>,
 }
 
 /// Stage 2 on plain f32 buffers. Built once per set of weights; one [`PsmStream`] per clip.
@@ -109,22 +102,7 @@ impl PsmEngine {
     pub fn new(cfg: &ModelConfig, weights: &NamedWeights) -> Result<Self> {
         cfg.validate().map_err(EngineError::Config)?;
         let p = cfg.psm.clone();
-        let norm = if weights.contains(&format!("psm.{}", hava_model::psm::INPUT_MEAN)) {
-            let get = |what: &str| weights.get(&format!("psm.{what}"), &[p.mels]);
-            let std = get(hava_model::psm::INPUT_STD)?;
-            if let Some(v) = std.iter().find(|v| **v <= 0.0) {
-                return Err(EngineError::Weights(format!(
-                    "'psm.{}' holds {v}; every band's standard deviation must be positive",
-                    hava_model::psm::INPUT_STD
-                )));
-            }
-            Some(InputNorm {
-                mean: get(hava_model::psm::INPUT_MEAN)?,
-                inv_std: std.iter().map(|s| 1.0 / s).collect(),
-            })
-        } else {
-            None
-        };
+        let norm = InputNorm::load(weights, "psm.", p.mels)?;
         let mut convs = Vec::with_capacity(p.conv_layers);
         let mut width = p.mels;
         for k in 0..p.conv_layers {
@@ -312,11 +290,7 @@ impl PsmEngine {
         };
         input_rows.copy_from_slice(mels);
         if let Some(norm) = &self.norm {
-            for row in input_rows.chunks_exact_mut(m) {
-                for ((x, mu), s) in row.iter_mut().zip(&norm.mean).zip(&norm.inv_std) {
-                    *x = (*x - mu) * s;
-                }
-            }
+            norm.apply(input_rows);
         }
 
         // Convolutions: buffer k holds [context | chunk] of layer k's input.

@@ -56,6 +56,44 @@ impl NamedWeights {
     }
 }
 
+/// A module's input normalisation (`PREFIX.input_norm.{mean,std}`, hava-model's
+/// [`hava_model::norm`]): `(x - mean) * inv_std` per channel.
+#[derive(Debug, Clone)]
+pub(crate) struct InputNorm {
+    pub mean: Vec<f32>,
+    pub inv_std: Vec<f32>,
+}
+
+impl InputNorm {
+    /// The statistics under `prefix` (`"psm."`, or `""` for stage 1), `dim` values each;
+    /// `None` when the weights carry none.
+    pub fn load(weights: &NamedWeights, prefix: &str, dim: usize) -> Result<Option<Self>> {
+        use hava_model::norm::{INPUT_MEAN, INPUT_STD};
+        if !weights.contains(&format!("{prefix}{INPUT_MEAN}")) {
+            return Ok(None);
+        }
+        let std = weights.get(&format!("{prefix}{INPUT_STD}"), &[dim])?;
+        if let Some(v) = std.iter().find(|v| **v <= 0.0) {
+            return Err(EngineError::Weights(format!(
+                "'{prefix}{INPUT_STD}' holds {v}; every channel's standard deviation must be positive"
+            )));
+        }
+        Ok(Some(Self {
+            mean: weights.get(&format!("{prefix}{INPUT_MEAN}"), &[dim])?,
+            inv_std: std.iter().map(|s| 1.0 / s).collect(),
+        }))
+    }
+
+    /// Normalises whole rows of `dim` values in place.
+    pub fn apply(&self, rows: &mut [f32]) {
+        for row in rows.chunks_exact_mut(self.mean.len()) {
+            for ((x, mu), s) in row.iter_mut().zip(&self.mean).zip(&self.inv_std) {
+                *x = (*x - mu) * s;
+            }
+        }
+    }
+}
+
 /// `(rows, cols)` row-major -> `(cols, rows)` row-major.
 pub fn transpose(a: &[f32], rows: usize, cols: usize) -> Vec<f32> {
     let mut t = vec![0f32; a.len()];

@@ -95,3 +95,62 @@ fn every_variant_matches_candle_on_the_face_sized_mesh() {
         check(&t, v, 9);
     }
 }
+
+/// `input_norm.*` (stage 1's feature statistics): the engine normalises every window, zero
+/// padding included, as the candle model does, and both equal the plain model on
+/// hand-normalised windows.
+#[test]
+fn input_normalisation_matches_candle_and_normalising_by_hand() {
+    use candle_core::{Device, Tensor, Var};
+    let t = Template::grid(mesh::FACE_VERTICES).unwrap();
+    let cfg = ModelConfig::default();
+    let d = cfg.features.dim;
+    let (plain, varmap) = reference_stage1(&cfg, &t, 13).unwrap();
+    let mean: Vec<f32> = (0..d).map(|i| ((i * 7) % 11) as f32 * 0.3 - 1.5).collect();
+    let std: Vec<f32> = (0..d).map(|i| 0.2 + ((i * 5) % 13) as f32 * 0.4).collect();
+    {
+        let mut data = varmap.data().lock().unwrap();
+        for (name, v) in [("input_norm.mean", &mean), ("input_norm.std", &std)] {
+            let tensor = Tensor::from_slice(v, d, &Device::Cpu).unwrap();
+            data.insert(name.into(), Var::from_tensor(&tensor).unwrap());
+        }
+    }
+    let vb = hava_model::init::seeded_var_builder(&varmap, 13, &Device::Cpu);
+    let normalised = hava_model::Stage1::new(&cfg, &t.offsets, &t.indices, vb).unwrap();
+    assert!(normalised.normalises_input() && !plain.normalises_input());
+    let mut features = random_features(&cfg, 5, 3);
+    // A clip edge: the first frame's window starts with zero padding.
+    features[..4 * d].fill(0.0);
+    let by_hand: Vec<f32> = features
+        .chunks_exact(d)
+        .flat_map(|row| {
+            row.iter()
+                .zip(&mean)
+                .zip(&std)
+                .map(|((x, m), s)| (x - m) / s)
+        })
+        .collect();
+    let expected = reference_forward(&plain, &cfg, &t, &by_hand).unwrap();
+    let candle = reference_forward(&normalised, &cfg, &t, &features).unwrap();
+    let diff = max_abs_diff(&candle, &expected);
+    assert!(diff <= 1e-4, "candle normalised vs by hand: {diff:e}");
+    assert!(
+        max_abs_diff(
+            &reference_forward(&plain, &cfg, &t, &features).unwrap(),
+            &expected
+        ) > 1e-2
+    );
+    let engine = Stage1Engine::from_varmap(&cfg, &t.offsets, &t.indices, &varmap).unwrap();
+    for isa in Isa::available() {
+        let engine = engine.clone().with_isa(isa);
+        let got = engine
+            .forward(&mut Workspace::new(4), &features, Some(&t.vertices))
+            .unwrap();
+        let diff = max_abs_diff(&got, &expected);
+        assert!(
+            diff <= TOL,
+            "{}: engine normalised vs by hand: {diff:e}",
+            isa.name()
+        );
+    }
+}

@@ -23,6 +23,9 @@ pub enum EvalError {
     /// A picture could not be rendered or written (the message names the file).
     #[error(transparent)]
     Render(#[from] hava_render::RenderError),
+    /// A rig (articulation landmarks) could not be read or resolved (the message names it).
+    #[error(transparent)]
+    Rig(#[from] hava_synth::SynthError),
     /// Tensor arithmetic failed.
     #[error(transparent)]
     Candle(#[from] candle_core::Error),

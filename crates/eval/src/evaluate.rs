@@ -30,6 +30,7 @@ use hava_model::{Checkpoint, Expected, Psm, Stage1};
 use hava_pose::PoseTrack;
 use serde::{Deserialize, Serialize};
 
+use crate::articulation::{Articulation, ArticulationAccumulator, Landmarks};
 use crate::error::{EvalError, Result};
 use crate::metrics::{
     MeshMetrics, MeshMetricsAccumulator, MetricRegions, PoseMetrics, PoseMetricsAccumulator,
@@ -105,6 +106,9 @@ pub struct EvalOptions {
     pub noise_seed: u64,
     /// Region file (`FLAME_masks.pkl`, `regions.json`); `None`: built-in for the default face.
     pub regions: Option<PathBuf>,
+    /// Rig whose `[landmarks]` name the vertices of the articulation metrics; `None`: the
+    /// default face's rig for 468-vertex meshes, else articulation is not measured.
+    pub rig: Option<PathBuf>,
     /// Mesh whose faces give the graph and the heatmaps; `None`: the dataset's faces, else
     /// the default face's for 468-vertex meshes.
     pub topology: Option<PathBuf>,
@@ -136,6 +140,7 @@ impl EvalOptions {
             noise_snr_db: None,
             noise_seed: 0,
             regions: None,
+            rig: None,
             topology: None,
             out: None,
             frame_chunk: 16,
@@ -177,6 +182,9 @@ pub struct RegionSummary {
 pub struct SequenceResult {
     pub mesh: SequenceMeshMetrics,
     pub pose: Option<SequencePoseMetrics>,
+    /// Lip gap, mouth width and closures (when the topology has articulation landmarks).
+    #[serde(default)]
+    pub articulation: Option<Articulation>,
 }
 
 /// One model's results.
@@ -190,6 +198,9 @@ pub struct ModelResult {
     pub variant: Option<String>,
     pub feature_backend: Option<String>,
     pub mesh: MeshMetrics,
+    /// Articulation over every sequence (when the topology has articulation landmarks).
+    #[serde(default)]
+    pub articulation: Option<Articulation>,
     /// Stage 2's track (checkpoints with PsM weights).
     pub pose: Option<PoseMetrics>,
     /// The dataset's own tracks over the same sequences, for comparison.
@@ -215,7 +226,17 @@ pub struct EvalReport {
     pub frames: usize,
     pub noise: Option<NoiseSetting>,
     pub regions: RegionSummary,
+    /// The articulation landmarks used and where they came from; `None`: not measured.
+    #[serde(default)]
+    pub landmarks: Option<LandmarkSummary>,
     pub results: Vec<ModelResult>,
+}
+
+/// The vertices the articulation metrics tracked.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LandmarkSummary {
+    pub source: String,
+    pub vertices: Landmarks,
 }
 
 /// A model's per-vertex errors and pose tracks, kept for the pictures.
@@ -257,6 +278,7 @@ pub fn run(options: &EvalOptions, progress: &dyn Progress) -> Result<EvalReport>
     let vertices = common_vertex_count(&dataset, &seqs)?;
     let regions = metric_regions(options.regions.as_deref(), vertices)?;
     let faces = faces_for(options, &dataset, vertices)?;
+    let landmarks = articulation_landmarks(options, &dataset, &seqs, vertices)?;
 
     let mut results = Vec::new();
     let mut artefacts = Vec::new();
@@ -269,6 +291,7 @@ pub fn run(options: &EvalOptions, progress: &dyn Progress) -> Result<EvalReport>
             &seqs,
             vertices,
             &regions,
+            landmarks.as_ref().map(|(l, _)| *l),
             faces.as_deref(),
             model,
             &noisy,
@@ -300,6 +323,7 @@ pub fn run(options: &EvalOptions, progress: &dyn Progress) -> Result<EvalReport>
             eyes: regions.eyes.len(),
             upper_face: regions.upper_face.len(),
         },
+        landmarks: landmarks.map(|(vertices, source)| LandmarkSummary { source, vertices }),
         results,
     };
     if let Some(out) = &options.out {
@@ -358,6 +382,28 @@ fn faces_for(
         return Ok(Some(default_face_mesh()?.faces));
     }
     Ok(None)
+}
+
+/// The articulation landmarks: the rig's (`options.rig`, else the default face's for its
+/// topology), resolved on the first evaluated subject's template; `None` when no rig
+/// applies. With the source for reports.
+fn articulation_landmarks(
+    options: &EvalOptions,
+    dataset: &Dataset,
+    seqs: &[usize],
+    vertices: usize,
+) -> Result<Option<(Landmarks, String)>> {
+    let rig = match &options.rig {
+        Some(path) => hava_synth::Rig::load(path)?,
+        None if vertices == DEFAULT_FACE_VERTICES => hava_synth::Rig::default_face()?,
+        None => return Ok(None),
+    };
+    let info = dataset.info(seqs[0])?;
+    let template = subject_template(dataset, &info.subject, &info.key())?;
+    let regions = rig.load_regions(options.regions.as_deref(), vertices)?;
+    let resolved = rig.resolve(template, &regions)?;
+    let source = rig.path.display().to_string();
+    Ok(Some((Landmarks::from_rig(&resolved, &source)?, source)))
 }
 
 /// The first evaluated subject's template with the faces: where heatmaps are drawn.
@@ -419,6 +465,7 @@ fn evaluate_model(
     seqs: &[usize],
     vertices: usize,
     regions: &MetricRegions,
+    landmarks: Option<Landmarks>,
     faces: Option<&[[u32; 3]]>,
     model: &ModelChoice,
     noisy: &NoisyFeatures,
@@ -448,6 +495,9 @@ fn evaluate_model(
 
     progress.model_started(&label, seqs.len());
     let mut mesh_acc = MeshMetricsAccumulator::new(regions, vertices, dataset.mm_per_unit())?;
+    let mut articulation_acc = landmarks
+        .map(|l| ArticulationAccumulator::new(l, vertices, dataset.mm_per_unit()))
+        .transpose()?;
     let mut pose_acc = PoseMetricsAccumulator::new();
     let mut truth_acc = PoseMetricsAccumulator::new();
     let mut sequences = Vec::with_capacity(seqs.len());
@@ -457,7 +507,7 @@ fn evaluate_model(
         let key = info.key();
         let template = subject_template(dataset, &info.subject, &key)?;
         let mut audio_cache: Option<Vec<f32>> = None;
-        let mesh = run_stage1(
+        let (mesh, articulation) = run_stage1(
             options,
             dataset,
             seq,
@@ -467,6 +517,7 @@ fn evaluate_model(
             &mut audio_cache,
             noisy,
             &mut mesh_acc,
+            articulation_acc.as_mut(),
         )?;
         let mut pose = None;
         if let Predictor::Network(net) = &predictor
@@ -492,7 +543,11 @@ fn evaluate_model(
                 pose_tracks.push((key.clone(), predicted, truth));
             }
         }
-        sequences.push(SequenceResult { mesh, pose });
+        sequences.push(SequenceResult {
+            mesh,
+            pose,
+            articulation,
+        });
         progress.sequence_done(&label, &key);
     }
     if let Predictor::Network(net) = &predictor
@@ -511,6 +566,9 @@ fn evaluate_model(
         variant: result_meta.1,
         feature_backend: result_meta.2,
         mesh: mesh_acc.finish()?,
+        articulation: articulation_acc
+            .as_ref()
+            .and_then(ArticulationAccumulator::finish),
         pose: pose_acc.finish(),
         ground_truth_pose: truth_acc.finish(),
         sequences,
@@ -696,7 +754,9 @@ fn run_stage1(
     audio_cache: &mut Option<Vec<f32>>,
     noisy: &NoisyFeatures,
     acc: &mut MeshMetricsAccumulator,
-) -> Result<SequenceMeshMetrics> {
+    articulation: Option<&mut ArticulationAccumulator>,
+) -> Result<(SequenceMeshMetrics, Option<Articulation>)> {
+    let mut articulation = articulation;
     let info = dataset.info(seq)?;
     let n = info.vertices;
     let flat_template: Vec<f32> = template.iter().flatten().copied().collect();
@@ -717,6 +777,12 @@ fn run_stage1(
         _ => None,
     };
     acc.begin_sequence(key, template)?;
+    if let Some(a) = articulation.as_deref_mut() {
+        a.begin_sequence(template).map_err(|e| context(e, key))?;
+        if let Some(classes) = phoneme_classes(dataset, key, info.frames, info.fps)? {
+            a.set_frame_classes(classes);
+        }
+    }
     let chunk = options.frame_chunk;
     let mut truth = Vec::new();
     let mut predicted = Vec::new();
@@ -756,9 +822,55 @@ fn run_stage1(
             }
         }
         acc.add_frames(&truth, &predicted)?;
+        if let Some(a) = articulation.as_deref_mut() {
+            a.add_frames(&truth, &predicted)?;
+        }
         start = end;
     }
-    acc.end_sequence()
+    let mesh = acc.end_sequence()?;
+    let articulation = articulation.map(|a| a.end_sequence()).transpose()?;
+    Ok((mesh, articulation))
+}
+
+/// The phoneme class of every frame of a synthetic corpus's sequence, from
+/// `DATA/phonemes/KEY.json` (hava-synth writes it); `None` for datasets without one. A
+/// frame takes the class of the phoneme its time falls in (`silence` outside them).
+fn phoneme_classes(
+    dataset: &Dataset,
+    key: &str,
+    frames: usize,
+    fps: f64,
+) -> Result<Option<Vec<String>>> {
+    #[derive(Deserialize)]
+    struct Phoneme {
+        start_s: f64,
+        end_s: f64,
+        class: String,
+    }
+    #[derive(Deserialize)]
+    struct Timings {
+        phonemes: Vec<Phoneme>,
+    }
+    let path = dataset.root().join("phonemes").join(format!("{key}.json"));
+    let Ok(text) = std::fs::read_to_string(&path) else {
+        return Ok(None);
+    };
+    let timings: Timings = serde_json::from_str(&text)
+        .map_err(|e| EvalError::format(&path, format!("not a phoneme timing file: {e}")))?;
+    let mut next = 0;
+    let classes = (0..frames)
+        .map(|i| {
+            let t = i as f64 / fps;
+            while next < timings.phonemes.len() && timings.phonemes[next].end_s <= t {
+                next += 1;
+            }
+            match timings.phonemes.get(next) {
+                Some(p) if p.start_s <= t => p.class.clone(),
+                _ => "silence".to_string(),
+            }
+        })
+        .collect();
+    Ok(Some(classes))
 }
 
 /// PsM's track for one sequence: log-mel of the (noisy) audio, interpolated to the mesh

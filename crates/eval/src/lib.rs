@@ -22,6 +22,7 @@
 //! # Ok::<(), hava_eval::EvalError>(())
 //! ```
 
+pub mod articulation;
 mod error;
 pub mod evaluate;
 pub mod metrics;
@@ -29,10 +30,11 @@ pub mod regions;
 pub mod report;
 pub mod tables;
 
+pub use articulation::{Articulation, ArticulationAccumulator, Landmarks};
 pub use error::{EvalError, Result};
 pub use evaluate::{
-    EvalOptions, EvalReport, ModelChoice, ModelResult, NoiseSetting, Progress, RegionSummary,
-    SequenceResult, run,
+    EvalOptions, EvalReport, LandmarkSummary, ModelChoice, ModelResult, NoiseSetting, Progress,
+    RegionSummary, SequenceResult, run,
 };
 pub use metrics::{
     MeshMetrics, MeshMetricsAccumulator, MetricRegions, PoseMetrics, PoseMetricsAccumulator,

@@ -11,6 +11,7 @@ use std::path::Path;
 use hava_mesh::Mesh;
 use hava_render::{Chart, Colormap, ColourScale, HeatmapOptions, Series, save_heatmap};
 
+use crate::articulation::Articulation;
 use crate::error::{EvalError, Result};
 use crate::evaluate::{Artefacts, EvalOptions, EvalReport, REPORT_FORMAT};
 
@@ -123,7 +124,7 @@ pub fn read_report(path: &Path) -> Result<EvalReport> {
 }
 
 /// CSV header of [`csv`].
-pub const CSV_COLUMNS: [&str; 13] = [
+pub const CSV_COLUMNS: [&str; 19] = [
     "model",
     "sequence",
     "frames",
@@ -137,6 +138,12 @@ pub const CSV_COLUMNS: [&str; 13] = [
     "pose_max_change_rad",
     "pose_mean_error_rad",
     "pose_mean_magnitude_error_rad",
+    "lip_gap_corr",
+    "lip_gap_amplitude",
+    "mouth_width_corr",
+    "mouth_width_amplitude",
+    "closure_recall",
+    "closure_precision",
 ];
 
 fn csv_field(text: &str) -> String {
@@ -158,7 +165,7 @@ pub fn csv(report: &EvalReport) -> String {
             let p = s.pose.as_ref();
             let _ = writeln!(
                 out,
-                "{model},{},{},{},{},{},{},{},{},{},{},{},{}",
+                "{model},{},{},{},{},{},{},{},{},{},{},{},{},{}",
                 csv_field(&s.mesh.key),
                 s.mesh.frames,
                 num(Some(s.mesh.e_vl_mm)),
@@ -171,13 +178,14 @@ pub fn csv(report: &EvalReport) -> String {
                 num(p.map(|p| p.max_change_rad)),
                 num(p.and_then(|p| p.mean_error_rad)),
                 num(p.and_then(|p| p.mean_magnitude_error_rad)),
+                articulation_csv(s.articulation.as_ref()),
             );
         }
         let m = &r.mesh;
         let p = r.pose.as_ref();
         let _ = writeln!(
             out,
-            "{model},ALL,{},{},{},{},{},{},{},{},{},{},{}",
+            "{model},ALL,{},{},{},{},{},{},{},{},{},{},{},{}",
             m.frames,
             num(Some(m.e_vl_mm)),
             num(Some(m.e_ve_mm)),
@@ -189,9 +197,125 @@ pub fn csv(report: &EvalReport) -> String {
             num(p.map(|p| p.max_change_rad)),
             num(p.and_then(|p| p.mean_error_rad)),
             num(p.and_then(|p| p.mean_magnitude_error_rad)),
+            articulation_csv(r.articulation.as_ref()),
         );
     }
     out
+}
+
+/// The six articulation CSV cells (empty where not measured or undefined).
+fn articulation_csv(a: Option<&Articulation>) -> String {
+    let num = |v: Option<f64>| v.map_or_else(String::new, |v| format!("{v:e}"));
+    let cells = match a {
+        None => vec![String::new(); 6],
+        Some(a) => vec![
+            num(a.lip_gap.correlation),
+            num(a.lip_gap.amplitude_ratio),
+            num(a.mouth_width.correlation),
+            num(a.mouth_width.amplitude_ratio),
+            num(a.closure.recall),
+            num(a.closure.precision),
+        ],
+    };
+    cells.join(",")
+}
+
+/// Header and rows of the per-phoneme-class articulation table (synthetic corpora):
+/// mean gap and width change from the template, truth and each model.
+pub fn articulation_class_rows(report: &EvalReport) -> (Vec<String>, Vec<Vec<String>>) {
+    let measured: Vec<_> = report
+        .results
+        .iter()
+        .filter_map(|r| r.articulation.as_ref().map(|a| (r, a)))
+        .filter(|(_, a)| !a.per_class.is_empty())
+        .collect();
+    let mut header = strings(&["phoneme class", "frames", "truth gap / width (mm)"]);
+    for (r, _) in &measured {
+        header.push(format!("{} gap / width (mm)", r.model));
+        header.push(format!("{} closure recall", r.model));
+    }
+    let Some((_, first)) = measured.first() else {
+        return (header, Vec::new());
+    };
+    let rows = first
+        .per_class
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let mut row = vec![
+                c.class.clone(),
+                c.frames.to_string(),
+                format!("{:+.2} / {:+.2}", c.truth_gap_mm, c.truth_width_mm),
+            ];
+            for (_, a) in &measured {
+                match a.per_class.get(i) {
+                    Some(m) => {
+                        row.push(format!(
+                            "{:+.2} / {:+.2}",
+                            m.predicted_gap_mm, m.predicted_width_mm
+                        ));
+                        row.push(opt(m.closure_recall, 2));
+                    }
+                    None => row.extend(["-".to_string(), "-".to_string()]),
+                }
+            }
+            row
+        })
+        .collect();
+    (header, rows)
+}
+
+fn strings(cells: &[&str]) -> Vec<String> {
+    cells.iter().map(|c| c.to_string()).collect()
+}
+
+/// Header and rows of the articulation table (models with articulation measured).
+pub fn articulation_rows(report: &EvalReport) -> (Vec<String>, Vec<Vec<String>>) {
+    let header = [
+        "model",
+        "gap r",
+        "gap amplitude",
+        "width r",
+        "width amplitude",
+        "closure recall",
+        "closure precision",
+        "gap p5-p95 (mm)",
+        "width p5-p95 (mm)",
+    ]
+    .map(String::from)
+    .to_vec();
+    let mut rows = Vec::new();
+    let mut truth = None;
+    for r in &report.results {
+        let Some(a) = &r.articulation else { continue };
+        let (g, w) = (&a.lip_gap, &a.mouth_width);
+        rows.push(vec![
+            r.model.clone(),
+            opt(g.correlation, 3),
+            opt(g.amplitude_ratio, 3),
+            opt(w.correlation, 3),
+            opt(w.amplitude_ratio, 3),
+            opt(a.closure.recall, 3),
+            opt(a.closure.precision, 3),
+            format!("{:.2}-{:.2}", g.predicted_p5_mm, g.predicted_p95_mm),
+            format!("{:.2}-{:.2}", w.predicted_p5_mm, w.predicted_p95_mm),
+        ]);
+        truth.get_or_insert_with(|| {
+            vec![
+                "ground truth".into(),
+                "-".into(),
+                "-".into(),
+                "-".into(),
+                "-".into(),
+                format!("({} closed frames)", a.closure.truth_closed_frames),
+                "-".into(),
+                format!("{:.2}-{:.2}", g.truth_p5_mm, g.truth_p95_mm),
+                format!("{:.2}-{:.2}", w.truth_p5_mm, w.truth_p95_mm),
+            ]
+        });
+    }
+    rows.extend(truth);
+    (header, rows)
 }
 
 /// Header and rows of the mesh summary table.
@@ -349,6 +473,11 @@ pub fn terminal_table(report: &EvalReport) -> String {
     let mut out = describe(report) + "\n\n";
     let (header, rows) = mesh_rows(report);
     out += &aligned_table(&header, &rows);
+    let (header, rows) = articulation_rows(report);
+    if !rows.is_empty() {
+        out += "\narticulation (pooled over sequences)\n";
+        out += &aligned_table(&header, &rows);
+    }
     let (header, rows) = pose_rows(report);
     if !rows.is_empty() {
         out += "\nhead pose\n";
@@ -367,6 +496,22 @@ pub fn markdown(report: &EvalReport) -> String {
     let mut out = format!("# hava eval\n\n{}\n\n", describe(report));
     let (header, rows) = mesh_rows(report);
     out += &markdown_table(&header, &rows);
+    let (header, rows) = articulation_rows(report);
+    if !rows.is_empty() {
+        out += "\n## Articulation\n\n";
+        out += &markdown_table(&header, &rows);
+        out += "\nLip gap (inner-lip midline) and mouth width (outer corners) over time: Pearson r \
+                with the truth and the amplitude ratio (p95 - p5 of the prediction over the \
+                truth's), pooled over sequences relative to each template; closure recall: of \
+                the frames whose true gap is < 1 mm, the share where the predicted gap is < 1.5 \
+                mm; precision the converse.\n";
+        let (header, rows) = articulation_class_rows(report);
+        if !rows.is_empty() {
+            out += "\n### Per phoneme class\n\nMean change from the template over the frames of each \
+                    phoneme class (the corpus's phoneme timings): inner-lip gap / mouth width.\n\n";
+            out += &markdown_table(&header, &rows);
+        }
+    }
     let (header, rows) = pose_rows(report);
     if !rows.is_empty() {
         out += "\n## Head pose\n\n";

@@ -388,6 +388,12 @@ pub fn run(options: &ExperimentOptions, progress: &dyn Progress) -> Result<Exper
     base.train.stage1.batch = options.sizes.stage1_batch;
     base.train.stage1.lr = options.sizes.stage1_lr;
     base.train.stage2.lr = options.sizes.stage2_lr;
+    // The articulation recipe of the default model (README "The default model"): output
+    // in millimetres, normalised features, the mouth weighted, the rate decayed.
+    base.fsm.output_scale = 0.001;
+    base.train.stage1.normalise_input = true;
+    base.train.stage1.mouth_weight = 6.0;
+    base.train.stage1.lr_schedule = hava_model::LrSchedule::Cosine;
     let train_options = |stage: Stage, name: &str, cfg: ModelConfig, epochs: usize| {
         let mut o = TrainOptions::new(stage, &corpus_dir, out.join("runs").join(name), cfg);
         o.config_origin = Some(format!("hava experiment synth ({name})"));
@@ -396,6 +402,7 @@ pub fn run(options: &ExperimentOptions, progress: &dyn Progress) -> Result<Exper
         o.epochs = Some(epochs);
         o.split = SplitChoice::File(split_file.clone());
         o.topology = Some(options.template.clone());
+        o.rig = Some(options.rig.clone());
         o.cache_dir = options.cache_dir.clone();
         o.command_line = options.command_line.clone();
         o.resume = options.resume && o.out.join(hava_train::state::STATE_FILE).is_file();

@@ -144,7 +144,7 @@ impl Sizes {
             fps: 30.0,
             stage1_epochs: 3,
             stage1_batch: 32,
-            stage1_lr: 3e-4,
+            stage1_lr: 1e-3,
             stage2_epochs: 100,
             stage2_lr: 3e-4,
         }

@@ -74,6 +74,29 @@ fn mesh_cells(r: &ModelResult) -> Vec<String> {
         f(r.mesh.mve_mm, 3),
         format!("{:.4e}", r.mesh.lve),
         format!("{:.4e}", r.mesh.fdd),
+        opt(
+            r.articulation.as_ref().and_then(|a| a.lip_gap.correlation),
+            3,
+        ),
+        opt(
+            r.articulation
+                .as_ref()
+                .and_then(|a| a.lip_gap.amplitude_ratio),
+            2,
+        ),
+        opt(
+            r.articulation
+                .as_ref()
+                .and_then(|a| a.mouth_width.correlation),
+            3,
+        ),
+        opt(
+            r.articulation
+                .as_ref()
+                .and_then(|a| a.mouth_width.amplitude_ratio),
+            2,
+        ),
+        opt(r.articulation.as_ref().and_then(|a| a.closure.recall), 2),
     ]
 }
 
@@ -85,6 +108,11 @@ fn mesh_header(first: &[&str]) -> Vec<String> {
         "MVE (mm)",
         "LVE (m^2)",
         "FDD (m^2)",
+        "gap r",
+        "gap amp.",
+        "width r",
+        "width amp.",
+        "closure recall",
     ]));
     h
 }
@@ -568,6 +596,7 @@ fn result_json(r: &ModelResult) -> Value {
         "lve": r.mesh.lve,
         "fdd": r.mesh.fdd,
         "mve_mm": r.mesh.mve_mm,
+        "articulation": r.articulation,
         "dataset_unit": r.mesh.dataset_unit,
         "frames": r.mesh.frames,
         "sequences": r.mesh.sequences,

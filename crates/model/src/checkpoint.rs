@@ -128,9 +128,18 @@ pub fn save_as(
         format!("{:016x}", meta.topology_hash),
     );
     info.insert("hava.provenance".to_string(), meta.provenance.to_string());
+    // Input statistics stay f32: a feature whose mean is many standard deviations from zero
+    // would lose most of its normalised precision to f16's rounding of the mean.
     let tensors = tensors
         .iter()
-        .map(|(name, t)| Ok((name.as_str(), t.to_dtype(stored.dtype())?.contiguous()?)))
+        .map(|(name, t)| {
+            let dtype = if name.contains(crate::norm::INPUT_NORM_PATH) {
+                DType::F32
+            } else {
+                stored.dtype()
+            };
+            Ok((name.as_str(), t.to_dtype(dtype)?.contiguous()?))
+        })
         .collect::<Result<Vec<_>>>()?;
     let bytes = safetensors::serialize(tensors, Some(info))
         .map_err(|e| ck_err(format!("cannot serialise: {e}")))?;

@@ -244,6 +244,20 @@ pub struct Stage1TrainConfig {
     pub epochs: usize,
     /// lambda in L1 + lambda * L1(velocity).
     pub velocity_weight: f64,
+    /// hava's option, off (1) in the paper: vertices of the rig's `mouth_group` count this
+    /// many times in both loss terms (scaled by the group's weights, normalised so the mean
+    /// vertex weight stays 1). The lips are a few percent of a face's vertices, and the
+    /// brief bilabial closures are the motion a plain mean blurs first.
+    pub mouth_weight: f64,
+    /// The rig group `mouth_weight` applies to.
+    pub mouth_group: String,
+    /// Normalise the speech features per dimension by the training frames' mean and std
+    /// (stored as `input_norm.*` in the checkpoint; see `hava_model::stage1`).
+    pub normalise_input: bool,
+    /// Learning-rate schedule over the run: `constant` (the paper) or `cosine` (from `lr`
+    /// down to `lr * lr_final_ratio` at the last step).
+    pub lr_schedule: LrSchedule,
+    pub lr_final_ratio: f64,
 }
 
 impl Default for Stage1TrainConfig {
@@ -253,6 +267,35 @@ impl Default for Stage1TrainConfig {
             batch: 64,
             epochs: 50,
             velocity_weight: 10.0,
+            mouth_weight: 1.0,
+            mouth_group: "lip_area".into(),
+            normalise_input: false,
+            lr_schedule: LrSchedule::Constant,
+            lr_final_ratio: 0.05,
+        }
+    }
+}
+
+/// How the learning rate moves over a run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum LrSchedule {
+    #[default]
+    Constant,
+    /// Half a cosine from the base rate to `base * final_ratio` over every planned step.
+    Cosine,
+}
+
+impl LrSchedule {
+    /// The rate at `step` of `total` steps.
+    pub fn at(self, base: f64, final_ratio: f64, step: u64, total: u64) -> f64 {
+        match self {
+            LrSchedule::Constant => base,
+            LrSchedule::Cosine => {
+                let t = (step as f64 / total.max(1) as f64).clamp(0.0, 1.0);
+                let lo = base * final_ratio;
+                lo + 0.5 * (base - lo) * (1.0 + (std::f64::consts::PI * t).cos())
+            }
         }
     }
 }
@@ -473,6 +516,18 @@ impl ModelConfig {
                 t1.velocity_weight
             ));
         }
+        if !(t1.mouth_weight.is_finite() && t1.mouth_weight > 0.0) {
+            return Err(format!(
+                "train.stage1.mouth_weight = {}: must be finite and > 0 (1: off)",
+                t1.mouth_weight
+            ));
+        }
+        if !(t1.lr_final_ratio.is_finite() && t1.lr_final_ratio > 0.0 && t1.lr_final_ratio <= 1.0) {
+            return Err(format!(
+                "train.stage1.lr_final_ratio = {}: must be in (0, 1]",
+                t1.lr_final_ratio
+            ));
+        }
         let t2 = &self.train.stage2;
         rate("train.stage2.lr", t2.lr)?;
         width("train.stage2.batch", t2.batch)?;
@@ -490,5 +545,43 @@ fn span_hint(text: &str, span: Option<std::ops::Range<usize>>) -> String {
             format!(" (line {line})")
         }
         _ => String::new(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cosine_schedule_runs_from_the_base_rate_to_its_final_share() {
+        let at = |step| LrSchedule::Cosine.at(1e-3, 0.05, step, 100);
+        assert!((at(0) - 1e-3).abs() < 1e-15);
+        assert!((at(50) - 0.5 * (1e-3 + 5e-5)).abs() < 1e-12);
+        assert!((at(100) - 5e-5).abs() < 1e-15);
+        assert!((1..100).all(|s| at(s) < at(s - 1)), "monotone");
+        assert_eq!(LrSchedule::Constant.at(1e-3, 0.05, 70, 100), 1e-3);
+    }
+
+    #[test]
+    fn hava_training_options_parse_and_are_checked() {
+        let cfg = ModelConfig::from_toml_str(
+            "[train.stage1]\nmouth_weight = 6.0\nlr_schedule = \"cosine\"\nnormalise_input = true\n",
+            "test",
+        )
+        .unwrap();
+        let t1 = &cfg.train.stage1;
+        assert_eq!(
+            (t1.mouth_weight, t1.lr_schedule, t1.normalise_input),
+            (6.0, LrSchedule::Cosine, true)
+        );
+        assert_eq!(t1.mouth_group, "lip_area");
+        for bad in [
+            "mouth_weight = 0.0",
+            "lr_final_ratio = 1.5",
+            "lr_schedule = \"step\"",
+        ] {
+            let text = format!("[train.stage1]\n{bad}\n");
+            assert!(ModelConfig::from_toml_str(&text, "test").is_err(), "{bad}");
+        }
     }
 }

@@ -2,6 +2,12 @@
 //!
 //! `[ALM(d) | AGM(d) broadcast | MLM] -> FsM -> displacement; output = template + it`.
 //! Which of ALM / AGM / graph edges take part is the config's `variant`.
+//!
+//! Input normalisation: a checkpoint may carry `input_norm.{mean,std}` (`D` values each, the
+//! training corpus's per-dimension feature statistics, see [`crate::norm`]); every window
+//! (zero padding included) is then `(d - mean) / std` before ALM and AGM. Whisper's encoder
+//! states mix dimensions of very different scales; checkpoints without the statistics take
+//! raw features.
 
 use std::sync::Arc;
 
@@ -15,11 +21,13 @@ use crate::error::{ModelError, Result};
 use crate::fsm::Fsm;
 use crate::graph::{FusedFsm, NeighbourGraph};
 use crate::mlm::fourier_embedding;
+use crate::norm::InputNorm;
 
 #[derive(Debug, Clone)]
 pub struct Stage1 {
     cfg: ModelConfig,
     graph: NeighbourGraph,
+    norm: Option<InputNorm>,
     alm: Option<Alm>,
     agm: Option<Agm>,
     mlm: Tensor,
@@ -43,6 +51,7 @@ impl Stage1 {
         let device = vb.device().clone();
         let graph = NeighbourGraph::from_csr(offsets, indices, &device)?;
         let n = graph.vertex_count();
+        let norm = InputNorm::load(cfg.features.dim, &vb)?;
         let alm = if cfg.variant.has_alm() {
             Some(Alm::new(cfg, n, vb.pp("alm"))?)
         } else {
@@ -58,6 +67,7 @@ impl Stage1 {
         Ok(Self {
             cfg: cfg.clone(),
             graph,
+            norm,
             alm,
             agm,
             mlm,
@@ -83,6 +93,10 @@ impl Stage1 {
     }
     pub fn alm(&self) -> Option<&Alm> {
         self.alm.as_ref()
+    }
+    /// Whether the model normalises its input windows (`input_norm.*` in its weights).
+    pub fn normalises_input(&self) -> bool {
+        self.norm.is_some()
     }
     pub fn agm(&self) -> Option<&Agm> {
         self.agm.as_ref()
@@ -116,6 +130,14 @@ impl Stage1 {
     /// global one `(B, s)` (each None when the variant lacks its module).
     fn feature_parts(&self, features: &Tensor) -> Result<(Option<Tensor>, Option<Tensor>)> {
         self.check_features(features)?;
+        let normalised;
+        let features = match &self.norm {
+            Some(norm) => {
+                normalised = norm.apply(features)?;
+                &normalised
+            }
+            None => features,
+        };
         let local = self.alm.as_ref().map(|a| a.forward(features)).transpose()?;
         let global = self.agm.as_ref().map(|a| a.forward(features)).transpose()?;
         Ok((local, global))

@@ -259,7 +259,12 @@ impl Setup {
             seed,
             index,
         );
-        let resolved: ResolvedRig = self.rig.resolve(&template, &self.regions)?;
+        // Weights from the base head, points carried along: every subject's mouth moves
+        // the same way for the same phonemes, whatever its head shape.
+        let resolved: ResolvedRig = self
+            .rig
+            .resolve(&self.base.vertices, &self.regions)?
+            .carried_to(&self.base.vertices, &template)?;
         Ok((template, Deformer::new(resolved)))
     }
 

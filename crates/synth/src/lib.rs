@@ -27,5 +27,5 @@ pub use generate::{
     Animation, DEFAULT_VOICES, Progress, SequenceInfo, Setup, SubjectInfo, SubjectPlan,
     SynthOptions, SynthSummary, animate, generate, generate_plan, plan_subjects, subject_voice,
 };
-pub use rig::Rig;
+pub use rig::{ResolvedRig, Rig};
 pub use viseme::{PhonemeClass, Viseme};

@@ -38,6 +38,13 @@ use serde::Deserialize;
 
 use crate::error::{Result, SynthError};
 
+/// The default face's rig (`assets/face/rig.toml`), built in for 468-vertex meshes.
+pub const DEFAULT_FACE_RIG_TOML: &str = include_str!("../../../assets/face/rig.toml");
+/// Vertices of the default face (MediaPipe's canonical face mesh).
+pub const DEFAULT_FACE_VERTICES: usize = 468;
+/// Where [`DEFAULT_FACE_RIG_TOML`] comes from, for messages.
+pub const DEFAULT_FACE_RIG_ORIGIN: &str = "assets/face/rig.toml (built in)";
+
 /// A rig file as written.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -62,6 +69,28 @@ pub struct RigSpec {
     pub blink: Option<BlinkSpec>,
     pub brows: Option<BrowSpec>,
     pub pose: Option<PoseSpec>,
+    /// Vertices that articulation metrics track (`hava eval`): `upper_lip` / `lower_lip`
+    /// (the inner-lip midline pair whose distance is the lip gap), `left_corner` /
+    /// `right_corner` (mouth width), `left_eye` / `right_eye` (the inter-ocular scale).
+    #[serde(default)]
+    pub landmarks: BTreeMap<String, LandmarkSpec>,
+}
+
+/// A tracked vertex: exactly one of `vertex` (an explicit index, for topologies whose
+/// indices may be committed) and `nearest` (the vertex nearest a named point, among the
+/// vertices of `group` with weight >= 0.5 when a group is given; resolved on the template,
+/// so a licensed topology's rig names no vertex).
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct LandmarkSpec {
+    pub vertex: Option<u32>,
+    pub nearest: Option<String>,
+    pub group: Option<String>,
+    /// Measure `nearest` in the front view (the up/right plane, depth ignored), as a lip
+    /// contour is seen: FLAME's lips region also holds the mouth's inner surface, which
+    /// lies nearer a point behind the seam than the lips' own front.
+    #[serde(default)]
+    pub in_plane: bool,
 }
 
 /// A named point: exactly one of `centroid`, `extreme`, `vertex`, `at`; plus `offset_mm`.
@@ -225,6 +254,8 @@ pub struct ResolvedRig {
     pub forward: [f64; 3],
     /// `up x forward`.
     pub right: [f64; 3],
+    /// The rig's `[landmarks]`, each resolved to one vertex index.
+    pub landmarks: BTreeMap<String, u32>,
 }
 
 /// A rig file read from disk, with its directory for relative paths.
@@ -262,6 +293,11 @@ impl Rig {
         let path = path.as_ref();
         let text = std::fs::read_to_string(path).map_err(|e| SynthError::io(path, e))?;
         Rig::from_toml(&text, path)
+    }
+
+    /// The built-in default face rig.
+    pub fn default_face() -> Result<Rig> {
+        Rig::from_toml(DEFAULT_FACE_RIG_TOML, Path::new(DEFAULT_FACE_RIG_ORIGIN))
     }
 
     /// Parses rig TOML; `path` is used for messages and relative paths.
@@ -328,6 +364,23 @@ impl Rig {
             for f in &g.falloff {
                 let (Falloff::Plane { point: p, .. } | Falloff::Sphere { point: p, .. }) = f;
                 point(p, &format!("group {name:?} falloff"))?;
+            }
+        }
+        for (name, l) in &s.landmarks {
+            let what = format!("landmark {name:?}");
+            match (&l.vertex, &l.nearest) {
+                (Some(_), None) if l.group.is_none() && !l.in_plane => {}
+                (None, Some(p)) => {
+                    point(p, &what)?;
+                    if let Some(g) = &l.group {
+                        group(g, &what)?;
+                    }
+                }
+                _ => {
+                    return Err(err(format!(
+                        "{what} needs exactly one of vertex, nearest (group and in_plane only with nearest)"
+                    )));
+                }
             }
         }
         if normalize(s.up).is_none() || normalize(s.forward).is_none() {
@@ -552,6 +605,52 @@ impl Rig {
         let forward = normalize(s.forward).expect("checked on load");
         let right = normalize(cross(up, forward))
             .ok_or_else(|| err("up and forward must not be parallel".into()))?;
+        let mut landmarks = BTreeMap::new();
+        for (name, l) in &s.landmarks {
+            let vertex = match (l.vertex, &l.nearest) {
+                (Some(v), _) if (v as usize) < n => v,
+                (Some(v), _) => {
+                    return Err(err(format!(
+                        "landmark {name:?}: vertex {v} is out of range for {n} vertices"
+                    )));
+                }
+                (None, Some(p)) => {
+                    let c = points[p];
+                    let candidates: Vec<u32> = match &l.group {
+                        Some(g) => {
+                            let g = &groups[g];
+                            g.vertices
+                                .iter()
+                                .zip(&g.weights)
+                                .filter(|(_, w)| **w >= 0.5)
+                                .map(|(v, _)| *v)
+                                .collect()
+                        }
+                        None => (0..n as u32).collect(),
+                    };
+                    let dist = |v: u32| {
+                        let q = pos(v);
+                        let d = [q[0] - c[0], q[1] - c[1], q[2] - c[2]];
+                        let depth = if l.in_plane { dot(d, forward) } else { 0.0 };
+                        dot(d, d) - depth * depth
+                    };
+                    candidates
+                        .into_iter()
+                        .min_by(|&a, &b| dist(a).total_cmp(&dist(b)))
+                        .ok_or_else(|| {
+                            err(format!(
+                                "landmark {name:?}: its group has no vertex of weight >= 0.5"
+                            ))
+                        })?
+                }
+                (None, None) => {
+                    return Err(err(format!(
+                        "landmark {name:?} needs exactly one of vertex, nearest"
+                    )));
+                }
+            };
+            landmarks.insert(name.clone(), vertex);
+        }
         Ok(ResolvedRig {
             spec: s.clone(),
             num_vertices: n,
@@ -560,11 +659,61 @@ impl Rig {
             up,
             forward,
             right,
+            landmarks,
         })
     }
 }
 
 impl ResolvedRig {
+    /// The rig resolved on `base`, carried onto `template` (the same topology, e.g. a
+    /// subject's head made from `base`): groups and weights stay those of `base`, and each
+    /// point moves with the surface around it (the inverse-distance-weighted displacement
+    /// of its 8 nearest base vertices). Resolving on the deformed template instead would
+    /// move every vertex against fixed `at` points and plane falloffs only a few mm wide:
+    /// measured on the default face, one subject's lower lip left the jaw group entirely
+    /// (its mouth never opened) while others' opened by up to 20 mm.
+    pub fn carried_to(&self, base: &[[f32; 3]], template: &[[f32; 3]]) -> Result<ResolvedRig> {
+        if base.len() != self.num_vertices || template.len() != self.num_vertices {
+            return Err(SynthError::InvalidOptions(format!(
+                "rig resolved for {} vertices, carried from {} to {}",
+                self.num_vertices,
+                base.len(),
+                template.len()
+            )));
+        }
+        const NEAREST: usize = 8;
+        let mut out = self.clone();
+        for p in out.points.values_mut() {
+            let mut near: Vec<(f64, usize)> = base
+                .iter()
+                .enumerate()
+                .map(|(i, b)| {
+                    let d = (0..3)
+                        .map(|k| (f64::from(b[k]) - p[k]).powi(2))
+                        .sum::<f64>();
+                    (d.sqrt(), i)
+                })
+                .collect();
+            let k = NEAREST.min(near.len());
+            if k == 0 {
+                continue;
+            }
+            near.select_nth_unstable_by(k - 1, |a, b| a.0.total_cmp(&b.0));
+            let (mut shift, mut total) = ([0.0f64; 3], 0.0f64);
+            for &(d, i) in &near[..k] {
+                let w = 1.0 / (d + 1e-9);
+                for c in 0..3 {
+                    shift[c] += w * (f64::from(template[i][c]) - f64::from(base[i][c]));
+                }
+                total += w;
+            }
+            for c in 0..3 {
+                p[c] += shift[c] / total;
+            }
+        }
+        Ok(out)
+    }
+
     pub fn group(&self, name: &str) -> &Group {
         &self.groups[name]
     }
@@ -635,6 +784,36 @@ press_mm = 0.5
         let near = r.group("near").dense(4);
         assert_eq!((near[0], near[1], near[3]), (1.0, 1.0, 0.0));
         assert_eq!(r.right, [1.0, 0.0, 0.0]);
+    }
+
+    #[test]
+    fn a_rig_carried_to_a_deformed_head_keeps_its_weights_and_moves_its_points() {
+        let rig = Rig::from_toml(SMALL, Path::new("tiny.toml")).unwrap();
+        let base = [
+            [0.0f32, 0.0, 0.0],
+            [0.0, -1.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, -5.0, 0.0],
+        ];
+        // The head moved up by 2: resolving on it would move every vertex against the
+        // fixed `mouth` point and change the plane falloff's weights.
+        let moved: Vec<[f32; 3]> = base.iter().map(|v| [v[0], v[1] + 2.0, v[2]]).collect();
+        let on_base = rig.resolve(&base, &Regions::new(4)).unwrap();
+        let carried = on_base.carried_to(&base, &moved).unwrap();
+        assert_eq!(carried.groups, on_base.groups);
+        let (m0, m1) = (on_base.point("mouth"), carried.point("mouth"));
+        assert!(
+            (m1[1] - m0[1] - 2.0).abs() < 1e-9 && m1[0] == m0[0],
+            "{m1:?}"
+        );
+        let p = carried.point("pivot");
+        assert!(
+            (p[1] - 2.0).abs() < 1e-9 && (p[2] + 10.0).abs() < 1e-9,
+            "{p:?}"
+        );
+        let resolved_on_moved = rig.resolve(&moved, &Regions::new(4)).unwrap();
+        assert_ne!(resolved_on_moved.groups["below"], on_base.groups["below"]);
+        assert!(on_base.carried_to(&base[..3], &moved).is_err());
     }
 
     #[test]

@@ -30,6 +30,10 @@ pub enum TrainError {
     #[error("feature backend '{backend}': {message}")]
     Features { backend: String, message: String },
 
+    /// The rig (mouth loss weights) could not be read or resolved (the message names it).
+    #[error(transparent)]
+    Rig(#[from] hava_synth::SynthError),
+
     /// The loss curve could not be drawn or written.
     #[error("{}: cannot draw the loss curve: {message}", path.display())]
     Plot { path: PathBuf, message: String },

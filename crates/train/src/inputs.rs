@@ -233,6 +233,42 @@ fn checked(m: FrameMatrix, frames: usize, dim: usize, key: &str) -> Result<Frame
     Ok(m)
 }
 
+/// Puts the per-channel mean and standard deviation of the training sequences' rows of
+/// `store` into `varmap` as `{prefix}input_norm.*` (`psm.` for the PsM's log-mel, `` for
+/// stage 1's speech features), so the model normalises its input (see `hava_model::norm`)
+/// and the checkpoint carries the statistics inference needs.
+pub(crate) fn insert_input_statistics(
+    varmap: &candle_nn::VarMap,
+    prefix: &str,
+    store: &RowStore,
+    dataset: &Dataset,
+    train: &[usize],
+    device: &candle_core::Device,
+) -> Result<()> {
+    use hava_model::norm::{INPUT_MEAN, INPUT_STD, InputStatistics};
+    let m = store.dim();
+    // One sequence at a time: rows kept on disk (over the memory budget) stay there.
+    let mut stats = InputStatistics::new(m);
+    let mut rows = Vec::new();
+    for (seq, frames) in crate::run::with_frames(dataset, train)? {
+        rows.resize(frames * m, 0.0);
+        store.read(seq, 0..frames, &mut rows)?;
+        stats.add(&rows);
+    }
+    let (mean, std) = stats
+        .finish()
+        .ok_or_else(|| TrainError::Options("no training frames for the input statistics".into()))?;
+    let mut data = varmap.data().lock().unwrap_or_else(|e| e.into_inner());
+    for (name, v) in [(INPUT_MEAN, mean), (INPUT_STD, std)] {
+        let t = candle_core::Tensor::from_vec(v, m, device)?;
+        data.insert(
+            format!("{prefix}{name}"),
+            candle_core::Var::from_tensor(&t)?,
+        );
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

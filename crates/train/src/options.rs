@@ -89,6 +89,11 @@ pub struct TrainOptions {
     /// faces (MeshTalk layout). VOCASET and FaceFormer layouts store no faces, so stage 1
     /// on them needs this (FLAME's template for VOCASET).
     pub topology: Option<PathBuf>,
+    /// The template's rig (hava-synth's format): its groups give the mouth loss weights
+    /// (`train.stage1.mouth_weight`); `None`: the default face's for 468-vertex meshes.
+    pub rig: Option<PathBuf>,
+    /// Regions file the rig refers to (FLAME_masks.pkl for FLAME's rig).
+    pub regions: Option<PathBuf>,
     /// Where `hava setup` put model weights (Whisper), for feature backends that need them.
     pub cache_dir: Option<PathBuf>,
     /// Inputs (features, mels) above this many bytes are cached on disk under `RUN/cache/`
@@ -137,6 +142,8 @@ impl TrainOptions {
             val_split: "val".into(),
             holdout_fraction: 0.1,
             topology: None,
+            rig: None,
+            regions: None,
             cache_dir: None,
             memory_budget: 512 << 20,
             save_every: 500,

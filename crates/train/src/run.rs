@@ -9,8 +9,8 @@ use std::time::Instant;
 use candle_core::Tensor;
 use candle_nn::VarMap;
 use hava_data::{Dataset, SplitSpec};
-use hava_model::ModelConfig;
 use hava_model::checkpoint::{self, CheckpointMeta};
+use hava_model::{LrSchedule, ModelConfig};
 use serde_json::json;
 
 use crate::adam::{Adam, AdamParams};
@@ -160,6 +160,8 @@ pub(crate) struct Loop<'a> {
     pub seed: u64,
     pub epochs: u64,
     pub lr: f64,
+    /// How the rate moves from `lr` over the run's steps, and the final ratio.
+    pub lr_schedule: (LrSchedule, f64),
     pub varmap: VarMap,
     pub split: Split,
     pub train_frames: usize,
@@ -183,6 +185,8 @@ impl Loop<'_> {
             "epochs": self.epochs,
             "seed": self.seed,
             "lr": self.lr,
+            "lr_schedule": self.lr_schedule.0,
+            "lr_final_ratio": self.lr_schedule.1,
             "split": self.split.description,
             "git_revision": git,
             "extra": self.provenance_extra,
@@ -329,6 +333,11 @@ impl Loop<'_> {
                     break 'epochs;
                 }
                 let frames = task.frames(batch);
+                // From the planned position alone, so a resumed run takes the same rates.
+                let (schedule, final_ratio) = self.lr_schedule;
+                let planned = epoch * plan.len() as u64 + k as u64;
+                let total = self.epochs * plan.len() as u64;
+                adam.set_learning_rate(schedule.at(self.lr, final_ratio, planned, total));
                 let t0 = Instant::now();
                 let losses = task.step(batch, &mut adam)?;
                 step_seconds += t0.elapsed().as_secs_f64();

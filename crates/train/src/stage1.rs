@@ -18,7 +18,7 @@ use serde_json::json;
 
 use crate::adam::Adam;
 use crate::error::{Result, TrainError};
-use crate::inputs::{RowStore, aligned_rows, stage1_backend};
+use crate::inputs::{RowStore, aligned_rows, insert_input_statistics, stage1_backend};
 use crate::options::{Losses, RunSummary, TrainOptions};
 use crate::plan::{Span, sequential_chunks, stage1_epoch};
 use crate::progress::Progress;
@@ -108,19 +108,32 @@ pub(crate) struct Stage1Task<'a> {
     window: usize,
     vertices: usize,
     velocity_weight: f64,
+    /// `(1, N, 1)` per-vertex loss weights (`train.stage1.mouth_weight`), `None`: uniform.
+    vertex_weights: Option<Tensor>,
     micro_batch: Option<usize>,
     seed: u64,
     mm_per_unit: f64,
     device: Device,
 }
 
-/// `(total, reconstruction, velocity)`; the total is `hava_model::train::stage1_loss`'s.
+/// `diff (B, N, 3)` times the per-vertex weights `(1, N, 1)`: `|w d| = w |d|` for the
+/// positive weights, so both loss terms weigh each vertex by `w`.
+fn weighted(diff: Tensor, vertex_weights: Option<&Tensor>) -> Result<Tensor> {
+    Ok(match vertex_weights {
+        Some(w) => diff.broadcast_mul(w)?,
+        None => diff,
+    })
+}
+
+/// `(total, reconstruction, velocity)`; the total is `hava_model::train::stage1_loss`'s
+/// (with every vertex weight 1).
 pub(crate) fn loss_parts(
     pred: &Tensor,
     target: &Tensor,
     velocity_weight: f64,
+    vertex_weights: Option<&Tensor>,
 ) -> Result<(Tensor, Tensor, Option<Tensor>)> {
-    let diff = (pred - target)?;
+    let diff = weighted((pred - target)?, vertex_weights)?;
     let reconstruction = diff.abs()?.mean_all()?;
     let b = diff.dim(0)?;
     if b < 2 {
@@ -187,7 +200,7 @@ impl Stage1Task<'_> {
             let pred = self
                 .model
                 .forward(&self.features(&part)?, self.template(span.seq)?)?;
-            let diff = (pred - self.target(&part)?)?;
+            let diff = weighted((pred - self.target(&part)?)?, self.vertex_weights.as_ref())?;
             let rec = diff
                 .narrow(0, own - first, own_end - own)?
                 .abs()?
@@ -231,9 +244,10 @@ impl Stage1Task<'_> {
             let target = self.target(&span)?;
             let diff = (pred - target)?;
             let elems = (span.len * self.vertices * 3) as f64;
+            let loss_diff = weighted(diff.clone(), self.vertex_weights.as_ref())?;
             sums.add(
                 "reconstruction",
-                diff.abs()?.sum_all()?.to_scalar::<f32>()? as f64,
+                loss_diff.abs()?.sum_all()?.to_scalar::<f32>()? as f64,
                 elems,
             );
             let dist = diff.sqr()?.sum_keepdim(2)?.sqrt()?.sum_all()?;
@@ -244,7 +258,7 @@ impl Stage1Task<'_> {
             );
             if span.len >= 2 {
                 let b = span.len;
-                let v = (diff.narrow(0, 1, b - 1)? - diff.narrow(0, 0, b - 1)?)?.abs()?;
+                let v = (loss_diff.narrow(0, 1, b - 1)? - loss_diff.narrow(0, 0, b - 1)?)?.abs()?;
                 sums.add(
                     "velocity",
                     v.sum_all()?.to_scalar::<f32>()? as f64,
@@ -283,7 +297,12 @@ impl Task for Stage1Task<'_> {
         let features = self.features(span)?;
         let target = self.target(span)?;
         let pred = self.model.forward(&features, self.template(span.seq)?)?;
-        let (total, reconstruction, velocity) = loss_parts(&pred, &target, self.velocity_weight)?;
+        let (total, reconstruction, velocity) = loss_parts(
+            &pred,
+            &target,
+            self.velocity_weight,
+            self.vertex_weights.as_ref(),
+        )?;
         adam.backward_step(&total)?;
         let mut parts = BTreeMap::from([(
             "reconstruction".to_string(),
@@ -394,8 +413,10 @@ fn task<'a>(
     options: &TrainOptions,
 ) -> Result<Stage1Task<'a>> {
     let all: Vec<usize> = split.train.iter().chain(&split.val).copied().collect();
+    let vertex_weights = mouth_weights(options, cfg, dataset, &all, model.vertex_count())?;
     Ok(Stage1Task {
         dataset,
+        vertex_weights,
         vertices: model.vertex_count(),
         model,
         templates: templates(dataset, &all, &options.device)?,
@@ -412,10 +433,78 @@ fn task<'a>(
     })
 }
 
+/// The per-vertex loss weights of `train.stage1.mouth_weight` (`None` when it is 1): `1 +
+/// (mouth_weight - 1) g_v` with `g` the rig group's weights, divided by their mean. The
+/// rig is `options.rig`, else the default face's for 468-vertex meshes; it is resolved on
+/// the first sequence's template.
+fn mouth_weights(
+    options: &TrainOptions,
+    cfg: &ModelConfig,
+    dataset: &Dataset,
+    seqs: &[usize],
+    vertices: usize,
+) -> Result<Option<Tensor>> {
+    let t1 = &cfg.train.stage1;
+    if t1.mouth_weight == 1.0 {
+        return Ok(None);
+    }
+    let rig = match &options.rig {
+        Some(path) => hava_synth::Rig::load(path)?,
+        None if vertices == hava_synth::rig::DEFAULT_FACE_VERTICES => {
+            hava_synth::Rig::default_face()?
+        }
+        None => {
+            return Err(TrainError::Options(format!(
+                "train.stage1.mouth_weight = {} needs the template's rig (--rig) for {vertices}-vertex meshes",
+                t1.mouth_weight
+            )));
+        }
+    };
+    let first = seqs
+        .first()
+        .ok_or_else(|| TrainError::Options("no sequences to train on".into()))?;
+    let subject = &dataset.info(*first)?.subject;
+    let template = dataset
+        .template(subject)
+        .ok_or_else(|| TrainError::Dataset {
+            path: dataset.root().to_path_buf(),
+            message: format!("no template for subject {subject}"),
+        })?;
+    let regions = rig.load_regions(options.regions.as_deref(), vertices)?;
+    let resolved = rig.resolve(template, &regions)?;
+    let group = resolved.groups.get(&t1.mouth_group).ok_or_else(|| {
+        TrainError::Options(format!(
+            "train.stage1.mouth_group {:?} is not a group of {}",
+            t1.mouth_group,
+            rig.path.display()
+        ))
+    })?;
+    let mut w: Vec<f32> = group
+        .dense(vertices)
+        .iter()
+        .map(|g| 1.0 + (t1.mouth_weight as f32 - 1.0) * g)
+        .collect();
+    let mean = w.iter().map(|&x| f64::from(x)).sum::<f64>() / vertices as f64;
+    for x in &mut w {
+        *x = (f64::from(*x) / mean) as f32;
+    }
+    Ok(Some(tensor(w, &[1, vertices, 1], &options.device)?))
+}
+
 /// Trains (or resumes) stage 1 as `options` say.
 pub fn train(options: &TrainOptions, seed: u64, progress: &Progress) -> Result<RunSummary> {
     let p = prepare(options, seed, progress)?;
     let varmap = VarMap::new();
+    if p.cfg.train.stage1.normalise_input {
+        insert_input_statistics(
+            &varmap,
+            "",
+            &p.inputs,
+            &p.dataset,
+            &p.split.train,
+            &options.device,
+        )?;
+    }
     let vb = seeded_var_builder(&varmap, seed, &options.device);
     let (offsets, indices) = (&p.topology.csr.offsets, &p.topology.csr.indices);
     let mut model = Stage1::new(&p.cfg, offsets, indices, vb)?;
@@ -434,6 +523,10 @@ pub fn train(options: &TrainOptions, seed: u64, progress: &Progress) -> Result<R
         seed,
         epochs: p.cfg.train.stage1.epochs as u64,
         lr: p.cfg.train.stage1.lr,
+        lr_schedule: (
+            p.cfg.train.stage1.lr_schedule,
+            p.cfg.train.stage1.lr_final_ratio,
+        ),
         varmap,
         split: p.split,
         train_frames,
@@ -474,7 +567,7 @@ mod tests {
         let pred = Tensor::from_vec(values(5 * 4 * 3, 0.7), (5, 4, 3), &Device::Cpu).unwrap();
         let target = Tensor::from_vec(values(5 * 4 * 3, 1.3), (5, 4, 3), &Device::Cpu).unwrap();
         for weight in [0.0, 10.0] {
-            let (total, _, _) = loss_parts(&pred, &target, weight).unwrap();
+            let (total, _, _) = loss_parts(&pred, &target, weight, None).unwrap();
             let reference = hava_model::train::stage1_loss(&pred, &target, weight).unwrap();
             assert_eq!(
                 total.to_scalar::<f32>().unwrap(),
@@ -486,6 +579,7 @@ mod tests {
             &pred.narrow(0, 0, 1).unwrap(),
             &target.narrow(0, 0, 1).unwrap(),
             10.0,
+            None,
         )
         .unwrap();
         assert!(vel.is_none());

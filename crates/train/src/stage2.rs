@@ -14,7 +14,6 @@ use candle_nn::VarMap;
 use hava_data::Dataset;
 use hava_model::checkpoint::{Checkpoint, Expected};
 use hava_model::init::seeded_var_builder;
-use hava_model::psm::{INPUT_MEAN, INPUT_STD, InputStatistics};
 use hava_model::train::stage2_loss;
 use hava_model::{ModelConfig, Psm};
 use hava_pose::Rotation;
@@ -22,7 +21,7 @@ use serde_json::json;
 
 use crate::adam::Adam;
 use crate::error::{Result, TrainError};
-use crate::inputs::{RowStore, aligned_rows, psm_mel_backend};
+use crate::inputs::{RowStore, aligned_rows, insert_input_statistics, psm_mel_backend};
 use crate::options::{Losses, RunSummary, TrainOptions};
 use crate::plan::{Span, stage2_epoch, stage2_validation};
 use crate::progress::Progress;
@@ -255,7 +254,14 @@ fn task(
 pub fn train(options: &TrainOptions, seed: u64, progress: &Progress) -> Result<RunSummary> {
     let p = prepare(options, seed, progress)?;
     let varmap = VarMap::new();
-    insert_input_statistics(&varmap, &p.inputs.mels, &p.dataset, &p.split.train, options)?;
+    insert_input_statistics(
+        &varmap,
+        "psm.",
+        &p.inputs.mels,
+        &p.dataset,
+        &p.split.train,
+        &options.device,
+    )?;
     let vb = seeded_var_builder(&varmap, seed, &options.device);
     let model = Psm::new(&p.cfg, vb.pp("psm"))?;
     let mut task = task(&p.dataset, &p.split, &p.cfg, p.inputs, model, seed, options)?;
@@ -266,6 +272,7 @@ pub fn train(options: &TrainOptions, seed: u64, progress: &Progress) -> Result<R
         seed,
         epochs: p.cfg.train.stage2.epochs as u64,
         lr: p.cfg.train.stage2.lr,
+        lr_schedule: (hava_model::LrSchedule::Constant, 1.0),
         varmap,
         split: p.split,
         train_frames,
@@ -281,36 +288,6 @@ pub fn train(options: &TrainOptions, seed: u64, progress: &Progress) -> Result<R
         }),
     };
     lp.run(&mut task, progress)
-}
-
-/// Puts the per-band mean and standard deviation of the training sequences' log-mel rows
-/// into `varmap` as `psm.input_norm.*`, so the PsM normalises its input (see
-/// `hava_model::psm`) and the checkpoint carries the statistics inference needs.
-fn insert_input_statistics(
-    varmap: &VarMap,
-    mels: &RowStore,
-    dataset: &Dataset,
-    train: &[usize],
-    options: &TrainOptions,
-) -> Result<()> {
-    let m = mels.dim();
-    // One sequence at a time: rows kept on disk (over the memory budget) stay there.
-    let mut stats = InputStatistics::new(m);
-    let mut rows = Vec::new();
-    for (seq, frames) in with_frames(dataset, train)? {
-        rows.resize(frames * m, 0.0);
-        mels.read(seq, 0..frames, &mut rows)?;
-        stats.add(&rows);
-    }
-    let (mean, std) = stats
-        .finish()
-        .ok_or_else(|| TrainError::Options("stage 2 has no training frames".into()))?;
-    let mut data = varmap.data().lock().unwrap_or_else(|e| e.into_inner());
-    for (name, v) in [(INPUT_MEAN, mean), (INPUT_STD, std)] {
-        let t = Tensor::from_vec(v, m, &options.device)?;
-        data.insert(format!("psm.{name}"), candle_core::Var::from_tensor(&t)?);
-    }
-    Ok(())
 }
 
 /// The validation losses of a stage-2 checkpoint on the validation split `options` select.

@@ -31,6 +31,15 @@ pub struct EvalArgs {
     /// Region masks (FLAME_masks.pkl, or a regions.json); the default face's are built in.
     #[arg(long)]
     pub regions: Option<PathBuf>,
+    /// Rig whose [landmarks] name the articulation metrics' vertices (lip gap, mouth
+    /// width, inter-ocular scale); the default face's is built in. FLAME:
+    /// crates/synth/rigs/flame.toml with --regions FLAME_masks.pkl.
+    #[arg(long)]
+    pub rig: Option<PathBuf>,
+    /// Mesh whose faces give stage 1's graph (layouts that store no faces, e.g. FLAME's
+    /// template for VOCASET); the default face's are built in.
+    #[arg(long)]
+    pub topology: Option<PathBuf>,
     /// Folder for results.json/csv/md, heatmaps and pose curves.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -59,6 +68,8 @@ pub fn run(args: &EvalArgs) -> Result<()> {
     options.noise_snr_db = args.noise_snr;
     options.noise_seed = args.noise_seed;
     options.regions = args.regions.clone();
+    options.rig = args.rig.clone();
+    options.topology = args.topology.clone();
     options.out = args.out.clone();
     let report = hava::eval::run(&options, &())?;
     println!("{}", hava::eval::report::terminal_table(&report));

@@ -50,6 +50,14 @@ pub struct TrainArgs {
     /// Mesh whose faces give the graph, when the dataset has no faces (FaceFormer layout).
     #[arg(long)]
     pub topology: Option<PathBuf>,
+    /// The template's rig: its group `train.stage1.mouth_group` weighs the loss when
+    /// `train.stage1.mouth_weight` is not 1 (default: the default face's rig for
+    /// 468-vertex meshes).
+    #[arg(long)]
+    pub rig: Option<PathBuf>,
+    /// Regions file the rig refers to (FLAME_masks.pkl for crates/synth/rigs/flame.toml).
+    #[arg(long)]
+    pub regions: Option<PathBuf>,
     /// Cache folder holding the speech model (see `hava setup`).
     #[arg(long)]
     pub cache_dir: Option<PathBuf>,
@@ -82,6 +90,8 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         options.split = SplitChoice::File(file.clone());
     }
     options.topology = args.topology.clone();
+    options.rig = args.rig.clone();
+    options.regions = args.regions.clone();
     options.cache_dir = args.cache_dir.clone();
     options.micro_batch = args.micro_batch;
     options.fused_graph_conv = !args.reference_graph_conv;

@@ -1,0 +1,114 @@
+#!/usr/bin/env python3
+"""Contact sheet of the default face saying three sounds: a bilabial closure (m, b, p), a
+rounded vowel (u), an open vowel (a), for one or more models on one corpus sentence.
+
+For each model, `hava animate` renders the sentence's preview video (still head); the frame
+at the middle of the first phoneme of each kind (from the corpus's phonemes/KEY.json) is
+cut out with ffmpeg, and matplotlib lays the frames out, one row per model, titled with
+the predicted and the true inner-lip gap (signed, vertices 13/14) and mouth width (outer
+corners 61/291) of that frame.
+
+  python3 scripts/train/contact_sheet.py --corpus runs/default-model/corpus \\
+      --key Synth_11_en-029-m4_sentence03 --model before=OLD.safetensors \\
+      --model after=assets/models/default.safetensors --out docs/images/contact_sheet.png
+
+Needs hava (HAVA_BIN or PATH), ffmpeg, numpy and matplotlib.
+"""
+
+import argparse
+import json
+import os
+import pathlib
+import subprocess
+import tempfile
+
+import numpy as np
+
+# (title, phoneme class as hava-synth names it)
+KINDS = [
+    ("closed on /{}/", "Bilabial"),
+    ("rounded on /{}/", "CloseRoundedVowel"),
+    ("open on /{}/", "OpenVowel"),
+]
+UPPER, LOWER, LEFT, RIGHT = 13, 14, 291, 61
+
+
+def pick_times(phonemes):
+    picks = []
+    for label, cls in KINDS:
+        # The longest of the class: its middle frame shows the shape most clearly.
+        hits = [p for p in phonemes if p["class"] == cls]
+        if not hits:
+            raise SystemExit(f"the sentence has no {cls} phoneme")
+        hit = max(hits, key=lambda p: p["end_s"] - p["start_s"])
+        picks.append((label.format(hit["name"]), 0.5 * (hit["start_s"] + hit["end_s"])))
+    return picks
+
+
+def gap_mm(frames, index):
+    """The signed vertical inner-lip gap (as hava eval measures it: below 0 when pressed)."""
+    v = frames[index].reshape(-1, 3)
+    return float((v[UPPER, 1] - v[LOWER, 1]) * 1000.0)
+
+
+def width_mm(frames, index):
+    v = frames[index].reshape(-1, 3)
+    return float(np.linalg.norm(v[LEFT] - v[RIGHT]) * 1000.0)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--corpus", required=True)
+    ap.add_argument("--key", required=True)
+    ap.add_argument("--model", action="append", required=True, help="LABEL=CHECKPOINT")
+    ap.add_argument("--out", required=True)
+    args = ap.parse_args()
+    hava = os.environ.get("HAVA_BIN", "hava")
+    corpus = pathlib.Path(args.corpus)
+    info = json.loads((corpus / "phonemes" / f"{args.key}.json").read_text())
+    fps = info["fps"]
+    picks = pick_times(info["phonemes"])
+    truth = np.load(corpus / "vertices_npy" / f"{args.key}.npy")
+    wav = corpus / "wav" / f"{args.key}.wav"
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    models = [m.split("=", 1) for m in args.model]
+    fig, axes = plt.subplots(len(models), len(picks), figsize=(3.2 * len(picks), 3.4 * len(models)))
+    axes = np.atleast_2d(axes)
+    with tempfile.TemporaryDirectory() as tmp:
+        for row, (label, ckpt) in enumerate(models):
+            out = pathlib.Path(tmp) / label
+            subprocess.run([hava, "animate", str(wav), "--model", ckpt, "--pose", "none",
+                            "--formats", "mp4,npy", "--out", str(out)], check=True,
+                            stdout=subprocess.DEVNULL)
+            video = next(out.glob("*.mp4"))
+            predicted = np.load(out / "face_motion.npy")
+            predicted = predicted.reshape(predicted.shape[0], -1)
+            for col, (what, t) in enumerate(picks):
+                png = pathlib.Path(tmp) / f"{label}_{col}.png"
+                subprocess.run(["ffmpeg", "-loglevel", "error", "-y", "-ss", f"{t:.3f}", "-i",
+                                str(video), "-frames:v", "1", str(png)], check=True)
+                frame = min(int(round(t * fps)), len(truth) - 1, len(predicted) - 1)
+                ax = axes[row, col]
+                img = plt.imread(png)
+                h, w = img.shape[:2]
+                ax.imshow(img[int(h * 0.45):int(h * 0.95), int(w * 0.2):int(w * 0.8)])
+                ax.set_xticks([])
+                ax.set_yticks([])
+                ax.set_title(f"{label}: {what}\ngap {gap_mm(predicted, frame):.1f} mm "
+                             f"(truth {gap_mm(truth, frame):.1f}), width "
+                             f"{width_mm(predicted, frame):.1f} ({width_mm(truth, frame):.1f})",
+                             fontsize=9)
+        fig.suptitle(f"{args.key} ({info['voice']['name']}, never trained on): \"{info['text']}\"",
+                     fontsize=9)
+        fig.tight_layout()
+        fig.savefig(args.out, dpi=110)
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()

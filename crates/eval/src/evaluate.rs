@@ -393,15 +393,12 @@ fn articulation_landmarks(
     seqs: &[usize],
     vertices: usize,
 ) -> Result<Option<(Landmarks, String)>> {
-    let rig = match &options.rig {
-        Some(path) => hava_synth::Rig::load(path)?,
-        None if vertices == DEFAULT_FACE_VERTICES => hava_synth::Rig::default_face()?,
-        None => return Ok(None),
+    let Some(rig) = hava_synth::Rig::load_or_default(options.rig.as_deref(), vertices)? else {
+        return Ok(None);
     };
     let info = dataset.info(seqs[0])?;
     let template = subject_template(dataset, &info.subject, &info.key())?;
-    let regions = rig.load_regions(options.regions.as_deref(), vertices)?;
-    let resolved = rig.resolve(template, &regions)?;
+    let resolved = rig.resolve_with_regions(template, options.regions.as_deref())?;
     let source = rig.path.display().to_string();
     Ok(Some((Landmarks::from_rig(&resolved, &source)?, source)))
 }
@@ -754,9 +751,8 @@ fn run_stage1(
     audio_cache: &mut Option<Vec<f32>>,
     noisy: &NoisyFeatures,
     acc: &mut MeshMetricsAccumulator,
-    articulation: Option<&mut ArticulationAccumulator>,
+    mut articulation: Option<&mut ArticulationAccumulator>,
 ) -> Result<(SequenceMeshMetrics, Option<Articulation>)> {
-    let mut articulation = articulation;
     let info = dataset.info(seq)?;
     let n = info.vertices;
     let flat_template: Vec<f32> = template.iter().flatten().copied().collect();

@@ -300,6 +300,27 @@ impl Rig {
         Rig::from_toml(DEFAULT_FACE_RIG_TOML, Path::new(DEFAULT_FACE_RIG_ORIGIN))
     }
 
+    /// The rig for meshes of `vertices` vertices: the file at `path`, else the built-in
+    /// default face rig when the count is the default face's; `None` otherwise.
+    pub fn load_or_default(path: Option<&Path>, vertices: usize) -> Result<Option<Rig>> {
+        match path {
+            Some(path) => Rig::load(path).map(Some),
+            None if vertices == DEFAULT_FACE_VERTICES => Rig::default_face().map(Some),
+            None => Ok(None),
+        }
+    }
+
+    /// Resolves the rig on `template` with its regions (`regions_override`, else the rig's
+    /// own `regions_file`), in one call.
+    pub fn resolve_with_regions(
+        &self,
+        template: &[[f32; 3]],
+        regions_override: Option<&Path>,
+    ) -> Result<ResolvedRig> {
+        let regions = self.load_regions(regions_override, template.len())?;
+        self.resolve(template, &regions)
+    }
+
     /// Parses rig TOML; `path` is used for messages and relative paths.
     pub fn from_toml(text: &str, path: &Path) -> Result<Rig> {
         let spec: RigSpec = toml::from_str(text)

@@ -448,17 +448,11 @@ fn mouth_weights(
     if t1.mouth_weight == 1.0 {
         return Ok(None);
     }
-    let rig = match &options.rig {
-        Some(path) => hava_synth::Rig::load(path)?,
-        None if vertices == hava_synth::rig::DEFAULT_FACE_VERTICES => {
-            hava_synth::Rig::default_face()?
-        }
-        None => {
-            return Err(TrainError::Options(format!(
-                "train.stage1.mouth_weight = {} needs the template's rig (--rig) for {vertices}-vertex meshes",
-                t1.mouth_weight
-            )));
-        }
+    let Some(rig) = hava_synth::Rig::load_or_default(options.rig.as_deref(), vertices)? else {
+        return Err(TrainError::Options(format!(
+            "train.stage1.mouth_weight = {} needs the template's rig (--rig) for {vertices}-vertex meshes",
+            t1.mouth_weight
+        )));
     };
     let first = seqs
         .first()
@@ -470,8 +464,7 @@ fn mouth_weights(
             path: dataset.root().to_path_buf(),
             message: format!("no template for subject {subject}"),
         })?;
-    let regions = rig.load_regions(options.regions.as_deref(), vertices)?;
-    let resolved = rig.resolve(template, &regions)?;
+    let resolved = rig.resolve_with_regions(template, options.regions.as_deref())?;
     let group = resolved.groups.get(&t1.mouth_group).ok_or_else(|| {
         TrainError::Options(format!(
             "train.stage1.mouth_group {:?} is not a group of {}",

@@ -49,6 +49,8 @@ enum Command {
     Model(commands::model::ModelArgs),
     /// Benchmark the inference engine against the generic path and PyTorch.
     Bench(commands::bench::BenchArgs),
+    /// Track faces in talking-head video: landmarks, head pose, blendshapes (MediaPipe in-process).
+    Track(commands::track::TrackArgs),
     /// Transcribe speech with Whisper base (checks the speech model).
     Transcribe(commands::transcribe::TranscribeArgs),
 }
@@ -85,6 +87,7 @@ fn main() -> ExitCode {
         Command::Experiment(args) => commands::experiment::run(&args),
         Command::Model(args) => commands::model::run(&args),
         Command::Bench(args) => commands::bench::run(&args),
+        Command::Track(args) => commands::track::run(&args),
         Command::Transcribe(args) => commands::transcribe::run(&args),
     };
     match result {

@@ -28,4 +28,5 @@ pub use hava_model as model;
 pub use hava_pose as pose;
 pub use hava_render as render;
 pub use hava_synth as synth;
+pub use hava_track as track;
 pub use hava_train as train;

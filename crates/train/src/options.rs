@@ -59,6 +59,10 @@ pub struct TrainOptions {
     pub out: PathBuf,
     /// Continue the run in `out` from its saved state instead of starting afresh.
     pub resume: bool,
+    /// A new run starts from this checkpoint's weights (fine-tuning) instead of random
+    /// ones: every weight the stage trains must be there with the same shape; others
+    /// (a packed model's other stage) are ignored. The optimizer and schedule start afresh.
+    pub init: Option<PathBuf>,
     /// Seed of weight initialisation, shuffling and the hold-out split. `None`: 0 for a
     /// new run, the saved seed when resuming.
     pub seed: Option<u64>,
@@ -130,6 +134,7 @@ impl TrainOptions {
             config_origin: None,
             out: out.as_ref().to_path_buf(),
             resume: false,
+            init: None,
             seed: None,
             epochs: None,
             batch: None,

@@ -9,7 +9,7 @@ use std::time::Instant;
 use candle_core::Tensor;
 use candle_nn::VarMap;
 use hava_data::{Dataset, SplitSpec};
-use hava_model::checkpoint::{self, CheckpointMeta};
+use hava_model::checkpoint::{self, Checkpoint, CheckpointMeta, Expected};
 use hava_model::{LrSchedule, ModelConfig};
 use serde_json::json;
 
@@ -189,6 +189,7 @@ impl Loop<'_> {
             "lr_final_ratio": self.lr_schedule.1,
             "split": self.split.description,
             "git_revision": git,
+            "init": self.options.init.as_ref().map(|p| p.display().to_string()),
             "extra": self.provenance_extra,
         })
     }
@@ -203,6 +204,43 @@ impl Loop<'_> {
             provenance,
         };
         checkpoint::save(path, &meta, &checkpoint::varmap_tensors(&self.varmap))?;
+        Ok(())
+    }
+
+    /// Copies `path`'s weights into the stage's variables (a warm start): each variable
+    /// must be there with its shape, on the same mesh and features.
+    fn init_weights(&self, path: &Path) -> Result<()> {
+        let mesh = self.vertex_count > 0;
+        let expected = Expected {
+            vertex_count: mesh.then_some(self.vertex_count),
+            topology_hash: mesh.then_some(self.topology_hash),
+            feature_backend: mesh.then(|| self.cfg.features.backend.clone()),
+            feature_dim: mesh.then_some(self.cfg.features.dim),
+        };
+        let ck = Checkpoint::load(path, &expected, &self.options.device)?;
+        let init_err = |message: String| {
+            TrainError::Options(format!(
+                "{}: cannot start from this checkpoint: {message}",
+                path.display()
+            ))
+        };
+        let vars = self.varmap.data().lock().unwrap_or_else(|e| e.into_inner());
+        for (name, var) in vars.iter() {
+            let w = ck.tensors.get(name).ok_or_else(|| {
+                init_err(format!(
+                    "it lacks '{name}' (a {} model?)",
+                    self.options.stage.name()
+                ))
+            })?;
+            if w.dims() != var.as_tensor().dims() {
+                return Err(init_err(format!(
+                    "'{name}' is {:?}, this config's is {:?}",
+                    w.dims(),
+                    var.as_tensor().dims()
+                )));
+            }
+            var.set(w)?;
+        }
         Ok(())
     }
 
@@ -272,6 +310,9 @@ impl Loop<'_> {
                     "{} already holds a run: pass --resume to continue it, or choose another folder",
                     out.display()
                 )));
+            }
+            if let Some(init) = &self.options.init {
+                self.init_weights(init)?;
             }
             let cfg_path = out.join("config.toml");
             std::fs::write(&cfg_path, self.cfg.to_toml_string())

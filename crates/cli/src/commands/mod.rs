@@ -11,5 +11,6 @@ pub mod info;
 pub mod model;
 pub mod setup;
 pub mod synth;
+pub mod track;
 pub mod train;
 pub mod transcribe;

@@ -32,6 +32,10 @@ pub struct TrainArgs {
     /// Continue the run in OUT exactly where it stopped.
     #[arg(long)]
     pub resume: bool,
+    /// Start from this checkpoint's weights (fine-tuning; a packed model works too)
+    /// instead of random ones; the learning-rate schedule starts afresh.
+    #[arg(long, conflicts_with = "resume")]
+    pub init: Option<PathBuf>,
     #[arg(long)]
     pub seed: Option<u64>,
     /// Override the config's epochs.
@@ -82,6 +86,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     let mut options = TrainOptions::new(stage, args.data.clone(), args.out.clone(), config);
     options.config_origin = args.config.as_ref().map(|p| p.display().to_string());
     options.resume = args.resume;
+    options.init = args.init.clone();
     options.seed = args.seed;
     options.epochs = args.epochs;
     options.batch = args.batch;

@@ -1,0 +1,129 @@
+//! Bad input gets one clear error naming the file: a missing file, a file that is not a
+//! video, audio without a video stream, a still image, a truncated video; a video without
+//! a face is an error too, never a file of invented faces. The videos are made with
+//! ffmpeg's test sources here, so the test needs only ffmpeg.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use hava_track::{FaceModels, TrackerOptions, output};
+
+fn models() -> FaceModels {
+    FaceModels::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/mediapipe")).unwrap()
+}
+
+fn ffmpeg_available() -> bool {
+    let ok = Command::new("ffmpeg")
+        .arg("-version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !ok {
+        eprintln!("SKIPPED: ffmpeg is not installed");
+        assert!(
+            std::env::var_os("HAVA_REQUIRE_TOOLS").is_none(),
+            "HAVA_REQUIRE_TOOLS is set but ffmpeg is missing"
+        );
+    }
+    ok
+}
+
+fn ffmpeg(args: &[&str], out: &Path) {
+    let status = Command::new("ffmpeg")
+        .args(["-v", "error", "-y"])
+        .args(args)
+        .arg(out)
+        .status()
+        .unwrap();
+    assert!(status.success());
+}
+
+fn track_error(video: &Path) -> String {
+    let models = models();
+    match output::track_video(
+        &models,
+        TrackerOptions::default(),
+        video,
+        Path::new("ffmpeg"),
+        Path::new("ffprobe"),
+        |_| {},
+    ) {
+        Ok((track, overlay)) => {
+            let dir = tempfile::tempdir().unwrap();
+            match output::write(&track, &dir.path().join("out"), &overlay) {
+                Ok(()) => panic!("{}: tracked without an error", video.display()),
+                Err(e) => e.to_string(),
+            }
+        }
+        Err(e) => e.to_string(),
+    }
+}
+
+#[test]
+fn bad_videos_get_one_clear_error_naming_the_file() {
+    if !ffmpeg_available() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let p = |name: &str| -> PathBuf { dir.path().join(name) };
+
+    let missing = p("missing.mp4");
+    let e = track_error(&missing);
+    assert!(
+        e.contains("missing.mp4") && e.contains("no such file"),
+        "{e}"
+    );
+
+    std::fs::write(p("text.mp4"), b"this is not a video").unwrap();
+    let e = track_error(&p("text.mp4"));
+    assert!(
+        e.contains("text.mp4") && e.contains("not a readable video"),
+        "{e}"
+    );
+
+    ffmpeg(
+        &["-f", "lavfi", "-i", "sine=frequency=440:duration=0.5"],
+        &p("tone.wav"),
+    );
+    let e = track_error(&p("tone.wav"));
+    assert!(
+        e.contains("tone.wav") && e.contains("no video stream"),
+        "{e}"
+    );
+
+    ffmpeg(
+        &[
+            "-f",
+            "lavfi",
+            "-i",
+            "testsrc=size=64x64:rate=1",
+            "-frames:v",
+            "1",
+        ],
+        &p("still.png"),
+    );
+    let e = track_error(&p("still.png"));
+    assert!(e.contains("still.png") && e.contains("still image"), "{e}");
+
+    // No face anywhere: a test pattern.
+    ffmpeg(
+        &[
+            "-f",
+            "lavfi",
+            "-i",
+            "testsrc=size=320x240:rate=10",
+            "-t",
+            "1",
+            "-pix_fmt",
+            "yuv420p",
+        ],
+        &p("pattern.mp4"),
+    );
+    let e = track_error(&p("pattern.mp4"));
+    assert!(e.contains("pattern.mp4") && e.contains("no face"), "{e}");
+
+    // Truncated: the first half of a file whose index sits at the end.
+    let bytes = std::fs::read(p("pattern.mp4")).unwrap();
+    std::fs::write(p("truncated.mp4"), &bytes[..bytes.len() / 2]).unwrap();
+    let e = track_error(&p("truncated.mp4"));
+    assert!(e.contains("truncated.mp4"), "{e}");
+}

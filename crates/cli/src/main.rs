@@ -43,6 +43,8 @@ enum Command {
     Features(commands::features::FeaturesArgs),
     /// Evaluate checkpoints and baselines with the paper's metrics.
     Eval(commands::eval::EvalArgs),
+    /// Compare a model's lips with real people's: track talking-head videos, animate their speech.
+    EvalVideo(commands::eval_video::EvalVideoArgs),
     /// Reproduce the paper's experiments end to end (synth: on the synthetic corpus).
     Experiment(commands::experiment::ExperimentArgs),
     /// Model tools: summary.
@@ -84,6 +86,7 @@ fn main() -> ExitCode {
         Command::AugmentPose(args) => commands::augment::run(&args),
         Command::Features(args) => commands::features::run(&args),
         Command::Eval(args) => commands::eval::run(&args),
+        Command::EvalVideo(args) => commands::eval_video::run(&args),
         Command::Experiment(args) => commands::experiment::run(&args),
         Command::Model(args) => commands::model::run(&args),
         Command::Bench(args) => commands::bench::run(&args),

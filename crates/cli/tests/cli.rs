@@ -144,3 +144,62 @@ fn data_check_passes_clean_and_fails_broken_datasets() {
     let json: serde_json::Value = serde_json::from_slice(&broken.stdout).expect("JSON report");
     assert!(json["errors"].as_u64().unwrap() > 0, "{json}");
 }
+
+#[test]
+fn track_writes_every_output_of_a_real_clip_and_refuses_a_missing_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("track");
+    let missing = dir.path().join("missing.mp4");
+    let run = hava(&[
+        "track",
+        missing.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!run.status.success());
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    assert!(stderr.contains("missing.mp4: no such file"), "{stderr}");
+
+    let Some(assets) = shared_assets() else {
+        return;
+    };
+    let video = assets.join("video/obama/clip06.mp4");
+    if !video.is_file() || Command::new("ffmpeg").arg("-version").output().is_err() {
+        eprintln!("SKIPPED: {} or ffmpeg missing", video.display());
+        return;
+    }
+    let run = hava(&[
+        "track",
+        video.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let clip = out.join("clip06");
+    for file in [
+        "landmarks.npy",
+        "metric_landmarks.npy",
+        "transforms.npy",
+        "blendshapes.npy",
+        "present.npy",
+        "presence.npy",
+        "track.csv",
+        "track.json",
+        "pose.png",
+        "overlay.png",
+    ] {
+        assert!(clip.join(file).is_file(), "{file}");
+    }
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(clip.join("track.json")).unwrap()).unwrap();
+    assert_eq!(summary["frames"], 61);
+    assert_eq!(summary["face_frames"], 61);
+    let csv = std::fs::read_to_string(clip.join("track.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 62);
+    assert!(csv.lines().next().unwrap().contains("jawOpen"));
+}

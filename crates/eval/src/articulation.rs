@@ -99,6 +99,13 @@ impl Landmarks {
         .unwrap_or(0)
     }
 
+    /// `(gap, width, inter-ocular distance)` of one frame of points, in their units.
+    pub fn mouth(&self, points: &[[f32; 3]]) -> (f64, f64, f64) {
+        let at = |i: u32| points[i as usize].map(f64::from);
+        let (gap, width) = self.measure(&at);
+        (gap, width, distance(at(self.left_eye), at(self.right_eye)))
+    }
+
     /// `(gap, width)` of one frame (`N x 3` values or points), in its units.
     fn measure(&self, frame: &dyn Fn(u32) -> [f64; 3]) -> (f64, f64) {
         let (u, l) = (frame(self.upper_lip), frame(self.lower_lip));

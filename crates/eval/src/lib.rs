@@ -29,6 +29,7 @@ pub mod metrics;
 pub mod regions;
 pub mod report;
 pub mod tables;
+pub mod tracked;
 
 pub use articulation::{Articulation, ArticulationAccumulator, Landmarks};
 pub use error::{EvalError, Result};

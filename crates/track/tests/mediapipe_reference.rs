@@ -61,10 +61,10 @@ fn compare(clip: &str, tracking: bool) {
     let video = shared.join("video/obama").join(clip);
     let task = shared.join("mediapipe/face_landmarker.task");
     if !video.is_file() || !task.is_file() {
-        return skip(&format!(
-            "{} or the MediaPipe task is absent",
-            video.display()
-        ));
+        return skip(
+            &format!("{} or the MediaPipe task is absent", video.display()),
+            "HAVA_REQUIRE_SHARED",
+        );
     }
     let python = python();
     if !has_mediapipe(&python) {

@@ -333,3 +333,66 @@ fn micro_batches_give_the_whole_batchs_update() {
     let (la, lb) = (sa.position.epoch_accum.total, sb.position.epoch_accum.total);
     assert!((la - lb).abs() <= 1e-5 * la, "losses {la} vs {lb}");
 }
+
+#[test]
+fn init_starts_a_new_run_from_a_checkpoints_weights() {
+    let dir = tempfile::tempdir().unwrap();
+    let (data, topology) = dataset(dir.path(), false);
+    let mut source = options(
+        Stage::Stage1,
+        &data,
+        &dir.path().join("source"),
+        &topology,
+        LR,
+    );
+    source.epochs = Some(1);
+    // A checkpoint to start from.
+    let mut finished = source.clone();
+    finished.out = dir.path().join("finished");
+    run(&finished, &quiet()).unwrap();
+    let checkpoint = finished.out.join("last.safetensors");
+
+    // Stopped before its first step, the new run holds exactly the checkpoint's weights.
+    let mut warm = finished.clone();
+    warm.out = dir.path().join("warm");
+    warm.init = Some(checkpoint.clone());
+    warm.seed = Some(99);
+    warm.stop_after = Some(0);
+    run(&warm, &quiet()).unwrap();
+    let state =
+        hava_train::state::load_state(&warm.out.join("state.safetensors"), &Device::Cpu).unwrap();
+    let expected = weights(&checkpoint);
+    assert!(!expected.is_empty());
+    for (name, w) in &state.weights {
+        let got: Vec<f32> = w.flatten_all().unwrap().to_vec1().unwrap();
+        assert_eq!(&got, &expected[name], "{name}");
+    }
+    // A fresh run with that seed starts elsewhere.
+    let mut fresh = warm.clone();
+    fresh.out = dir.path().join("fresh");
+    fresh.init = None;
+    run(&fresh, &quiet()).unwrap();
+    let fresh_state =
+        hava_train::state::load_state(&fresh.out.join("state.safetensors"), &Device::Cpu).unwrap();
+    assert!(
+        fresh_state.weights.iter().any(|(name, w)| {
+            w.flatten_all().unwrap().to_vec1::<f32>().unwrap() != expected[name]
+        })
+    );
+
+    // A checkpoint of other widths is refused, naming the file and the weight.
+    let mut narrow = warm.clone();
+    narrow.out = dir.path().join("narrow");
+    narrow.config.fsm.hidden += 4;
+    let err = run(&narrow, &quiet()).unwrap_err().to_string();
+    assert!(
+        err.contains("last.safetensors") && err.contains("this config's is"),
+        "{err}"
+    );
+
+    let mut missing = warm.clone();
+    missing.out = dir.path().join("missing");
+    missing.init = Some(dir.path().join("nope.safetensors"));
+    let err = run(&missing, &quiet()).unwrap_err().to_string();
+    assert!(err.contains("nope.safetensors"), "{err}");
+}

@@ -5,6 +5,7 @@ pub mod augment;
 pub mod bench;
 pub mod data;
 pub mod eval;
+pub mod eval_video;
 pub mod experiment;
 pub mod features;
 pub mod info;

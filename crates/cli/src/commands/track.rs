@@ -37,16 +37,18 @@ pub struct TrackArgs {
     pub ffprobe: PathBuf,
 }
 
+/// `assets/mediapipe/`, found where the other assets are.
+pub fn default_models_dir() -> Result<PathBuf> {
+    let file = format!("mediapipe/{}", hava::track::models::LANDMARKS_FILE);
+    let path = hava::animate::template::asset_path(&file)
+        .map_err(|tried| anyhow::anyhow!("the MediaPipe models are missing (looked at {tried})"))?;
+    Ok(path.parent().expect("a file has a folder").to_path_buf())
+}
+
 pub fn run(args: &TrackArgs) -> Result<()> {
     let dir = match &args.models {
         Some(dir) => dir.clone(),
-        None => hava::animate::template::asset_path("mediapipe/face_landmarks_detector.onnx")
-            .map_err(|tried| {
-                anyhow::anyhow!("the MediaPipe models are missing (looked at {tried})")
-            })?
-            .parent()
-            .expect("a file has a folder")
-            .to_path_buf(),
+        None => default_models_dir()?,
     };
     let models = FaceModels::load(&dir)?;
     let options = TrackerOptions {

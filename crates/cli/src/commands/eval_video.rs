@@ -1,0 +1,201 @@
+//! `hava eval-video VIDEO...`: a model's lips against real people's. Each clip is tracked
+//! (hava-track: MediaPipe's landmarks, head pose removed), its soundtrack animated with the
+//! model (no head pose), and the lip gap and mouth width compared over time (hava-eval's
+//! `tracked` module): correlation at zero lag and the best within +-100 ms, amplitude ratio.
+
+use std::collections::BTreeSet;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use hava::animate::{AnimateOptions, Format, PoseSource};
+use hava::eval::Landmarks;
+use hava::eval::tracked::{self, MouthSeries, VideoArticulation, VideoPool};
+use hava::render::{Chart, Series};
+use hava::track::{FaceModels, TrackerOptions, output};
+
+use crate::progress;
+
+#[derive(Args)]
+pub struct EvalVideoArgs {
+    /// Talking-head videos with their speech (anything ffmpeg decodes).
+    #[arg(required = true)]
+    pub videos: Vec<PathBuf>,
+    /// Checkpoint (default: assets/models/default.safetensors).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Output folder: tracks, soundtracks, animations, report.md, report.json, curves.
+    #[arg(long, default_value = "eval-video")]
+    pub out: PathBuf,
+    /// Largest audio-picture offset searched, milliseconds.
+    #[arg(long, default_value_t = 100.0)]
+    pub max_lag_ms: f64,
+    /// Cache folder holding the speech model (see `hava setup`).
+    #[arg(long)]
+    pub cache_dir: Option<PathBuf>,
+}
+
+fn soundtrack(video: &Path, wav: &Path) -> Result<()> {
+    let out = Command::new("ffmpeg")
+        .args(["-v", "error", "-nostdin", "-y", "-i"])
+        .arg(video)
+        .args(["-vn", "-ac", "1", "-ar", "16000"])
+        .arg(wav)
+        .output()
+        .with_context(|| {
+            format!(
+                "{}: cannot run ffmpeg to extract the soundtrack",
+                video.display()
+            )
+        })?;
+    if !out.status.success() {
+        bail!(
+            "{}: no soundtrack ({})",
+            video.display(),
+            String::from_utf8_lossy(&out.stderr).trim()
+        );
+    }
+    Ok(())
+}
+
+fn fmt(v: Option<f64>) -> String {
+    v.map_or("-".into(), |v| format!("{v:.3}"))
+}
+
+pub fn run(args: &EvalVideoArgs) -> Result<()> {
+    let models = FaceModels::load(&super::track::default_models_dir()?)?;
+    let template_path = hava::animate::template::default_template_path()?;
+    let template = hava::mesh::Mesh::load(&template_path)?;
+    let rig = hava::synth::Rig::default_face()?;
+    let resolved = rig.resolve_with_regions(&template.vertices, None)?;
+    let predicted_landmarks = Landmarks::from_rig(&resolved, &rig.path.display().to_string())?;
+    // hava-track's metric landmarks share the topology; their frame has y up.
+    let video_landmarks = Landmarks {
+        up: [0.0, 1.0, 0.0],
+        ..predicted_landmarks
+    };
+    let (_, _, template_iod) = predicted_landmarks.mouth(&template.vertices);
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("{}: cannot create the output folder", args.out.display()))?;
+
+    let mut rows: Vec<(String, VideoArticulation)> = Vec::new();
+    let mut pool = VideoPool::default();
+    let bar = progress::bar(args.videos.len() as u64, "eval-video");
+    for video in &args.videos {
+        let stem = video
+            .file_stem()
+            .with_context(|| format!("{}: no file name", video.display()))?
+            .to_string_lossy()
+            .into_owned();
+        bar.set_message(stem.clone());
+        let (track, overlay) = output::track_video(
+            &models,
+            TrackerOptions::default(),
+            video,
+            Path::new("ffmpeg"),
+            Path::new("ffprobe"),
+            |_| {},
+        )?;
+        output::write(&track, &args.out.join("track").join(&stem), &overlay)?;
+        let faces: Vec<Vec<[f32; 3]>> = track
+            .frames
+            .iter()
+            .flatten()
+            .map(|f| f.pose.metric.iter().map(|p| p.map(|v| v as f32)).collect())
+            .collect();
+        if faces.len() != track.frames.len() {
+            bail!(
+                "{}: a face in {} of {} frames; the comparison needs every frame",
+                video.display(),
+                faces.len(),
+                track.frames.len()
+            );
+        }
+        let video_series = MouthSeries::from_frames(&faces, &video_landmarks, None)?;
+
+        let wav = args.out.join(format!("{stem}.wav"));
+        soundtrack(video, &wav)?;
+        let mut options = AnimateOptions::new(&wav);
+        options.model = args.model.clone();
+        options.pose = PoseSource::None;
+        options.formats = BTreeSet::from([Format::Npy]);
+        options.out = args.out.join("animation").join(&stem);
+        options.cache_dir = args.cache_dir.clone();
+        let report = hava::animate::run(&options, &mut |_| {})?;
+        let npy = options.out.join("vertices.npy");
+        let array = hava::io::NpyArray::read(&npy)?;
+        let values = array.to_f32_vec()?;
+        let n = template.vertices.len();
+        let frames: Vec<Vec<[f32; 3]>> = values
+            .chunks_exact(n * 3)
+            .map(|f| f.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect())
+            .collect();
+        let predicted = MouthSeries::from_frames(
+            &frames,
+            &predicted_landmarks,
+            Some(template_iod),
+        )?
+        .resampled(report.fps, video_series.gap.len(), track.info.fps);
+        let max_lag = (args.max_lag_ms / 1000.0 * track.info.fps).round() as usize;
+        let result = tracked::compare(&video_series, &predicted, max_lag)?;
+        pool.add(&video_series, &predicted);
+
+        // The curves, so a person can see what the numbers say.
+        let time: Vec<f64> = (0..video_series.gap.len())
+            .map(|k| k as f64 / track.info.fps)
+            .collect();
+        let mut chart = Chart::new(&format!("lip gap: {stem} (video vs model)"))
+            .x_label("time (s)")
+            .y_label("gap - median (inter-ocular distances)");
+        chart = chart
+            .with_series(Series::from_xy("video", &time, &video_series.gap)?)
+            .with_series(Series::from_xy("model", &time, &predicted.gap)?.dashed());
+        chart.save_png(args.out.join(format!("{stem}_gap.png")))?;
+        rows.push((stem, result));
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let pooled = pool.finish()?;
+
+    let mut md = String::from(
+        "| clip | frames | gap r | gap r best (lag) | gap amp | width r | width r best (lag) | width amp |\n|---|---|---|---|---|---|---|---|\n",
+    );
+    let line = |name: &str, a: &VideoArticulation| {
+        let lag = |l: Option<i64>| l.map_or("-".into(), |l| l.to_string());
+        format!(
+            "| {name} | {} | {} | {} ({}) | {} | {} | {} ({}) | {} |\n",
+            a.frames,
+            fmt(a.gap.correlation),
+            fmt(a.gap.best_correlation),
+            lag(a.gap.best_lag_frames),
+            fmt(a.gap.amplitude_ratio),
+            fmt(a.width.correlation),
+            fmt(a.width.best_correlation),
+            lag(a.width.best_lag_frames),
+            fmt(a.width.amplitude_ratio),
+        )
+    };
+    for (name, a) in &rows {
+        md.push_str(&line(name, a));
+    }
+    md.push_str(&line("**pooled**", &pooled));
+    print!("{md}");
+    let report_md = args.out.join("report.md");
+    hava::io::atomic::write_atomically(&report_md, |w| w.write_all(md.as_bytes()))
+        .with_context(|| format!("{}: cannot write", report_md.display()))?;
+    let json = serde_json::json!({
+        "model": args.model.as_ref().map_or("default".into(), |p| p.display().to_string()),
+        "max_lag_ms": args.max_lag_ms,
+        "clips": rows.iter().map(|(n, a)| serde_json::json!({"clip": n, "articulation": a})).collect::<Vec<_>>(),
+        "pooled": pooled,
+    });
+    let report_json = args.out.join("report.json");
+    hava::io::atomic::write_atomically(&report_json, |w| {
+        serde_json::to_writer_pretty(&mut *w, &json)?;
+        writeln!(w)
+    })
+    .with_context(|| format!("{}: cannot write", report_json.display()))?;
+    Ok(())
+}

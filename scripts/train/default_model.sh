@@ -8,7 +8,7 @@
 #   scripts/train/default_model.sh [WORK_DIR]      (default: runs/default-model)
 #
 # Needs a release build of hava on PATH or HAVA_BIN, espeak-ng, and `hava setup` done.
-# About 1.5 hours on 2 cores (features 35 min, stage 1 45 min, stage 2 10 min).
+# About 4 hours on 2 cores (features 35 min, stage 1 1.5 h + 1 h, stage 2 10 min).
 set -euo pipefail
 repo="$(cd "$(dirname "$0")/../.." && pwd)"
 work="${1:-$repo/runs/default-model}"
@@ -34,10 +34,20 @@ resume() { [ -f "$1/state.safetensors" ] && echo --resume || true; }
 "$hava" train stage1 --data "$work/corpus" --config "$config" --split-file "$split" \
   --topology "$face/canonical_face.obj" --rig "$face/rig.toml" \
   --out "$work/stage1" $(resume "$work/stage1")
+# A warm restart: 10 more epochs from the best weights, lr 3e-4 decayed (cosine) to 1.5e-5.
+# (Held-out: E_vl 1.94 -> 1.90 mm, cross-language 1.86 -> 1.78 mm, closure recall +0.015.)
+if [ -f "$work/stage1-ft/state.safetensors" ]; then
+  restart=(--resume)
+else
+  restart=(--init "$work/stage1/best.safetensors")
+fi
+"$hava" train stage1 --data "$work/corpus" --config "$config" --split-file "$split" \
+  --topology "$face/canonical_face.obj" --rig "$face/rig.toml" \
+  --out "$work/stage1-ft" --epochs 10 --lr 3e-4 "${restart[@]}"
 "$hava" train stage2 --data "$work/corpus" --config "$config" --split-file "$split" \
   --out "$work/stage2" $(resume "$work/stage2")
 
-"$hava" model pack --stage1 "$work/stage1/best.safetensors" \
+"$hava" model pack --stage1 "$work/stage1-ft/best.safetensors" \
   --stage2 "$work/stage2/best.safetensors" --out "$repo/assets/models/default.safetensors" --f16
 
 # The gates (README "The default model"): articulation on voices never trained on.

@@ -1,12 +1,13 @@
 //! `hava augment-pose`: the paper's pose attribute augmentation — attach head pose tracks
 //! estimated from 2D talking-face videos to a pose-less 3D dataset.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
-use anyhow::Result;
+use anyhow::{Context, Result, bail};
 use clap::Args;
 use hava::augment::{AugmentOptions, PoseFormat};
 use hava::pose::EulerConvention;
+use hava::track::{FaceModels, TrackerOptions, output};
 
 use crate::progress;
 
@@ -16,11 +17,16 @@ pub struct AugmentArgs {
     #[arg(long)]
     pub data: PathBuf,
     /// Folder of pose tracks, one per sequence (matched by name).
-    #[arg(long)]
-    pub poses: PathBuf,
+    #[arg(long, required_unless_present = "videos", conflicts_with = "videos")]
+    pub poses: Option<PathBuf>,
     /// Track format: deca|emoca, openface, mediapipe, axis-angle, euler.
+    #[arg(long, required_unless_present = "videos")]
+    pub format: Option<PoseFormat>,
+    /// Folder of talking-face videos, one per sequence (matched by file stem): hava tracks
+    /// the head pose itself (MediaPipe's Face Landmarker, `hava track`); the tracks are
+    /// kept in OUT/video_tracks/, their pose matrices in OUT/video_poses/.
     #[arg(long)]
-    pub format: PoseFormat,
+    pub videos: Option<PathBuf>,
     /// Output folder; poses go to OUT/poses_npy (OUT may be the dataset itself).
     #[arg(long)]
     pub out: PathBuf,
@@ -41,15 +47,82 @@ pub struct AugmentArgs {
     pub keep_going: bool,
 }
 
+const VIDEO_EXTENSIONS: [&str; 6] = ["mp4", "mov", "mkv", "avi", "webm", "m4v"];
+
+/// Tracks every video in `dir` into `out/video_tracks/<stem>/` and copies the pose
+/// matrices to `out/video_poses/<stem>.npy`; returns that folder and the videos' frame rate.
+fn track_videos(dir: &Path, out: &Path) -> Result<(PathBuf, f64)> {
+    let mut videos: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("{}: cannot list the videos", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.extension().is_some_and(|e| {
+                VIDEO_EXTENSIONS.contains(&e.to_string_lossy().to_ascii_lowercase().as_str())
+            })
+        })
+        .collect();
+    videos.sort();
+    if videos.is_empty() {
+        bail!(
+            "{}: no videos ({})",
+            dir.display(),
+            VIDEO_EXTENSIONS.join(", ")
+        );
+    }
+    let models = FaceModels::load(&super::track::default_models_dir()?)?;
+    let poses = out.join("video_poses");
+    std::fs::create_dir_all(&poses)
+        .with_context(|| format!("{}: cannot create", poses.display()))?;
+    let bar = progress::bar(videos.len() as u64, "track");
+    let mut fps: Option<f64> = None;
+    for video in &videos {
+        let stem = video.file_stem().expect("a listed file has a name");
+        bar.set_message(stem.to_string_lossy().into_owned());
+        let (track, overlay) = output::track_video(
+            &models,
+            TrackerOptions::default(),
+            video,
+            Path::new("ffmpeg"),
+            Path::new("ffprobe"),
+            |_| {},
+        )?;
+        match fps {
+            Some(f) if (f - track.info.fps).abs() > 1e-6 => bail!(
+                "{}: {} frames/s, the videos before it {f}: track videos of one rate at a time",
+                video.display(),
+                track.info.fps
+            ),
+            _ => fps = Some(track.info.fps),
+        }
+        let folder = out.join("video_tracks").join(stem);
+        output::write(&track, &folder, &overlay)?;
+        let target = poses.join(stem).with_extension("npy");
+        std::fs::copy(folder.join("transforms.npy"), &target)
+            .with_context(|| format!("{}: cannot write", target.display()))?;
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    Ok((poses, fps.expect("at least one video")))
+}
+
 pub fn run(args: &AugmentArgs) -> Result<()> {
-    let mut options = AugmentOptions::new(
-        args.data.clone(),
-        args.poses.clone(),
-        args.format,
-        args.out.clone(),
-    )
-    .with_smoothing(args.sigma, args.window)?;
-    options.import.fps = args.fps;
+    let (poses, format, fps) = match &args.videos {
+        Some(dir) => {
+            let (poses, fps) = track_videos(dir, &args.out)?;
+            (poses, PoseFormat::MediaPipe, Some(fps))
+        }
+        None => (
+            args.poses
+                .clone()
+                .expect("clap requires --poses without --videos"),
+            args.format
+                .expect("clap requires --format without --videos"),
+            args.fps,
+        ),
+    };
+    let mut options = AugmentOptions::new(args.data.clone(), poses, format, args.out.clone())
+        .with_smoothing(args.sigma, args.window)?;
+    options.import.fps = fps;
     options.import.euler = args.euler;
     options.keep_going = args.keep_going;
     let bar = progress::bar(0, "poses");

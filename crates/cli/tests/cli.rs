@@ -203,3 +203,67 @@ fn track_writes_every_output_of_a_real_clip_and_refuses_a_missing_file() {
     assert_eq!(csv.lines().count(), 62);
     assert!(csv.lines().next().unwrap().contains("jawOpen"));
 }
+
+#[test]
+fn data_from_video_makes_a_dataset_that_data_check_passes() {
+    let Some(assets) = shared_assets() else {
+        return;
+    };
+    let clips = assets.join("video/obama");
+    if !clips.join("clip06.mp4").is_file()
+        || Command::new("ffmpeg").arg("-version").output().is_err()
+    {
+        eprintln!("SKIPPED: the Obama clips or ffmpeg missing");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let videos = dir.path().join("videos");
+    std::fs::create_dir_all(&videos).unwrap();
+    for (clip, name) in [("clip06", "obama_s1"), ("clip07", "obama_s2")] {
+        std::os::unix::fs::symlink(
+            clips.join(format!("{clip}.mp4")),
+            videos.join(format!("{name}.mp4")),
+        )
+        .unwrap();
+    }
+    let out = dir.path().join("ds");
+    let run = hava(&[
+        "data",
+        "from-video",
+        videos.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        stdout.contains("2 sequences of 1 speaker(s) (obama), 135 frames"),
+        "{stdout}"
+    );
+    let check = hava(&["data", "check", out.to_str().unwrap(), "--json"]);
+    assert!(
+        check.status.success(),
+        "{}",
+        String::from_utf8_lossy(&check.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&check.stdout).unwrap();
+    assert_eq!(report["verdict"], "pass", "{report}");
+    assert_eq!(report["fps"], 29.97, "{report}");
+    assert_eq!(report["frames"], 135, "{report}");
+    // The faces are the default face's topology at its scale: an inter-ocular distance of
+    // about the canonical face's (9 cm), in metres.
+    let faces = hava::io::NpyArray::read(out.join("vertices_npy/obama_s1.npy")).unwrap();
+    assert_eq!(faces.shape(), &[61, 468 * 3]);
+    let v = faces.to_f32_vec().unwrap();
+    let p = |i: usize| [v[3 * i], v[3 * i + 1], v[3 * i + 2]];
+    let (a, b) = (p(33), p(263));
+    let iod = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
+    assert!((0.07..0.11).contains(&iod), "{iod}");
+    let poses = hava::io::NpyArray::read(out.join("poses_npy/obama_s1.npy")).unwrap();
+    assert_eq!(poses.shape(), &[61, 3]);
+    assert_eq!(&poses.to_f32_vec().unwrap()[..3], &[0.0, 0.0, 0.0]);
+}

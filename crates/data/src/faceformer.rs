@@ -30,14 +30,20 @@ pub const WAV_DIR: &str = "wav";
 pub const VERTICES_DIR: &str = "vertices_npy";
 pub const TEMPLATES_FILE: &str = "templates.pkl";
 
-/// The frame rate a `synth.json` manifest (written by hava-synth beside the layout) states,
-/// when there is a readable one with a positive `fps`.
+/// Manifests hava writes beside the layout, each stating its `fps`: hava-synth's corpus and
+/// `hava data from-video`'s datasets.
+pub const MANIFEST_FILES: [&str; 2] = ["synth.json", "dataset.json"];
+
+/// The frame rate a manifest ([`MANIFEST_FILES`]) states, when there is a readable one with
+/// a positive `fps`.
 pub(crate) fn manifest_fps(root: &Path) -> Option<f64> {
-    let text = std::fs::read_to_string(root.join("synth.json")).ok()?;
-    let manifest: serde_json::Value = serde_json::from_str(&text).ok()?;
-    manifest["fps"]
-        .as_f64()
-        .filter(|fps| fps.is_finite() && *fps > 0.0)
+    MANIFEST_FILES.iter().find_map(|name| {
+        let text = std::fs::read_to_string(root.join(name)).ok()?;
+        let manifest: serde_json::Value = serde_json::from_str(&text).ok()?;
+        manifest["fps"]
+            .as_f64()
+            .filter(|fps| fps.is_finite() && *fps > 0.0)
+    })
 }
 
 pub(crate) fn scan(root: &Path) -> Result<Scan> {

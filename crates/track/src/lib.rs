@@ -14,8 +14,10 @@
 //! | [`geometry`] | face geometry pipeline: metric landmarks, facial transformation matrix |
 //! | [`smoothing`] | video mode's One Euro landmark filter |
 //! | [`tracker`] | the video-mode loop |
+//! | [`dataset`] | training datasets from videos (`hava data from-video`) |
 
 pub mod blendshapes;
+pub mod dataset;
 pub mod detect;
 pub mod error;
 pub mod geometry;

@@ -49,9 +49,8 @@ pub struct AugmentArgs {
 
 const VIDEO_EXTENSIONS: [&str; 6] = ["mp4", "mov", "mkv", "avi", "webm", "m4v"];
 
-/// Tracks every video in `dir` into `out/video_tracks/<stem>/` and copies the pose
-/// matrices to `out/video_poses/<stem>.npy`; returns that folder and the videos' frame rate.
-fn track_videos(dir: &Path, out: &Path) -> Result<(PathBuf, f64)> {
+/// The video files in `dir`, sorted; an error when there are none.
+pub fn videos_in(dir: &Path) -> Result<Vec<PathBuf>> {
     let mut videos: Vec<PathBuf> = std::fs::read_dir(dir)
         .with_context(|| format!("{}: cannot list the videos", dir.display()))?
         .filter_map(|e| e.ok().map(|e| e.path()))
@@ -69,6 +68,13 @@ fn track_videos(dir: &Path, out: &Path) -> Result<(PathBuf, f64)> {
             VIDEO_EXTENSIONS.join(", ")
         );
     }
+    Ok(videos)
+}
+
+/// Tracks every video in `dir` into `out/video_tracks/<stem>/` and copies the pose
+/// matrices to `out/video_poses/<stem>.npy`; returns that folder and the videos' frame rate.
+fn track_videos(dir: &Path, out: &Path) -> Result<(PathBuf, f64)> {
+    let videos = videos_in(dir)?;
     let models = FaceModels::load(&super::track::default_models_dir()?)?;
     let poses = out.join("video_poses");
     std::fs::create_dir_all(&poses)

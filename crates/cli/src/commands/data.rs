@@ -18,6 +18,20 @@ pub enum DataCommand {
     Check(CheckArgs),
     /// Generate a synthetic talking-head corpus (FaceFormer layout plus pose tracks).
     Synth(super::synth::SynthArgs),
+    /// Make a training dataset (FaceFormer layout) from talking-head videos named
+    /// SPEAKER_SENTENCE.mp4: soundtracks, tracked faces without head pose, head poses,
+    /// per-speaker neutral templates.
+    FromVideo(FromVideoArgs),
+}
+
+#[derive(Args)]
+pub struct FromVideoArgs {
+    /// Folder of videos (mp4, mov, mkv, avi, webm, m4v), or video files.
+    #[arg(required = true)]
+    pub videos: Vec<PathBuf>,
+    /// The dataset folder to write.
+    #[arg(long)]
+    pub out: PathBuf,
 }
 
 #[derive(Args)]
@@ -36,7 +50,43 @@ pub fn run(args: &DataArgs) -> Result<()> {
     match &args.command {
         DataCommand::Check(check) => run_check(check),
         DataCommand::Synth(synth) => super::synth::run(synth),
+        DataCommand::FromVideo(args) => run_from_video(args),
     }
+}
+
+fn run_from_video(args: &FromVideoArgs) -> Result<()> {
+    let mut videos = Vec::new();
+    for path in &args.videos {
+        if path.is_dir() {
+            videos.extend(super::augment::videos_in(path)?);
+        } else {
+            videos.push(path.clone());
+        }
+    }
+    let models = hava::track::FaceModels::load(&super::track::default_models_dir()?)?;
+    let bar = crate::progress::bar(videos.len() as u64, "from-video");
+    let summary = hava::track::dataset::from_videos(
+        &models,
+        &videos,
+        &args.out,
+        &Default::default(),
+        |done, _, file| {
+            bar.set_position(done as u64);
+            bar.set_message(file.display().to_string());
+        },
+    )?;
+    bar.finish_and_clear();
+    println!(
+        "{}: {} sequences of {} speaker(s) ({}), {} frames at {:.3} fps, {} filled from neighbours",
+        args.out.display(),
+        summary.sequences,
+        summary.speakers.len(),
+        summary.speakers.join(", "),
+        summary.frames,
+        summary.fps,
+        summary.filled_frames
+    );
+    Ok(())
 }
 
 fn run_check(args: &CheckArgs) -> Result<()> {

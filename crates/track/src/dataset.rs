@@ -1,0 +1,287 @@
+//! A training dataset from talking-head videos (`hava data from-video`), in the FaceFormer
+//! layout hava's training and evaluation read unchanged:
+//!
+//! ```text
+//! wav/<speaker>_<sentence>.wav            the soundtrack, 16 kHz mono
+//! vertices_npy/<speaker>_<sentence>.npy   T x 468*3 f32, metres: the tracked face with the
+//!                                         head pose removed, at the canonical face's scale
+//!                                         (the default face's topology and frame)
+//! poses_npy/<speaker>_<sentence>.npy      T x 3 rotation vectors (radians), the tracked head
+//!                                         rotation relative to the sequence's first frame
+//! templates.pkl                           {speaker: (468, 3)}: the median face over the
+//!                                         speaker's quietest frames (the neutral template)
+//! dataset.json                            the frame rate, sources, what was filled
+//! ```
+//!
+//! Videos are named `<speaker>_<sentence>.<ext>` (the speaker is the part before the last
+//! `_`; a name without one is its own speaker). Frames without a face are filled from their
+//! neighbours and counted; a video with fewer than half of its frames tracked is refused.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use hava_io::{ArrayData, NpyArray, PyValue};
+use hava_pose::Similarity;
+
+use crate::error::{Result, TrackError};
+use crate::geometry::CANONICAL_VERTICES;
+use crate::models::FaceModels;
+use crate::output::{self, Track};
+use crate::tracker::TrackerOptions;
+
+/// Centimetres (MediaPipe's metric space) to metres (the default face's units).
+const CM: f32 = 0.01;
+/// The share of a speaker's frames, quietest first, whose median face is the template.
+const QUIET_SHARE: f64 = 0.2;
+
+/// Where the tools are and how to track.
+#[derive(Debug, Clone)]
+pub struct FromVideoOptions {
+    pub ffmpeg: PathBuf,
+    pub ffprobe: PathBuf,
+    pub tracker: TrackerOptions,
+}
+
+impl Default for FromVideoOptions {
+    fn default() -> Self {
+        Self {
+            ffmpeg: PathBuf::from("ffmpeg"),
+            ffprobe: PathBuf::from("ffprobe"),
+            tracker: TrackerOptions::default(),
+        }
+    }
+}
+
+/// What was written.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FromVideoSummary {
+    pub sequences: usize,
+    pub speakers: Vec<String>,
+    pub frames: usize,
+    pub filled_frames: usize,
+    pub fps: f64,
+}
+
+fn speaker_of(stem: &str) -> String {
+    match stem.rsplit_once('_') {
+        Some((speaker, _)) if !speaker.is_empty() => speaker.to_string(),
+        _ => stem.to_string(),
+    }
+}
+
+fn write_npy(path: &Path, shape: Vec<usize>, values: Vec<f32>) -> Result<()> {
+    NpyArray::new(shape, ArrayData::Float32(values), false)?.write(path)?;
+    Ok(())
+}
+
+/// Frame loudness: RMS of the soundtrack over each video frame's span.
+fn frame_rms(samples: &[f32], rate: u32, fps: f64, frames: usize) -> Vec<f64> {
+    (0..frames)
+        .map(|k| {
+            let a = ((k as f64 / fps) * rate as f64) as usize;
+            let b = (((k + 1) as f64 / fps) * rate as f64) as usize;
+            let span = &samples[a.min(samples.len())..b.min(samples.len())];
+            if span.is_empty() {
+                return 0.0;
+            }
+            (span.iter().map(|&s| (s as f64).powi(2)).sum::<f64>() / span.len() as f64).sqrt()
+        })
+        .collect()
+}
+
+fn extract_soundtrack(ffmpeg: &Path, video: &Path, wav: &Path) -> Result<()> {
+    let out = Command::new(ffmpeg)
+        .args(["-v", "error", "-nostdin", "-y", "-i"])
+        .arg(video)
+        .args(["-vn", "-ac", "1", "-ar", "16000", "-c:a", "pcm_s16le"])
+        .arg(wav)
+        .output()
+        .map_err(|e| TrackError::video(video, format!("cannot run {} ({e})", ffmpeg.display())))?;
+    if !out.status.success() {
+        return Err(TrackError::video(
+            video,
+            format!(
+                "no soundtrack ({})",
+                String::from_utf8_lossy(&out.stderr).trim()
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The tracked faces of `track` (filled), in metres in the canonical frame, and the
+/// rotation vectors relative to the first frame.
+fn faces_and_poses(track: &Track) -> Result<(Vec<Vec<[f32; 3]>>, Vec<[f64; 3]>, usize)> {
+    let known: Vec<usize> = (0..track.frames.len())
+        .filter(|&i| track.frames[i].is_some())
+        .collect();
+    let nearest = |i: usize| -> usize {
+        // Gaps take the nearest tracked frame (they are few; see the refusal below).
+        *known
+            .iter()
+            .min_by_key(|&&j| j.abs_diff(i))
+            .expect("at least one tracked frame")
+    };
+    let mut faces = Vec::with_capacity(track.frames.len());
+    let mut rotations = Vec::with_capacity(track.frames.len());
+    for i in 0..track.frames.len() {
+        let f = track.frames[nearest(i)].as_ref().expect("a tracked frame");
+        faces.push(
+            f.pose
+                .metric
+                .iter()
+                .map(|p| p.map(|v| v as f32 * CM))
+                .collect::<Vec<_>>(),
+        );
+        let s = Similarity::from_matrix4(f.pose.transform).map_err(|e| {
+            TrackError::Invalid(format!("{}: frame {i}: {e}", track.video.display()))
+        })?;
+        rotations.push(s.rotation);
+    }
+    let first = rotations[0];
+    let poses = rotations
+        .iter()
+        .map(|r| r.relative_to(&first).to_rotvec())
+        .collect();
+    Ok((faces, poses, track.frames.len() - known.len()))
+}
+
+/// Tracks every video in `videos` and writes the dataset into `out` (created; files are
+/// written whole, then renamed). `progress` gets (done, total, current file).
+pub fn from_videos(
+    models: &FaceModels,
+    videos: &[PathBuf],
+    out: &Path,
+    options: &FromVideoOptions,
+    mut progress: impl FnMut(usize, usize, &Path),
+) -> Result<FromVideoSummary> {
+    if videos.is_empty() {
+        return Err(TrackError::Invalid(
+            "no videos to build a dataset from".into(),
+        ));
+    }
+    for dir in ["wav", "vertices_npy", "poses_npy"] {
+        let d = out.join(dir);
+        std::fs::create_dir_all(&d).map_err(|e| TrackError::io(&d, "cannot create", e))?;
+    }
+    let mut fps: Option<f64> = None;
+    // Per speaker: (loudness, face) of every frame, for the template.
+    let mut quiet: BTreeMap<String, Vec<(f64, Vec<[f32; 3]>)>> = BTreeMap::new();
+    let (mut frames_total, mut filled_total) = (0, 0);
+    let mut sources = Vec::new();
+    for (k, video) in videos.iter().enumerate() {
+        progress(k, videos.len(), video);
+        let stem = video
+            .file_stem()
+            .ok_or_else(|| TrackError::video(video, "no file name"))?
+            .to_string_lossy()
+            .into_owned();
+        let (track, _) = output::track_video(
+            models,
+            options.tracker,
+            video,
+            &options.ffmpeg,
+            &options.ffprobe,
+            |_| {},
+        )?;
+        let n = track.frames.len();
+        if track.face_frames() * 2 < n {
+            return Err(TrackError::video(
+                video,
+                format!(
+                    "a face in only {} of {n} frames: too few to learn from",
+                    track.face_frames()
+                ),
+            ));
+        }
+        match fps {
+            Some(f) if (f - track.info.fps).abs() > 1e-6 => {
+                return Err(TrackError::video(
+                    video,
+                    format!(
+                        "{} frames/s, the videos before it {f}: one dataset has one rate",
+                        track.info.fps
+                    ),
+                ));
+            }
+            _ => fps = Some(track.info.fps),
+        }
+        let (faces, poses, filled) = faces_and_poses(&track)?;
+        let wav = out.join("wav").join(format!("{stem}.wav"));
+        extract_soundtrack(&options.ffmpeg, video, &wav)?;
+        let audio = hava_audio::load_mono(&wav, None)
+            .map_err(|e| TrackError::video(&wav, format!("unreadable soundtrack: {e}")))?;
+        let rms = frame_rms(&audio.samples, audio.sample_rate, track.info.fps, n);
+        write_npy(
+            &out.join("vertices_npy").join(format!("{stem}.npy")),
+            vec![n, CANONICAL_VERTICES * 3],
+            faces.iter().flatten().flatten().copied().collect(),
+        )?;
+        write_npy(
+            &out.join("poses_npy").join(format!("{stem}.npy")),
+            vec![n, 3],
+            poses.iter().flatten().map(|&v| v as f32).collect(),
+        )?;
+        quiet
+            .entry(speaker_of(&stem))
+            .or_default()
+            .extend(rms.into_iter().zip(faces));
+        frames_total += n;
+        filled_total += filled;
+        sources.push(
+            serde_json::json!({"video": video.display().to_string(), "sequence": stem,
+            "frames": n, "filled_frames": filled}),
+        );
+    }
+    progress(videos.len(), videos.len(), Path::new(""));
+    // The neutral template: per vertex and axis, the median over the quietest frames.
+    let mut templates = Vec::new();
+    for (speaker, mut frames) in quiet {
+        frames.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let keep = ((frames.len() as f64 * QUIET_SHARE).ceil() as usize).clamp(1, frames.len());
+        let mut template = vec![0f32; CANONICAL_VERTICES * 3];
+        let mut column = Vec::with_capacity(keep);
+        for (v, slot) in template.iter_mut().enumerate() {
+            column.clear();
+            column.extend(frames[..keep].iter().map(|f| f.1[v / 3][v % 3]));
+            column.sort_by(f32::total_cmp);
+            *slot = column[column.len() / 2];
+        }
+        let array = NpyArray::new(
+            vec![CANONICAL_VERTICES, 3],
+            ArrayData::Float32(template),
+            false,
+        )?;
+        templates.push((speaker, PyValue::Array(array)));
+    }
+    let speakers: Vec<String> = templates.iter().map(|t| t.0.clone()).collect();
+    hava_io::pickle_writer::write(
+        out.join("templates.pkl"),
+        &hava_io::pickle_writer::str_dict(templates),
+    )?;
+    let fps = fps.expect("at least one video");
+    let manifest = serde_json::json!({
+        "format": "hava data from-video (FaceFormer layout)",
+        "tool": format!("hava-track {}", env!("CARGO_PKG_VERSION")),
+        "fps": fps,
+        "vertices": "MediaPipe Face Landmarker metric landmarks 0..467 (head pose removed, canonical face scale), metres",
+        "poses": "rotation vectors relative to each sequence's first frame (facial transformation matrices)",
+        "templates": format!("per speaker, the median face over the quietest {:.0}% of its frames", QUIET_SHARE * 100.0),
+        "filled": "frames without a face take the nearest tracked frame",
+        "sequences": sources,
+    });
+    let path = out.join("dataset.json");
+    hava_io::atomic::write_atomically(&path, |w| {
+        serde_json::to_writer_pretty(&mut *w, &manifest)?;
+        std::io::Write::write_all(w, b"\n")
+    })
+    .map_err(|e| TrackError::io(&path, "cannot write", e))?;
+    Ok(FromVideoSummary {
+        sequences: videos.len(),
+        speakers,
+        frames: frames_total,
+        filled_frames: filled_total,
+        fps,
+    })
+}

@@ -71,6 +71,11 @@ pub struct SynthOptions {
     pub apply_pose: bool,
     /// Directory of `<lang>.txt` corpora replacing the built-in ones.
     pub corpus_dir: Option<PathBuf>,
+    /// The mouth's targets this many seconds before their phonemes are heard: real lips
+    /// anticipate the sound (a bilabial closes before its burst), and the default model,
+    /// trained without a lead, moved its lips ~100 ms after a real speaker's.
+    #[serde(default)]
+    pub viseme_lead_s: f64,
 }
 
 impl SynthOptions {
@@ -94,6 +99,7 @@ impl SynthOptions {
             identity_mm: 3.0,
             apply_pose: false,
             corpus_dir: None,
+            viseme_lead_s: 0.0,
         }
     }
 }
@@ -174,7 +180,8 @@ impl Animation {
 
 /// Animates `utterance` on `rest` (a subject template) through `deformer` (its rig);
 /// `rng` drives blinks, brows and the head track. With `pose_rig` the head pose is also
-/// applied to the vertices.
+/// applied to the vertices. The mouth leads the phonemes by `viseme_lead_s` seconds
+/// ([`SynthOptions::viseme_lead_s`]); prosody (accents, nods, brows) keeps their times.
 pub fn animate(
     utterance: &Utterance,
     deformer: &Deformer,
@@ -182,6 +189,7 @@ pub fn animate(
     fps: f64,
     rng: &mut Rng,
     pose_rig: Option<&PoseRig>,
+    viseme_lead_s: f64,
 ) -> Result<Animation> {
     if !(fps.is_finite() && fps > 0.0 && fps <= 1000.0) {
         return Err(SynthError::InvalidOptions(format!(
@@ -197,7 +205,15 @@ pub fn animate(
     }
     let frames = ((utterance.duration_s() * fps).round() as usize).max(1);
     let segments = viseme::segments(&utterance.phonemes);
-    let visemes = viseme::blend(&segments, fps, frames);
+    let led: Vec<viseme::Segment> = segments
+        .iter()
+        .map(|s| viseme::Segment {
+            start_s: s.start_s - viseme_lead_s,
+            end_s: s.end_s - viseme_lead_s,
+            ..*s
+        })
+        .collect();
+    let visemes = viseme::blend(&led, fps, frames);
     let energy = prosody::frame_energy_db(&utterance.samples, utterance.sample_rate, fps, frames);
     let pitch = prosody::frame_pitch_hz(&utterance.samples, utterance.sample_rate, fps, frames);
     let accents = prosody::accents(&segments, &energy, fps);
@@ -491,6 +507,12 @@ pub fn generate_plan(
 ) -> Result<SynthSummary> {
     let started = Instant::now();
     check_plan(plan)?;
+    if !(options.viseme_lead_s.is_finite() && options.viseme_lead_s.abs() <= 0.5) {
+        return Err(SynthError::InvalidOptions(format!(
+            "viseme lead {} s must be within +-0.5 s",
+            options.viseme_lead_s
+        )));
+    }
     if !(options.identity_mm.is_finite() && options.identity_mm >= 0.0) {
         return Err(SynthError::InvalidOptions(format!(
             "identity_mm {} must be >= 0",
@@ -539,6 +561,7 @@ pub fn generate_plan(
                 options.fps,
                 &mut rng,
                 pose_rig.as_ref(),
+                options.viseme_lead_s,
             )?;
             let frames = anim.frames();
             write_wav(

@@ -167,7 +167,16 @@ fn mouth_closes_on_bilabials_opens_on_open_vowels_and_rests_in_pauses() {
     let mut max_opening = 0.0f64;
     for (k, text) in BILABIAL_RICH.iter().enumerate() {
         let u = espeak::synthesize(text, &voice(["en-us", "en-gb+m3"][k % 2], 160)).unwrap();
-        let anim = animate(&u, &deformer, &rest, 60.0, &mut Rng::new(k as u64), None).unwrap();
+        let anim = animate(
+            &u,
+            &deformer,
+            &rest,
+            60.0,
+            &mut Rng::new(k as u64),
+            None,
+            0.0,
+        )
+        .unwrap();
         assert!(
             anim.vertices.iter().flatten().all(|c| c.is_finite()),
             "NaN in {text}"
@@ -282,7 +291,16 @@ fn motion_follows_phonetic_content_not_loudness() {
             ),
         )
         .unwrap();
-        let anim = animate(&u, &deformer, &rest, 60.0, &mut Rng::new(k as u64), None).unwrap();
+        let anim = animate(
+            &u,
+            &deformer,
+            &rest,
+            60.0,
+            &mut Rng::new(k as u64),
+            None,
+            0.0,
+        )
+        .unwrap();
         let classes = hava_synth::viseme::frame_classes(&anim.segments, 60.0, anim.frames());
         let t = anim.frames() as isize;
         let part = &mut data[usize::from(k % 4 == 3)];

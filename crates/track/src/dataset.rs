@@ -110,9 +110,22 @@ fn extract_soundtrack(ffmpeg: &Path, video: &Path, wav: &Path) -> Result<()> {
     Ok(())
 }
 
+/// One video's faces and poses.
+struct Tracked {
+    /// Per frame the 468 points, metres, canonical frame (gaps filled).
+    faces: Vec<Vec<[f32; 3]>>,
+    /// Rotation vectors relative to the first frame.
+    poses: Vec<[f64; 3]>,
+    /// Frames without a face, filled from the nearest tracked one.
+    filled: usize,
+}
+
+/// Per speaker, every frame's loudness and face (for the neutral template).
+type QuietFrames = BTreeMap<String, Vec<(f64, Vec<[f32; 3]>)>>;
+
 /// The tracked faces of `track` (filled), in metres in the canonical frame, and the
 /// rotation vectors relative to the first frame.
-fn faces_and_poses(track: &Track) -> Result<(Vec<Vec<[f32; 3]>>, Vec<[f64; 3]>, usize)> {
+fn faces_and_poses(track: &Track) -> Result<Tracked> {
     let known: Vec<usize> = (0..track.frames.len())
         .filter(|&i| track.frames[i].is_some())
         .collect();
@@ -139,12 +152,17 @@ fn faces_and_poses(track: &Track) -> Result<(Vec<Vec<[f32; 3]>>, Vec<[f64; 3]>, 
         })?;
         rotations.push(s.rotation);
     }
-    let first = rotations[0];
-    let poses = rotations
-        .iter()
-        .map(|r| r.relative_to(&first).to_rotvec())
-        .collect();
-    Ok((faces, poses, track.frames.len() - known.len()))
+    // Relative to the first frame, that frame exactly the identity (hava-pose's rule).
+    let poses = hava_pose::PoseTrack::from_rotations(&rotations, track.info.fps)
+        .map_err(|e| TrackError::Invalid(format!("{}: {e}", track.video.display())))?
+        .relative_to_first()
+        .rotvecs()
+        .to_vec();
+    Ok(Tracked {
+        faces,
+        poses,
+        filled: track.frames.len() - known.len(),
+    })
 }
 
 /// Tracks every video in `videos` and writes the dataset into `out` (created; files are
@@ -167,7 +185,7 @@ pub fn from_videos(
     }
     let mut fps: Option<f64> = None;
     // Per speaker: (loudness, face) of every frame, for the template.
-    let mut quiet: BTreeMap<String, Vec<(f64, Vec<[f32; 3]>)>> = BTreeMap::new();
+    let mut quiet = QuietFrames::new();
     let (mut frames_total, mut filled_total) = (0, 0);
     let mut sources = Vec::new();
     for (k, video) in videos.iter().enumerate() {
@@ -207,7 +225,11 @@ pub fn from_videos(
             }
             _ => fps = Some(track.info.fps),
         }
-        let (faces, poses, filled) = faces_and_poses(&track)?;
+        let Tracked {
+            faces,
+            poses,
+            filled,
+        } = faces_and_poses(&track)?;
         let wav = out.join("wav").join(format!("{stem}.wav"));
         extract_soundtrack(&options.ffmpeg, video, &wav)?;
         let audio = hava_audio::load_mono(&wav, None)

@@ -37,6 +37,10 @@ pub struct SynthArgs {
     pub fps: f64,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// The mouth's targets this many milliseconds before their phonemes are heard (real
+    /// lips anticipate the sound).
+    #[arg(long, default_value_t = 0.0)]
+    pub viseme_lead_ms: f64,
 }
 
 pub fn run(args: &SynthArgs) -> Result<()> {
@@ -47,6 +51,7 @@ pub fn run(args: &SynthArgs) -> Result<()> {
     options.subjects_per_voice = args.subjects_per_voice;
     options.fps = args.fps;
     options.seed = args.seed;
+    options.viseme_lead_s = args.viseme_lead_ms / 1000.0;
     let bar = progress::bar(0, "synth");
     let summary = hava::synth::generate(&options, &mut |p| {
         bar.set_length(p.total as u64);

@@ -62,12 +62,17 @@ def main():
     ap.add_argument("--key", required=True)
     ap.add_argument("--model", action="append", required=True, help="LABEL=CHECKPOINT")
     ap.add_argument("--out", required=True)
+    ap.add_argument("--lead-ms", type=float, default=None,
+                    help="the corpus's viseme lead (default: its synth.json's, else 0): each "
+                         "shape is shown that much before its phoneme's middle")
     args = ap.parse_args()
     hava = os.environ.get("HAVA_BIN", "hava")
     corpus = pathlib.Path(args.corpus)
     info = json.loads((corpus / "phonemes" / f"{args.key}.json").read_text())
     fps = info["fps"]
-    picks = pick_times(info["phonemes"])
+    lead_s = args.lead_ms / 1000.0 if args.lead_ms is not None else json.loads(
+        (corpus / "synth.json").read_text())["options"].get("viseme_lead_s", 0.0)
+    picks = [(what, max(t - lead_s, 0.0)) for what, t in pick_times(info["phonemes"])]
     truth = np.load(corpus / "vertices_npy" / f"{args.key}.npy")
     wav = corpus / "wav" / f"{args.key}.wav"
 

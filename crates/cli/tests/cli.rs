@@ -266,4 +266,43 @@ fn data_from_video_makes_a_dataset_that_data_check_passes() {
     let poses = hava::io::NpyArray::read(out.join("poses_npy/obama_s1.npy")).unwrap();
     assert_eq!(poses.shape(), &[61, 3]);
     assert_eq!(&poses.to_f32_vec().unwrap()[..3], &[0.0, 0.0, 0.0]);
+
+    // The paper's pose augmentation from the same videos, tracked by hava itself.
+    let augmented = dir.path().join("augmented");
+    let run = hava(&[
+        "augment-pose",
+        "--data",
+        out.to_str().unwrap(),
+        "--videos",
+        videos.to_str().unwrap(),
+        "--out",
+        augmented.to_str().unwrap(),
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    for name in ["obama_s1", "obama_s2"] {
+        assert!(
+            augmented.join(format!("video_poses/{name}.npy")).is_file(),
+            "{name}"
+        );
+        assert!(
+            augmented
+                .join(format!("video_tracks/{name}/track.csv"))
+                .is_file(),
+            "{name}"
+        );
+    }
+    let smoothed = hava::io::NpyArray::read(augmented.join("poses_npy/obama_s1.npy")).unwrap();
+    assert_eq!(smoothed.shape(), &[61, 3]);
+    // clip06's head turns by several degrees over its two seconds.
+    let largest = smoothed
+        .to_f32_vec()
+        .unwrap()
+        .chunks_exact(3)
+        .map(|r| (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt())
+        .fold(0f32, f32::max);
+    assert!(largest.to_degrees() > 3.0, "{}", largest.to_degrees());
 }

@@ -314,6 +314,21 @@ pub fn overlay_indices(frames: usize) -> Vec<usize> {
         .collect()
 }
 
+/// [`track_video`] with the default options, ffmpeg and ffprobe from PATH, no progress.
+pub fn track_file(
+    models: &crate::FaceModels,
+    video: &Path,
+) -> Result<(Track, Vec<(usize, RgbFrame)>)> {
+    track_video(
+        models,
+        crate::TrackerOptions::default(),
+        video,
+        Path::new("ffmpeg"),
+        Path::new("ffprobe"),
+        |_| {},
+    )
+}
+
 /// Tracks one video from start to end: `progress` is called after each frame with the
 /// frames done.
 pub fn track_video(

@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use hava_track::{FaceModels, TrackerOptions, output};
+use hava_track::{FaceModels, output};
 
 fn models() -> FaceModels {
     FaceModels::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/mediapipe")).unwrap()
@@ -39,14 +39,7 @@ fn ffmpeg(args: &[&str], out: &Path) {
 
 fn track_error(video: &Path) -> String {
     let models = models();
-    match output::track_video(
-        &models,
-        TrackerOptions::default(),
-        video,
-        Path::new("ffmpeg"),
-        Path::new("ffprobe"),
-        |_| {},
-    ) {
+    match output::track_file(&models, video) {
         Ok((track, overlay)) => {
             let dir = tempfile::tempdir().unwrap();
             match output::write(&track, &dir.path().join("out"), &overlay) {

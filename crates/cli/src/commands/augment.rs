@@ -7,7 +7,7 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use hava::augment::{AugmentOptions, PoseFormat};
 use hava::pose::EulerConvention;
-use hava::track::{FaceModels, TrackerOptions, output};
+use hava::track::{FaceModels, output};
 
 use crate::progress;
 
@@ -84,14 +84,7 @@ fn track_videos(dir: &Path, out: &Path) -> Result<(PathBuf, f64)> {
     for video in &videos {
         let stem = video.file_stem().expect("a listed file has a name");
         bar.set_message(stem.to_string_lossy().into_owned());
-        let (track, overlay) = output::track_video(
-            &models,
-            TrackerOptions::default(),
-            video,
-            Path::new("ffmpeg"),
-            Path::new("ffprobe"),
-            |_| {},
-        )?;
+        let (track, overlay) = output::track_file(&models, video)?;
         match fps {
             Some(f) if (f - track.info.fps).abs() > 1e-6 => bail!(
                 "{}: {} frames/s, the videos before it {f}: track videos of one rate at a time",

@@ -14,7 +14,7 @@ use hava::animate::{AnimateOptions, Format, PoseSource};
 use hava::eval::Landmarks;
 use hava::eval::tracked::{self, MouthSeries, VideoArticulation, VideoPool};
 use hava::render::{Chart, Series};
-use hava::track::{FaceModels, TrackerOptions, output};
+use hava::track::{FaceModels, output};
 
 use crate::progress;
 
@@ -90,14 +90,7 @@ pub fn run(args: &EvalVideoArgs) -> Result<()> {
             .to_string_lossy()
             .into_owned();
         bar.set_message(stem.clone());
-        let (track, overlay) = output::track_video(
-            &models,
-            TrackerOptions::default(),
-            video,
-            Path::new("ffmpeg"),
-            Path::new("ffprobe"),
-            |_| {},
-        )?;
+        let (track, overlay) = output::track_file(&models, video)?;
         output::write(&track, &args.out.join("track").join(&stem), &overlay)?;
         let faces: Vec<Vec<[f32; 3]>> = track
             .frames

@@ -201,7 +201,7 @@ pub fn from_videos(
             video,
             &options.ffmpeg,
             &options.ffprobe,
-            |_| {},
+            |_, _| {},
         )?;
         let n = track.frames.len();
         if track.face_frames() * 2 < n {

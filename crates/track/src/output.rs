@@ -325,19 +325,19 @@ pub fn track_file(
         video,
         Path::new("ffmpeg"),
         Path::new("ffprobe"),
-        |_| {},
+        |_, _| {},
     )
 }
 
 /// Tracks one video from start to end: `progress` is called after each frame with the
-/// frames done.
+/// frames done and the container's estimate of the total.
 pub fn track_video(
     models: &crate::FaceModels,
     options: crate::TrackerOptions,
     video: &Path,
     ffmpeg: &Path,
     ffprobe: &Path,
-    mut progress: impl FnMut(u64),
+    mut progress: impl FnMut(u64, Option<u64>),
 ) -> Result<(Track, Vec<(usize, RgbFrame)>)> {
     let mut decoder = crate::Decoder::open(video, ffmpeg, ffprobe)?;
     let info = decoder.info().clone();
@@ -360,7 +360,7 @@ pub fn track_video(
             }
         }
         index += 1;
-        progress(index as u64);
+        progress(index as u64, info.estimated_frames);
     }
     if frames.is_empty() {
         return Err(TrackError::video(video, "no frames decoded"));

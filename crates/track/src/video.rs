@@ -73,6 +73,9 @@ pub struct VideoInfo {
     pub fps: f64,
     /// Whether the file also has an audio stream.
     pub has_audio: bool,
+    /// Frames the container says it holds (or its duration times the rate), for progress;
+    /// decoding decides the true count.
+    pub estimated_frames: Option<u64>,
 }
 
 fn run_probe(path: &Path, ffprobe: &Path) -> Result<serde_json::Value> {
@@ -139,11 +142,17 @@ pub fn probe(path: &Path, ffprobe: &Path) -> Result<VideoInfo> {
         .or_else(|| rate("r_frame_rate"))
         .filter(|f| f.is_finite() && *f > 0.0 && *f < 1000.0)
         .ok_or_else(|| TrackError::video(path, "video stream without a frame rate"))?;
+    let number = |v: &serde_json::Value| v.as_str().and_then(|s| s.parse::<f64>().ok());
+    let estimated_frames = number(&video["nb_frames"])
+        .or_else(|| number(&info["format"]["duration"]).map(|d| d * fps))
+        .filter(|n| n.is_finite() && *n >= 1.0)
+        .map(|n| n.round() as u64);
     Ok(VideoInfo {
         width: width as u32,
         height: height as u32,
         fps,
         has_audio: streams.iter().any(|s| s["codec_type"] == "audio"),
+        estimated_frames,
     })
 }
 

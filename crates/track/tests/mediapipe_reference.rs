@@ -102,7 +102,7 @@ fn compare(clip: &str, tracking: bool) {
         &video,
         Path::new("ffmpeg"),
         Path::new("ffprobe"),
-        |_| {},
+        |_, _| {},
     )
     .unwrap();
     let n = track.frames.len();

@@ -65,11 +65,17 @@ pub fn run(args: &TrackArgs) -> Result<()> {
         let bar = progress::bar(0, "track");
         bar.set_message(video.display().to_string());
         let started = std::time::Instant::now();
-        let (track, overlay) =
-            output::track_video(&models, options, video, &args.ffmpeg, &args.ffprobe, |n| {
+        let (track, overlay) = output::track_video(
+            &models,
+            options,
+            video,
+            &args.ffmpeg,
+            &args.ffprobe,
+            |n, total| {
+                bar.set_length(total.unwrap_or(n).max(n));
                 bar.set_position(n);
-                bar.set_length(n);
-            })?;
+            },
+        )?;
         bar.finish_and_clear();
         output::write(&track, &out, &overlay)?;
         let seconds = track.frames.len() as f64 / track.info.fps;

@@ -153,6 +153,39 @@ pub(crate) fn losses_json(l: &Losses) -> serde_json::Value {
     serde_json::Value::Object(m)
 }
 
+/// Why stored weights do not fit the model's variables.
+enum WeightMismatch {
+    Missing(String),
+    Shape {
+        name: String,
+        stored: Vec<usize>,
+        model: Vec<usize>,
+    },
+}
+
+/// Sets every variable of `varmap` from `stored` (a resume state's or a checkpoint's
+/// weights, by name); the first variable that is missing or of another shape is reported.
+fn copy_weights<'a>(
+    varmap: &VarMap,
+    stored: impl Fn(&str) -> Option<&'a Tensor>,
+) -> Result<std::result::Result<(), WeightMismatch>> {
+    let vars = varmap.data().lock().unwrap_or_else(|e| e.into_inner());
+    for (name, var) in vars.iter() {
+        let Some(w) = stored(name) else {
+            return Ok(Err(WeightMismatch::Missing(name.clone())));
+        };
+        if w.dims() != var.as_tensor().dims() {
+            return Ok(Err(WeightMismatch::Shape {
+                name: name.clone(),
+                stored: w.dims().to_vec(),
+                model: var.as_tensor().dims().to_vec(),
+            }));
+        }
+        var.set(w)?;
+    }
+    Ok(Ok(()))
+}
+
 /// Everything the loop needs besides the task.
 pub(crate) struct Loop<'a> {
     pub options: &'a TrainOptions,
@@ -224,24 +257,20 @@ impl Loop<'_> {
                 path.display()
             ))
         };
-        let vars = self.varmap.data().lock().unwrap_or_else(|e| e.into_inner());
-        for (name, var) in vars.iter() {
-            let w = ck.tensors.get(name).ok_or_else(|| {
-                init_err(format!(
-                    "it lacks '{name}' (a {} model?)",
-                    self.options.stage.name()
-                ))
-            })?;
-            if w.dims() != var.as_tensor().dims() {
-                return Err(init_err(format!(
-                    "'{name}' is {:?}, this config's is {:?}",
-                    w.dims(),
-                    var.as_tensor().dims()
-                )));
-            }
-            var.set(w)?;
+        match copy_weights(&self.varmap, |name| ck.tensors.get(name))? {
+            Ok(()) => Ok(()),
+            Err(WeightMismatch::Missing(name)) => Err(init_err(format!(
+                "it lacks '{name}' (a {} model?)",
+                self.options.stage.name()
+            ))),
+            Err(WeightMismatch::Shape {
+                name,
+                stored,
+                model,
+            }) => Err(init_err(format!(
+                "'{name}' is {stored:?}, this config's is {model:?}"
+            ))),
         }
-        Ok(())
     }
 
     /// Runs (or resumes) the loop to the end or to `stop_after`.
@@ -278,22 +307,21 @@ impl Loop<'_> {
                         .into(),
                 ));
             }
-            let vars = self.varmap.data().lock().unwrap_or_else(|e| e.into_inner());
-            for (name, var) in vars.iter() {
-                let w = saved
-                    .weights
-                    .get(name)
-                    .ok_or_else(|| resume_err(format!("weights lack '{name}'")))?;
-                if w.dims() != var.as_tensor().dims() {
+            match copy_weights(&self.varmap, |name| saved.weights.get(name))? {
+                Ok(()) => {}
+                Err(WeightMismatch::Missing(name)) => {
+                    return Err(resume_err(format!("weights lack '{name}'")));
+                }
+                Err(WeightMismatch::Shape {
+                    name,
+                    stored,
+                    model,
+                }) => {
                     return Err(resume_err(format!(
-                        "'{name}' is {:?}, the model's is {:?}",
-                        w.dims(),
-                        var.as_tensor().dims()
+                        "'{name}' is {stored:?}, the model's is {model:?}"
                     )));
                 }
-                var.set(w)?;
             }
-            drop(vars);
             adam.load_state(&saved.optimizer, p.adam_step)
                 .map_err(|e| resume_err(e.to_string()))?;
             let mut log = MetricsLog::reopen(&metrics_path, p.metrics_lines)?;

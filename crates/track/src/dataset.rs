@@ -19,7 +19,6 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use hava_io::{ArrayData, NpyArray, PyValue};
 use hava_pose::Similarity;
@@ -90,24 +89,26 @@ fn frame_rms(samples: &[f32], rate: u32, fps: f64, frames: usize) -> Vec<f64> {
         .collect()
 }
 
-fn extract_soundtrack(ffmpeg: &Path, video: &Path, wav: &Path) -> Result<()> {
-    let out = Command::new(ffmpeg)
-        .args(["-v", "error", "-nostdin", "-y", "-i"])
-        .arg(video)
-        .args(["-vn", "-ac", "1", "-ar", "16000", "-c:a", "pcm_s16le"])
-        .arg(wav)
-        .output()
-        .map_err(|e| TrackError::video(video, format!("cannot run {} ({e})", ffmpeg.display())))?;
-    if !out.status.success() {
-        return Err(TrackError::video(
-            video,
-            format!(
-                "no soundtrack ({})",
-                String::from_utf8_lossy(&out.stderr).trim()
-            ),
-        ));
-    }
-    Ok(())
+/// For each frame, the nearest frame with a face (the earlier one on a tie), in one pass;
+/// gaps are filled from it. At least one frame must have a face.
+fn nearest_present(present: &[bool]) -> Vec<usize> {
+    let known: Vec<usize> = (0..present.len()).filter(|&i| present[i]).collect();
+    let mut next = 0;
+    (0..present.len())
+        .map(|i| {
+            while next < known.len() && known[next] < i {
+                next += 1;
+            }
+            let after = known.get(next).copied();
+            let before = next.checked_sub(1).map(|k| known[k]);
+            match (before, after) {
+                (Some(b), Some(a)) if i - b <= a - i => b,
+                (_, Some(a)) => a,
+                (Some(b), None) => b,
+                (None, None) => unreachable!("at least one frame has a face"),
+            }
+        })
+        .collect()
 }
 
 /// One video's faces and poses.
@@ -126,20 +127,12 @@ type QuietFrames = BTreeMap<String, Vec<(f64, Vec<[f32; 3]>)>>;
 /// The tracked faces of `track` (filled), in metres in the canonical frame, and the
 /// rotation vectors relative to the first frame.
 fn faces_and_poses(track: &Track) -> Result<Tracked> {
-    let known: Vec<usize> = (0..track.frames.len())
-        .filter(|&i| track.frames[i].is_some())
-        .collect();
-    let nearest = |i: usize| -> usize {
-        // Gaps take the nearest tracked frame (they are few; see the refusal below).
-        *known
-            .iter()
-            .min_by_key(|&&j| j.abs_diff(i))
-            .expect("at least one tracked frame")
-    };
+    let present: Vec<bool> = track.frames.iter().map(Option::is_some).collect();
+    let source = nearest_present(&present);
     let mut faces = Vec::with_capacity(track.frames.len());
     let mut rotations = Vec::with_capacity(track.frames.len());
-    for i in 0..track.frames.len() {
-        let f = track.frames[nearest(i)].as_ref().expect("a tracked frame");
+    for (i, &from) in source.iter().enumerate() {
+        let f = track.frames[from].as_ref().expect("a tracked frame");
         faces.push(
             f.pose
                 .metric
@@ -161,7 +154,7 @@ fn faces_and_poses(track: &Track) -> Result<Tracked> {
     Ok(Tracked {
         faces,
         poses,
-        filled: track.frames.len() - known.len(),
+        filled: present.iter().filter(|&&p| !p).count(),
     })
 }
 
@@ -231,7 +224,7 @@ pub fn from_videos(
             filled,
         } = faces_and_poses(&track)?;
         let wav = out.join("wav").join(format!("{stem}.wav"));
-        extract_soundtrack(&options.ffmpeg, video, &wav)?;
+        crate::video::extract_soundtrack(&options.ffmpeg, video, &wav)?;
         let audio = hava_audio::load_mono(&wav, None)
             .map_err(|e| TrackError::video(&wav, format!("unreadable soundtrack: {e}")))?;
         let rms = frame_rms(&audio.samples, audio.sample_rate, track.info.fps, n);
@@ -306,4 +299,17 @@ pub fn from_videos(
         filled_frames: filled_total,
         fps,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gaps_take_the_nearest_tracked_frame() {
+        let present = [false, true, false, false, false, true, false];
+        // Frame 3 is as far from 1 as from 5: the earlier one.
+        assert_eq!(nearest_present(&present), vec![1, 1, 1, 1, 5, 5, 5]);
+        assert_eq!(nearest_present(&[true, true]), vec![0, 1]);
+    }
 }

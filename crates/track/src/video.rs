@@ -156,6 +156,28 @@ pub fn probe(path: &Path, ffprobe: &Path) -> Result<VideoInfo> {
     })
 }
 
+/// Writes `video`'s soundtrack to `wav`: mono 16 kHz 16-bit PCM, the rate the speech
+/// features read. An error names the video (no audio stream, ffmpeg missing).
+pub fn extract_soundtrack(ffmpeg: &Path, video: &Path, wav: &Path) -> Result<()> {
+    let out = Command::new(ffmpeg)
+        .args(["-v", "error", "-nostdin", "-y", "-i"])
+        .arg(video)
+        .args(["-vn", "-ac", "1", "-ar", "16000", "-c:a", "pcm_s16le"])
+        .arg(wav)
+        .output()
+        .map_err(|e| TrackError::video(video, format!("cannot run {} ({e})", ffmpeg.display())))?;
+    if !out.status.success() {
+        return Err(TrackError::video(
+            video,
+            format!(
+                "no soundtrack ({})",
+                String::from_utf8_lossy(&out.stderr).trim()
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// Frames of a video, decoded by an ffmpeg child process, in order.
 pub struct Decoder {
     path: PathBuf,

@@ -6,7 +6,6 @@
 use std::collections::BTreeSet;
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
@@ -35,29 +34,6 @@ pub struct EvalVideoArgs {
     /// Cache folder holding the speech model (see `hava setup`).
     #[arg(long)]
     pub cache_dir: Option<PathBuf>,
-}
-
-fn soundtrack(video: &Path, wav: &Path) -> Result<()> {
-    let out = Command::new("ffmpeg")
-        .args(["-v", "error", "-nostdin", "-y", "-i"])
-        .arg(video)
-        .args(["-vn", "-ac", "1", "-ar", "16000"])
-        .arg(wav)
-        .output()
-        .with_context(|| {
-            format!(
-                "{}: cannot run ffmpeg to extract the soundtrack",
-                video.display()
-            )
-        })?;
-    if !out.status.success() {
-        bail!(
-            "{}: no soundtrack ({})",
-            video.display(),
-            String::from_utf8_lossy(&out.stderr).trim()
-        );
-    }
-    Ok(())
 }
 
 fn fmt(v: Option<f64>) -> String {
@@ -109,7 +85,7 @@ pub fn run(args: &EvalVideoArgs) -> Result<()> {
         let video_series = MouthSeries::from_frames(&faces, &video_landmarks, None)?;
 
         let wav = args.out.join(format!("{stem}.wav"));
-        soundtrack(video, &wav)?;
+        hava::track::video::extract_soundtrack(Path::new("ffmpeg"), video, &wav)?;
         let mut options = AnimateOptions::new(&wav);
         options.model = args.model.clone();
         options.pose = PoseSource::None;

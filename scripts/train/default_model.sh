@@ -31,19 +31,21 @@ fi
 "$hava" features "$work/corpus" --backend whisper-base
 
 resume() { [ -f "$1/state.safetensors" ] && echo --resume || true; }
+# warm_restart RUN FROM CORPUS EPOCHS: stage 1 in $work/RUN starting from FROM's best
+# weights (or resuming RUN), lr 3e-4 with the config's cosine decay.
+warm_restart() {
+  local start=(--init "$work/$2/best.safetensors")
+  [ -f "$work/$1/state.safetensors" ] && start=(--resume)
+  "$hava" train stage1 --data "$work/$3" --config "$config" --split-file "$split" \
+    --topology "$face/canonical_face.obj" --rig "$face/rig.toml" \
+    --out "$work/$1" --epochs "$4" --lr 3e-4 "${start[@]}"
+}
 "$hava" train stage1 --data "$work/corpus" --config "$config" --split-file "$split" \
   --topology "$face/canonical_face.obj" --rig "$face/rig.toml" \
   --out "$work/stage1" $(resume "$work/stage1")
 # A warm restart: 10 more epochs from the best weights, lr 3e-4 decayed (cosine) to 1.5e-5.
 # (Held-out: E_vl 1.94 -> 1.90 mm, cross-language 1.86 -> 1.78 mm, closure recall +0.015.)
-if [ -f "$work/stage1-ft/state.safetensors" ]; then
-  restart=(--resume)
-else
-  restart=(--init "$work/stage1/best.safetensors")
-fi
-"$hava" train stage1 --data "$work/corpus" --config "$config" --split-file "$split" \
-  --topology "$face/canonical_face.obj" --rig "$face/rig.toml" \
-  --out "$work/stage1-ft" --epochs 10 --lr 3e-4 "${restart[@]}"
+warm_restart stage1-ft stage1 corpus 10
 # The mouth leads the sound: the same corpus with every viseme 100 ms before its phoneme
 # (the audio is identical, so the features are shared), and 4 more epochs from there. Real
 # lips anticipate; trained without a lead the model's lips trailed a real speaker's by
@@ -53,23 +55,9 @@ if [ ! -f "$work/corpus-lead/synth.json" ]; then
     --out "$work/corpus-lead" --sentences 40 --seed 1 --voices "$voices" --viseme-lead-ms 100
   ln -sfn "$work/corpus/features" "$work/corpus-lead/features"
 fi
-if [ -f "$work/stage1-lead/state.safetensors" ]; then
-  restart=(--resume)
-else
-  restart=(--init "$work/stage1-ft/best.safetensors")
-fi
-"$hava" train stage1 --data "$work/corpus-lead" --config "$config" --split-file "$split" \
-  --topology "$face/canonical_face.obj" --rig "$face/rig.toml" \
-  --out "$work/stage1-lead" --epochs 4 --lr 3e-4 "${restart[@]}"
+warm_restart stage1-lead stage1-ft corpus-lead 4
 # And a second warm restart there (6 epochs): closure recall on the led corpus 0.64 -> 0.72-0.74.
-if [ -f "$work/stage1-lead2/state.safetensors" ]; then
-  restart=(--resume)
-else
-  restart=(--init "$work/stage1-lead/best.safetensors")
-fi
-"$hava" train stage1 --data "$work/corpus-lead" --config "$config" --split-file "$split" \
-  --topology "$face/canonical_face.obj" --rig "$face/rig.toml" \
-  --out "$work/stage1-lead2" --epochs 6 --lr 3e-4 "${restart[@]}"
+warm_restart stage1-lead2 stage1-lead corpus-lead 6
 "$hava" train stage2 --data "$work/corpus" --config "$config" --split-file "$split" \
   --out "$work/stage2" $(resume "$work/stage2")
 

@@ -39,7 +39,7 @@ fn slug(text: &str) -> String {
     s.trim_matches('_').to_string()
 }
 
-fn opt(v: Option<f64>, digits: usize) -> String {
+pub(crate) fn opt(v: Option<f64>, digits: usize) -> String {
     v.map_or_else(|| "-".into(), |v| format!("{v:.digits$}"))
 }
 

@@ -146,6 +146,34 @@ impl VideoPool {
     }
 }
 
+/// The per-clip and pooled results as a Markdown table (`report.md` of `hava eval-video`).
+pub fn markdown_table(clips: &[(String, VideoArticulation)], pooled: &VideoArticulation) -> String {
+    use crate::report::opt;
+    let mut md = String::from(
+        "| clip | frames | gap r | gap r best (lag) | gap amp | width r | width r best (lag) | width amp |\n|---|---|---|---|---|---|---|---|\n",
+    );
+    let lag = |l: Option<i64>| l.map_or("-".into(), |l| l.to_string());
+    let row = |name: &str, a: &VideoArticulation| {
+        format!(
+            "| {name} | {} | {} | {} ({}) | {} | {} | {} ({}) | {} |\n",
+            a.frames,
+            opt(a.gap.correlation, 3),
+            opt(a.gap.best_correlation, 3),
+            lag(a.gap.best_lag_frames),
+            opt(a.gap.amplitude_ratio, 3),
+            opt(a.width.correlation, 3),
+            opt(a.width.best_correlation, 3),
+            lag(a.width.best_lag_frames),
+            opt(a.width.amplitude_ratio, 3),
+        )
+    };
+    for (name, a) in clips {
+        md.push_str(&row(name, a));
+    }
+    md.push_str(&row("**pooled**", pooled));
+    md
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

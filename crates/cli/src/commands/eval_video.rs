@@ -36,10 +36,6 @@ pub struct EvalVideoArgs {
     pub cache_dir: Option<PathBuf>,
 }
 
-fn fmt(v: Option<f64>) -> String {
-    v.map_or("-".into(), |v| format!("{v:.3}"))
-}
-
 pub fn run(args: &EvalVideoArgs) -> Result<()> {
     let models = FaceModels::load(&super::track::default_models_dir()?)?;
     let template_path = hava::animate::template::default_template_path()?;
@@ -128,28 +124,7 @@ pub fn run(args: &EvalVideoArgs) -> Result<()> {
     bar.finish_and_clear();
     let pooled = pool.finish()?;
 
-    let mut md = String::from(
-        "| clip | frames | gap r | gap r best (lag) | gap amp | width r | width r best (lag) | width amp |\n|---|---|---|---|---|---|---|---|\n",
-    );
-    let line = |name: &str, a: &VideoArticulation| {
-        let lag = |l: Option<i64>| l.map_or("-".into(), |l| l.to_string());
-        format!(
-            "| {name} | {} | {} | {} ({}) | {} | {} | {} ({}) | {} |\n",
-            a.frames,
-            fmt(a.gap.correlation),
-            fmt(a.gap.best_correlation),
-            lag(a.gap.best_lag_frames),
-            fmt(a.gap.amplitude_ratio),
-            fmt(a.width.correlation),
-            fmt(a.width.best_correlation),
-            lag(a.width.best_lag_frames),
-            fmt(a.width.amplitude_ratio),
-        )
-    };
-    for (name, a) in &rows {
-        md.push_str(&line(name, a));
-    }
-    md.push_str(&line("**pooled**", &pooled));
+    let md = tracked::markdown_table(&rows, &pooled);
     print!("{md}");
     let report_md = args.out.join("report.md");
     hava::io::atomic::write_atomically(&report_md, |w| w.write_all(md.as_bytes()))

@@ -10,6 +10,17 @@ fn hava(args: &[&str]) -> Output {
         .expect("run hava")
 }
 
+/// `hava ARGS`, which must succeed (its stderr is the failure message).
+fn hava_ok(args: &[&str]) -> Output {
+    let run = hava(args);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    run
+}
+
 fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
@@ -169,17 +180,12 @@ fn track_writes_every_output_of_a_real_clip_and_refuses_a_missing_file() {
         eprintln!("SKIPPED: {} or ffmpeg missing", video.display());
         return;
     }
-    let run = hava(&[
+    hava_ok(&[
         "track",
         video.to_str().unwrap(),
         "--out",
         out.to_str().unwrap(),
     ]);
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
     let clip = out.join("clip06");
     for file in [
         "landmarks.npy",
@@ -227,29 +233,19 @@ fn data_from_video_makes_a_dataset_that_data_check_passes() {
         .unwrap();
     }
     let out = dir.path().join("ds");
-    let run = hava(&[
+    let run = hava_ok(&[
         "data",
         "from-video",
         videos.to_str().unwrap(),
         "--out",
         out.to_str().unwrap(),
     ]);
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
     let stdout = String::from_utf8_lossy(&run.stdout);
     assert!(
         stdout.contains("2 sequences of 1 speaker(s) (obama), 135 frames"),
         "{stdout}"
     );
-    let check = hava(&["data", "check", out.to_str().unwrap(), "--json"]);
-    assert!(
-        check.status.success(),
-        "{}",
-        String::from_utf8_lossy(&check.stderr)
-    );
+    let check = hava_ok(&["data", "check", out.to_str().unwrap(), "--json"]);
     let report: serde_json::Value = serde_json::from_slice(&check.stdout).unwrap();
     assert_eq!(report["verdict"], "pass", "{report}");
     assert_eq!(report["fps"], 29.97, "{report}");
@@ -269,7 +265,7 @@ fn data_from_video_makes_a_dataset_that_data_check_passes() {
 
     // The paper's pose augmentation from the same videos, tracked by hava itself.
     let augmented = dir.path().join("augmented");
-    let run = hava(&[
+    hava_ok(&[
         "augment-pose",
         "--data",
         out.to_str().unwrap(),
@@ -278,11 +274,6 @@ fn data_from_video_makes_a_dataset_that_data_check_passes() {
         "--out",
         augmented.to_str().unwrap(),
     ]);
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
     for name in ["obama_s1", "obama_s2"] {
         assert!(
             augmented.join(format!("video_poses/{name}.npy")).is_file(),

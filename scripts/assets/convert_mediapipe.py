@@ -10,7 +10,7 @@ MediaPipe's geometry pipeline), then checks every converted model against the TF
 interpreter (ai-edge-litert) on random and structured inputs.
 
 Needs (a virtual environment: mediapipe pins numpy < 2):
-    pip install -r scripts/fixtures/requirements-mediapipe.txt \
+    pip install -r scripts/reference/requirements-mediapipe.txt \
         tflite==2.18.0 onnx==1.22.0 onnxruntime==1.32.0 ai-edge-litert==2.4.1
 
 Why a converter of our own: the PyPI converters either need TensorFlow or fail on these

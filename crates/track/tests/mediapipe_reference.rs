@@ -1,5 +1,5 @@
 //! hava-track against MediaPipe's own Face Landmarker (the Python wheel, run by
-//! scripts/fixtures/mediapipe_track.py on the same ffmpeg-decoded frames) on real
+//! scripts/reference/mediapipe_track.py on the same ffmpeg-decoded frames) on real
 //! talking-head video from ../shared/assets/video/obama: landmarks, head pose and
 //! blendshapes, in video mode (tracking and smoothing) and image mode (detection per frame).
 //!
@@ -70,7 +70,7 @@ fn compare(clip: &str, tracking: bool) {
     if !has_mediapipe(&python) {
         return skip(
             &format!(
-                "{} cannot import mediapipe (pip install -r scripts/fixtures/requirements-mediapipe.txt; set HAVA_MEDIAPIPE_PYTHON)",
+                "{} cannot import mediapipe (pip install -r scripts/reference/requirements-mediapipe.txt; set HAVA_MEDIAPIPE_PYTHON)",
                 python.display()
             ),
             "HAVA_REQUIRE_MEDIAPIPE",
@@ -80,7 +80,7 @@ fn compare(clip: &str, tracking: bool) {
     let reference = dir.path().join("reference.npz");
     let mode = if tracking { "video" } else { "image" };
     let status = Command::new(&python)
-        .arg(repo().join("scripts/fixtures/mediapipe_track.py"))
+        .arg(repo().join("scripts/reference/mediapipe_track.py"))
         .args([&task, &video, &reference])
         .arg(mode)
         .status()

@@ -35,6 +35,12 @@ pub enum AnimateError {
         tried
     )]
     NoTemplate { tried: String },
+    /// ARKit output was asked for and the ICT head asset cannot be found.
+    #[error(
+        "no ICT head asset for the ARKit output: looked at {tried}; set $HAVA_ASSETS to a copy of \
+         the repository's assets/ folder, or leave arkit out of --formats"
+    )]
+    NoHead { tried: String },
     /// The template mesh cannot drive the model (no faces, no edges).
     #[error("{}: template mesh: {message}", path.display())]
     Template { path: PathBuf, message: String },
@@ -87,6 +93,8 @@ pub enum AnimateError {
     Rig(#[from] hava_synth::SynthError),
     #[error(transparent)]
     Export(#[from] hava_export::ExportError),
+    #[error("ARKit output: {0}")]
+    Arkit(#[from] hava_arkit::ArkitError),
     #[error(transparent)]
     Render(#[from] hava_render::RenderError),
 }

@@ -31,6 +31,7 @@
 //! # Ok::<(), hava_animate::AnimateError>(())
 //! ```
 
+mod arkit;
 mod error;
 pub mod options;
 mod pipeline;

@@ -21,15 +21,19 @@ pub enum Format {
     Glb,
     /// `OUT/<speech stem>.mp4` with the speech as soundtrack (PNG frames without ffmpeg).
     Mp4,
+    /// `OUT/arkit.json` and `OUT/arkit.csv` (Live Link Face layout): ARKit-52 weights solved
+    /// from the face motion (default-face topology only; `all` skips it for other meshes).
+    Arkit,
 }
 
 impl Format {
-    pub const ALL: [Format; 5] = [
+    pub const ALL: [Format; 6] = [
         Format::Obj,
         Format::Ply,
         Format::Npy,
         Format::Glb,
         Format::Mp4,
+        Format::Arkit,
     ];
 
     pub fn name(self) -> &'static str {
@@ -39,7 +43,13 @@ impl Format {
             Format::Npy => "npy",
             Format::Glb => "glb",
             Format::Mp4 => "mp4",
+            Format::Arkit => "arkit",
         }
+    }
+
+    /// The format names, comma-separated, for messages.
+    pub fn choices() -> String {
+        Format::ALL.map(Format::name).join(", ")
     }
 
     /// Parses a comma-separated list such as `obj,npy,glb` (`all` for every format).
@@ -54,7 +64,8 @@ impl Format {
         }
         if formats.is_empty() {
             return Err(AnimateError::Option(format!(
-                "no output format in {list:?} (choose from obj, ply, npy, glb, mp4)"
+                "no output format in {list:?} (choose from {})",
+                Format::choices()
             )));
         }
         Ok(formats)
@@ -70,7 +81,8 @@ impl FromStr for Format {
             .find(|f| f.name().eq_ignore_ascii_case(s))
             .ok_or_else(|| {
                 AnimateError::Option(format!(
-                    "unknown output format {s:?} (choose from obj, ply, npy, glb, mp4)"
+                    "unknown output format {s:?} (choose from {})",
+                    Format::choices()
                 ))
             })
     }

@@ -21,7 +21,9 @@ use crate::report::{AnimateReport, Output, PoseSummary, Timings};
 use crate::stream::{
     FeatureStream, SAMPLE_RATE, SegmentPlan, Timeline, frame_rows, stage1_windows,
 };
-use crate::template::{default_model_path, default_template_path, find_rig, head_rig};
+use crate::template::{
+    default_head_path, default_model_path, default_template_path, find_rig, head_rig,
+};
 
 /// What a progress callback is told.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -159,6 +161,23 @@ pub fn run(options: &AnimateOptions, progress: &mut dyn FnMut(Progress)) -> Resu
     }
     let n = template.num_vertices();
     let csr = template.neighbours()?;
+    // ARKit weights come from the default face's motion: other meshes skip them under
+    // `all` and fail when they were asked for by name, before any work is done.
+    let mut formats = options.formats.clone();
+    let head_path = if formats.contains(&Format::Arkit) {
+        let path = default_head_path()?;
+        if let Err(why) = crate::arkit::template_fits(&path, &template)? {
+            if formats.len() == Format::ALL.len() {
+                formats.remove(&Format::Arkit);
+                warnings.push(format!("{why}: skipped"));
+            } else {
+                return Err(AnimateError::Option(why));
+            }
+        }
+        Some(path)
+    } else {
+        None
+    };
     let model_path = match &options.model {
         Some(p) => p.clone(),
         None => default_model_path()?,
@@ -368,7 +387,7 @@ pub fn run(options: &AnimateOptions, progress: &mut dyn FnMut(Progress)) -> Resu
     let _ = std::fs::remove_dir_all(&staging.dir);
     std::fs::create_dir_all(&staging.dir)
         .map_err(|e| AnimateError::io(&staging.dir, "cannot create staging folder", e))?;
-    let formats = &options.formats;
+    let formats = &formats;
     let frames = out_tl.frames;
     let face_path = staging.dir.join("face_motion.npy");
     let mut face_writer = NpyStreamWriter::create(&face_path, &[frames, n, 3])?;
@@ -580,6 +599,28 @@ pub fn run(options: &AnimateOptions, progress: &mut dyn FnMut(Progress)) -> Resu
                 total: 1,
             });
         }
+    }
+    if let Some(head_path) = head_path.as_deref()
+        && formats.contains(&Format::Arkit)
+    {
+        progress(Progress {
+            stage: Stage::Export(Format::Arkit),
+            done: 0,
+            total: 1,
+        });
+        outputs.extend(crate::arkit::write_arkit(
+            head_path,
+            &template,
+            &face_path,
+            track.as_ref(),
+            options.fps,
+            &staging.dir,
+        )?);
+        progress(Progress {
+            stage: Stage::Export(Format::Arkit),
+            done: 1,
+            total: 1,
+        });
     }
     if !formats.contains(&Format::Npy) {
         std::fs::remove_file(&face_path)

@@ -22,6 +22,9 @@ pub const DEFAULT_TEMPLATE: &str = "face/canonical_face.obj";
 /// The default checkpoint (stage 1 and PsM), relative to the assets folder.
 pub const DEFAULT_MODEL: &str = "models/default.safetensors";
 
+/// The ICT blendshape head (ARKit basis and landmark correspondence), relative to the assets.
+pub const DEFAULT_HEAD: &str = "ict/ict_head.npz";
+
 /// Candidate assets folders, in search order.
 pub fn asset_dirs() -> Vec<PathBuf> {
     let mut dirs = Vec::new();
@@ -61,6 +64,11 @@ pub fn asset_path(relative: &str) -> std::result::Result<PathBuf, String> {
 /// The default face's path.
 pub fn default_template_path() -> Result<PathBuf> {
     asset_path(DEFAULT_TEMPLATE).map_err(|tried| AnimateError::NoTemplate { tried })
+}
+
+/// The ICT head asset's path.
+pub fn default_head_path() -> Result<PathBuf> {
+    asset_path(DEFAULT_HEAD).map_err(|tried| AnimateError::NoHead { tried })
 }
 
 /// The default checkpoint's path, or the error telling how to get one.

@@ -349,6 +349,19 @@ fn every_format_is_written_and_reads_back() {
             assert!(d < 1e-6, "{dir} frame {i} differs from vertices.npy by {d}");
         }
     }
+    // ARKit weights: one row per frame, in [0, 1], with the head pose's angles.
+    let arkit = hava_arkit::ArkitTrack::read_json(&out.join("arkit.json")).unwrap();
+    assert_eq!((arkit.weights.len(), arkit.fps), (15, 30.0));
+    assert!(
+        arkit
+            .weights
+            .iter()
+            .flatten()
+            .all(|w| (0.0..=1.0).contains(w))
+    );
+    assert_eq!(arkit.head_rotation.as_ref().map(Vec::len), Some(15));
+    let csv = std::fs::read_to_string(out.join("arkit.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 16);
     let glb = out.join("talk.glb");
     let bytes = std::fs::read(&glb).unwrap();
     assert_eq!(&bytes[..4], b"glTF");
@@ -620,4 +633,49 @@ fn head_rigs_come_from_the_template_rig_or_the_default_pivot() {
         .unwrap();
     assert_eq!(w[top], 1.0);
     assert!(head.pivot[1] < mesh.vertices[top][1] && head.pivot[1] > mesh.vertices[lowest][1]);
+}
+
+/// ARKit weights need the default face's topology: `all` skips them for another mesh (with
+/// a warning), naming `arkit` fails before any work.
+#[test]
+fn arkit_needs_the_default_faces_topology() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut grid = Mesh::default();
+    for y in 0..8 {
+        for x in 0..8 {
+            grid.vertices.push([x as f32 * 0.01, y as f32 * 0.01, 0.0]);
+        }
+    }
+    for y in 0..7u32 {
+        for x in 0..7u32 {
+            let i = y * 8 + x;
+            grid.faces.push([i, i + 1, i + 8]);
+            grid.faces.push([i + 1, i + 9, i + 8]);
+        }
+    }
+    let template = dir.path().join("grid.obj");
+    grid.save(&template).unwrap();
+    let model = dir.path().join("grid.safetensors");
+    make_checkpoint(&model, &grid, &tiny_config(), 3, true);
+    let speech = speech_file(dir.path(), "g.wav", 0.4, 2);
+    let out = dir.path().join("out");
+    let mut o = quick_options(&speech, &model, &out);
+    o.template = Some(template);
+    o.formats = Format::parse_list("npy,arkit").unwrap();
+    let err = run(&o, &mut quiet).unwrap_err().to_string();
+    assert!(err.contains("468 vertices") && err.contains("64"), "{err}");
+    assert!(!out.join("vertices.npy").exists());
+    o.formats = Format::ALL.into_iter().collect();
+    o.video.size = 64;
+    o.video.supersample = 1;
+    let report = run(&o, &mut quiet).unwrap();
+    assert!(
+        report
+            .warnings
+            .iter()
+            .any(|w| w.contains("arkit") && w.contains("skipped")),
+        "{:?}",
+        report.warnings
+    );
+    assert!(out.join("vertices.npy").exists() && !out.join("arkit.json").exists());
 }

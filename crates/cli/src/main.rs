@@ -51,6 +51,8 @@ enum Command {
     Model(commands::model::ModelArgs),
     /// Benchmark the inference engine against the generic path and PyTorch.
     Bench(commands::bench::BenchArgs),
+    /// ARKit-52 weights from tracked or animated face motion (compared with MediaPipe's scores).
+    Arkit(commands::arkit::ArkitArgs),
     /// Track faces in talking-head video: landmarks, head pose, blendshapes (MediaPipe in-process).
     Track(commands::track::TrackArgs),
     /// Transcribe speech with Whisper base (checks the speech model).
@@ -98,6 +100,7 @@ fn main() -> ExitCode {
         Command::Model(args) => commands::model::run(&args),
         Command::Bench(args) => commands::bench::run(&args),
         Command::Track(args) => commands::track::run(&args),
+        Command::Arkit(args) => commands::arkit::run(&args),
         Command::Transcribe(args) => commands::transcribe::run(&args),
     };
     match result {

@@ -208,6 +208,80 @@ fn track_writes_every_output_of_a_real_clip_and_refuses_a_missing_file() {
     let csv = std::fs::read_to_string(clip.join("track.csv")).unwrap();
     assert_eq!(csv.lines().count(), 62);
     assert!(csv.lines().next().unwrap().contains("jawOpen"));
+
+    // The tracked face's motion as ARKit weights, against MediaPipe's own scores.
+    let arkit_out = dir.path().join("arkit");
+    hava_ok(&[
+        "arkit",
+        clip.to_str().unwrap(),
+        "--out",
+        arkit_out.to_str().unwrap(),
+    ]);
+    let track = hava::arkit::ArkitTrack::read_json(&arkit_out.join("clip06/arkit.json")).unwrap();
+    assert_eq!(track.weights.len(), 61);
+    let rows: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(arkit_out.join("agreement.json")).unwrap())
+            .unwrap();
+    let jaw = rows
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["name"] == "jawOpen")
+        .unwrap();
+    let r = jaw["correlation"].as_f64().unwrap();
+    eprintln!("clip06 jawOpen: hava vs MediaPipe r {r:.3}");
+    // Measured 0.53 here (pooled over the eight clips 0.58; README "ARKit out").
+    assert!(r > 0.4, "jawOpen agrees with MediaPipe's at r {r:.3}");
+}
+
+/// `hava arkit` on an npy of face motion: a mouth that opens gives jawOpen; a file of the
+/// wrong topology is one error line naming it.
+#[test]
+fn arkit_solves_face_motion_and_refuses_other_topologies() {
+    let dir = tempfile::tempdir().unwrap();
+    let face = hava::mesh::Mesh::load(repo().join("assets/face/canonical_face.obj")).unwrap();
+    let rig = hava::synth::Rig::default_face().unwrap();
+    let resolved = rig.resolve_with_regions(&face.vertices, None).unwrap();
+    let jaw = resolved.group("jaw").dense(face.vertices.len());
+    // 20 frames at rest, 20 with everything below the mouth's seam 8 mm lower.
+    let mut values = Vec::new();
+    for t in 0..40 {
+        for (v, p) in face.vertices.iter().enumerate() {
+            let drop = if t >= 20 { 0.008 * jaw[v] } else { 0.0 };
+            values.extend_from_slice(&[p[0], p[1] - drop, p[2]]);
+        }
+    }
+    let npy = dir.path().join("motion.npy");
+    hava::io::npy::write_f32(&npy, &[40, 468, 3], &values).unwrap();
+    let out = dir.path().join("out");
+    hava_ok(&[
+        "arkit",
+        npy.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--fps",
+        "30",
+    ]);
+    let track = hava::arkit::ArkitTrack::read_json(&out.join("motion/arkit.json")).unwrap();
+    let a = hava::arkit::arkit_index("jawOpen").unwrap();
+    let (rest, open) = (track.weights[5][a], track.weights[39][a]);
+    assert!(open > rest + 0.1, "jawOpen {rest} at rest, {open} opened");
+
+    let wrong = dir.path().join("wrong.npy");
+    hava::io::npy::write_f32(&wrong, &[2, 100, 3], &vec![0.0; 600]).unwrap();
+    let run = hava(&[
+        "arkit",
+        wrong.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!run.status.success());
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    assert!(
+        stderr.contains("wrong.npy") && stderr.contains("468"),
+        "{stderr}"
+    );
 }
 
 #[test]

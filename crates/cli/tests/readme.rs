@@ -30,11 +30,8 @@ fn runs(cmd: &str, arg: &str) -> bool {
 
 #[test]
 fn readme_first_command_animates_real_speech_into_every_format() {
-    let speech = repo().join("../shared/assets/speech/faceformer_test.wav");
-    if !speech.is_file() {
-        eprintln!("SKIPPED: {} not found", speech.display());
-        return;
-    }
+    // Committed with the repository (assets/speech/COPYING): no ../shared needed.
+    let speech = repo().join("assets/speech/arctic_a0007.wav");
     let cache = hava::features::setup::resolve_cache_dir(None).unwrap();
     let whisper =
         hava::features::setup::installed(&hava::features::setup::whisper_base_dir(&cache));
@@ -61,8 +58,8 @@ fn readme_first_command_animates_real_speech_into_every_format() {
     eprintln!("{stdout}");
     assert!(stdout.contains("default.safetensors"), "{stdout}");
 
-    // 11.52 s at 60 fps.
-    let frames = 691;
+    // 4.0 s at 60 fps.
+    let frames = 240;
     for dir in ["obj", "ply"] {
         let n = std::fs::read_dir(out.join(dir)).unwrap().count();
         assert_eq!(n, frames, "{dir}/");
@@ -71,7 +68,27 @@ fn readme_first_command_animates_real_speech_into_every_format() {
         assert!(out.join(npy).is_file(), "{npy}");
     }
 
-    let glb = out.join("faceformer_test.glb");
+    // ARKit weights: the jaw opens and closes, the mouth rounds and spreads.
+    let arkit = hava::arkit::ArkitTrack::read_json(&out.join("arkit.json")).unwrap();
+    assert_eq!(arkit.weights.len(), frames);
+    let series = |name: &str| -> Vec<f32> {
+        let a = hava::arkit::arkit_index(name).unwrap();
+        arkit.weights.iter().map(|w| w[a]).collect()
+    };
+    let spread = |v: &[f32]| -> f32 {
+        let mut s = v.to_vec();
+        s.sort_by(f32::total_cmp);
+        s[s.len() * 95 / 100] - s[s.len() * 5 / 100]
+    };
+    let peak = |v: &[f32]| v.iter().copied().fold(0.0f32, f32::max);
+    assert!(spread(&series("jawOpen")) > 0.15, "jawOpen barely moves");
+    assert!(peak(&series("mouthPucker")) > 0.1, "the mouth never rounds");
+    assert!(
+        peak(&series("mouthStretchLeft")) > 0.1,
+        "the mouth never spreads"
+    );
+
+    let glb = out.join("arctic_a0007.glb");
     let validator = PathBuf::from(
         std::env::var("HAVA_GLTF_VALIDATOR").unwrap_or_else(|_| "/opt/hava-tools".into()),
     );
@@ -110,7 +127,7 @@ fn readme_first_command_animates_real_speech_into_every_format() {
                 "-of",
                 "csv=p=0",
             ])
-            .arg(out.join("faceformer_test.mp4"))
+            .arg(out.join("arctic_a0007.mp4"))
             .output()
             .unwrap();
         let text = String::from_utf8_lossy(&probe.stdout);

@@ -23,6 +23,7 @@
 //! ```
 
 pub mod articulation;
+pub mod blendshapes;
 mod error;
 pub mod evaluate;
 pub mod metrics;

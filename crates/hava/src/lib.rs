@@ -14,6 +14,7 @@
 //! Each module is its own crate so that it can be built, tested and read on its own.
 
 pub use hava_animate as animate;
+pub use hava_arkit as arkit;
 pub use hava_audio as audio;
 pub use hava_augment as augment;
 pub use hava_data as data;

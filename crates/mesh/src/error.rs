@@ -30,6 +30,9 @@ pub enum MeshError {
     /// A mesh in memory breaks an invariant (see `Mesh::validate`).
     #[error("invalid mesh: {message}")]
     Invalid { message: String },
+    /// A numpy file or archive could not be read (the message names it).
+    #[error(transparent)]
+    Data(#[from] hava_io::Error),
     /// Two meshes were expected to share a topology and do not.
     #[error("mesh of the wrong topology: {message}")]
     TopologyMismatch { message: String },

@@ -6,6 +6,7 @@
 //! This crate knows nothing of models, audio or terminals. Every error that concerns a
 //! file names the file ([`MeshError`]).
 
+pub mod blendshape;
 mod error;
 pub mod geometry;
 pub mod info;
@@ -16,6 +17,7 @@ pub mod topology;
 
 use std::path::Path;
 
+pub use blendshape::BlendshapeHead;
 pub use error::{MeshError, Result};
 pub use geometry::{BoundingBox, LikelyUnits};
 pub use info::MeshInfo;

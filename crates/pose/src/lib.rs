@@ -29,6 +29,7 @@
 //! ```
 
 pub mod apply;
+pub mod procrustes;
 pub mod rotation;
 pub mod smoothing;
 pub mod track;
@@ -37,6 +38,7 @@ pub use apply::{
     HeightFalloff, PoseRig, apply_pose, apply_pose_in_place, apply_pose_sequence, default_pivot,
     default_pivot_along,
 };
+pub use procrustes::fit_similarity;
 pub use rotation::{
     Axis, EulerConvention, EulerFrame, Matrix3, Matrix4, Rotation, Similarity, nearest_rotation,
 };

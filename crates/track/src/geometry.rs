@@ -7,7 +7,7 @@
 
 use std::path::Path;
 
-use hava_pose::nearest_rotation;
+use hava_pose::fit_similarity;
 
 use crate::error::{Result, TrackError};
 
@@ -93,7 +93,7 @@ impl Geometry {
         // Second pass: unprojected with the first scale.
         let second = self.scale_of(&unproject(&screen, depth_offset, first))?;
         let metric = unproject(&screen, depth_offset, first * second);
-        let transform = procrustes(&self.canonical, &metric, &self.weights)?;
+        let transform = head_similarity(&self.canonical, &metric, &self.weights)?;
         // The landmarks in the canonical face's frame: the inverse similarity applied.
         let (linear, t) = (
             &transform,
@@ -115,7 +115,7 @@ impl Geometry {
     }
 
     fn scale_of(&self, target: &[[f64; 3]]) -> Result<f64> {
-        let m = procrustes(&self.canonical, target, &self.weights)?;
+        let m = head_similarity(&self.canonical, target, &self.weights)?;
         Ok((m[0][0] * m[0][0] + m[1][0] * m[1][0] + m[2][0] * m[2][0]).sqrt())
     }
 }
@@ -162,85 +162,12 @@ fn unproject(screen: &[[f64; 3]], depth_offset: f64, scale: f64) -> Vec<[f64; 3]
         .collect()
 }
 
-/// The similarity `target ~ s R source + t` minimising the weighted squared error, as a
-/// row-major 4 x 4 matrix.
-pub fn procrustes(
-    source: &[[f64; 3]],
+/// The canonical face's similarity onto measured landmarks ([`fit_similarity`]).
+fn head_similarity(
+    canonical: &[[f64; 3]],
     target: &[[f64; 3]],
     weights: &[f64],
 ) -> Result<[[f64; 4]; 4]> {
-    let total: f64 = weights.iter().sum();
-    let mean = |pts: &[[f64; 3]]| -> [f64; 3] {
-        std::array::from_fn(|k| pts.iter().zip(weights).map(|(p, w)| p[k] * w).sum::<f64>() / total)
-    };
-    let (cs, ct) = (mean(source), mean(target));
-    // Cross-covariance of the centred sets, and the source's spread.
-    let mut cov = [[0.0; 3]; 3];
-    let mut spread = 0.0;
-    for ((s, t), &w) in source.iter().zip(target).zip(weights) {
-        if w == 0.0 {
-            continue;
-        }
-        let ds: [f64; 3] = std::array::from_fn(|k| s[k] - cs[k]);
-        let dt: [f64; 3] = std::array::from_fn(|k| t[k] - ct[k]);
-        for r in 0..3 {
-            for c in 0..3 {
-                cov[r][c] += w * dt[r] * ds[c];
-            }
-        }
-        spread += w * (ds[0] * ds[0] + ds[1] * ds[1] + ds[2] * ds[2]);
-    }
-    let rotation = nearest_rotation(cov)
-        .map_err(|e| TrackError::Invalid(format!("landmarks give no head pose: {e}")))?;
-    // s = trace(R^T C) / spread.
-    let mut trace = 0.0;
-    for r in 0..3 {
-        for c in 0..3 {
-            trace += rotation[r][c] * cov[r][c];
-        }
-    }
-    let scale = trace / spread;
-    let mut m = [[0.0; 4]; 4];
-    for r in 0..3 {
-        let rotated_mean: f64 = (0..3).map(|c| rotation[r][c] * cs[c]).sum();
-        for c in 0..3 {
-            m[r][c] = scale * rotation[r][c];
-        }
-        m[r][3] = ct[r] - scale * rotated_mean;
-    }
-    m[3][3] = 1.0;
-    Ok(m)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use hava_pose::Rotation;
-
-    #[test]
-    fn procrustes_recovers_a_similarity() {
-        let source: Vec<[f64; 3]> = (0..20)
-            .map(|i| {
-                let t = i as f64;
-                [t.sin() * 3.0, (t * 0.7).cos() * 2.0, (t * 1.3).sin()]
-            })
-            .collect();
-        let weights: Vec<f64> = (0..20).map(|i| 0.5 + (i % 3) as f64).collect();
-        let r = Rotation::from_rotvec([0.2, -0.4, 0.1]).to_matrix();
-        let target: Vec<[f64; 3]> = source
-            .iter()
-            .map(|p| {
-                std::array::from_fn(|k| {
-                    1.7 * (0..3).map(|c| r[k][c] * p[c]).sum::<f64>() + [1.0, -2.0, 30.0][k]
-                })
-            })
-            .collect();
-        let m = procrustes(&source, &target, &weights).unwrap();
-        for k in 0..3 {
-            for c in 0..3 {
-                assert!((m[k][c] - 1.7 * r[k][c]).abs() < 1e-9);
-            }
-        }
-        assert!((m[2][3] - 30.0).abs() < 1e-9);
-    }
+    fit_similarity(canonical, target, weights)
+        .map_err(|e| TrackError::Invalid(format!("landmarks give no head pose: {e}")))
 }

@@ -1,6 +1,7 @@
 //! One module per subcommand.
 
 pub mod animate;
+pub mod arkit;
 pub mod augment;
 pub mod bench;
 pub mod data;

@@ -1,0 +1,429 @@
+//! A blendshape head: a neutral mesh, named expression shapes (sparse deltas), identity
+//! modes (dense deltas), and the default face's 468 vertices as points on its surface.
+//!
+//! The one head of this kind today is ICT-FaceKit's Face Model Light (`assets/ict/`,
+//! derived by `scripts/assets/convert_ict.py`; its 53 expression shapes carry ARKit names).
+//! A shape is `neutral + sum_i id_i * identity_i + sum_k w_k * expression_k`, as ICT's own
+//! face model evaluates it. Through the landmark correspondence every shape also gives the
+//! 468 positions of the default face's topology, the hub the rest of hava works on.
+
+use std::path::{Path, PathBuf};
+
+use hava_io::{NpyArray, NpzReader};
+use serde::Deserialize;
+
+use crate::Mesh;
+use crate::error::{MeshError, Result};
+
+/// File name of the arrays; the metadata is the `.json` beside it.
+pub const HEAD_NPZ: &str = "ict_head.npz";
+pub const HEAD_JSON: &str = "ict_head.json";
+
+/// One expression shape: the vertices it moves and their displacement (metres).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SparseShape {
+    pub name: String,
+    pub vertices: Vec<u32>,
+    pub deltas: Vec<[f32; 3]>,
+}
+
+/// A render material: a name and a diffuse colour (linear RGB in 0..1).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct Material {
+    pub name: String,
+    pub colour: [f32; 3],
+}
+
+/// A named range of vertices (inclusive), as ICT's README tables list the head's parts.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct Part {
+    pub name: String,
+    pub first: u32,
+    pub last: u32,
+}
+
+/// Points on a mesh's surface: triangle `triangles[i]` of the head's faces at barycentric
+/// coordinates `barycentric[i]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SurfacePoints {
+    pub triangles: Vec<u32>,
+    pub barycentric: Vec<[f32; 3]>,
+}
+
+/// A loaded blendshape head (see the module documentation).
+#[derive(Debug, Clone)]
+pub struct BlendshapeHead {
+    pub name: String,
+    /// The neutral head (metres); `mesh.faces` are its triangles.
+    pub mesh: Mesh,
+    /// One material index per triangle of `mesh.faces`.
+    pub triangle_material: Vec<u8>,
+    pub materials: Vec<Material>,
+    pub parts: Vec<Part>,
+    pub expressions: Vec<SparseShape>,
+    /// Identity modes, each a displacement of every vertex (metres); weights ~ N(0, 1).
+    pub identities: Vec<Vec<[f32; 3]>>,
+    /// The default face's vertices (468) on this head's surface.
+    pub landmarks: SurfacePoints,
+    /// The head's own Multi-PIE 68-point landmark vertices.
+    pub multipie68: Vec<u32>,
+    /// The default face's 68-point subset: each point the mean of two of its vertices.
+    pub mediapipe68: Vec<[u32; 2]>,
+}
+
+#[derive(Deserialize)]
+struct Meta {
+    name: String,
+    vertices: usize,
+    expressions: Vec<String>,
+    materials: Vec<Material>,
+    parts: Vec<Part>,
+}
+
+fn bad(path: &Path, message: impl Into<String>) -> MeshError {
+    MeshError::format(path, message)
+}
+
+/// Reads array `name` with the given rank-`shape` check (`None` = any length there).
+fn read_array(
+    npz: &mut NpzReader,
+    path: &Path,
+    name: &str,
+    shape: &[Option<usize>],
+) -> Result<NpyArray> {
+    let array = npz.read(name)?;
+    let ok = array.shape().len() == shape.len()
+        && array
+            .shape()
+            .iter()
+            .zip(shape)
+            .all(|(&got, want)| want.is_none_or(|w| w == got));
+    if !ok {
+        return Err(bad(
+            path,
+            format!(
+                "array {name} has shape {:?}, expected {shape:?}",
+                array.shape()
+            ),
+        ));
+    }
+    Ok(array)
+}
+
+fn floats(array: &NpyArray, path: &Path, name: &str) -> Result<Vec<f32>> {
+    let values = array.to_f32_vec()?;
+    if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+        return Err(bad(
+            path,
+            format!("array {name} holds a non-finite value at {i}"),
+        ));
+    }
+    Ok(values)
+}
+
+fn indices(array: &NpyArray, path: &Path, name: &str, below: usize) -> Result<Vec<u32>> {
+    let values = array.to_i64_vec()?;
+    values
+        .iter()
+        .map(|&v| {
+            if v < 0 || v as u64 >= below as u64 {
+                Err(bad(
+                    path,
+                    format!("array {name} holds index {v}, not below {below}"),
+                ))
+            } else {
+                Ok(v as u32)
+            }
+        })
+        .collect()
+}
+
+fn triples(values: &[f32]) -> Vec<[f32; 3]> {
+    values.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()
+}
+
+impl BlendshapeHead {
+    /// Loads `ict_head.npz` and the `ict_head.json` beside it (`path` may name the npz or
+    /// its folder). Every array is checked: shapes, index ranges, finite values.
+    pub fn load(path: &Path) -> Result<Self> {
+        let npz_path: PathBuf = if path.is_dir() {
+            path.join(HEAD_NPZ)
+        } else {
+            path.to_path_buf()
+        };
+        let json_path = npz_path.with_extension("json");
+        let text = std::fs::read_to_string(&json_path).map_err(|e| MeshError::io(&json_path, e))?;
+        let meta: Meta = serde_json::from_str(&text)
+            .map_err(|e| bad(&json_path, format!("invalid head metadata: {e}")))?;
+        let mut npz = NpzReader::open(&npz_path)?;
+        let p = npz_path.as_path();
+        let v = meta.vertices;
+        let n_expr = meta.expressions.len();
+
+        let neutral = triples(&floats(
+            &read_array(&mut npz, p, "neutral", &[Some(v), Some(3)])?,
+            p,
+            "neutral",
+        )?);
+        let tri = indices(
+            &read_array(&mut npz, p, "triangles", &[None, Some(3)])?,
+            p,
+            "triangles",
+            v,
+        )?;
+        let faces: Vec<[u32; 3]> = tri.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+        let triangle_material = indices(
+            &read_array(&mut npz, p, "triangle_material", &[Some(faces.len())])?,
+            p,
+            "triangle_material",
+            meta.materials.len(),
+        )?
+        .into_iter()
+        .map(|m| m as u8)
+        .collect();
+
+        let offsets = indices(
+            &read_array(&mut npz, p, "expression_offsets", &[Some(n_expr + 1)])?,
+            p,
+            "expression_offsets",
+            usize::MAX,
+        )?;
+        let ex_vertices = indices(
+            &read_array(&mut npz, p, "expression_vertices", &[None])?,
+            p,
+            "expression_vertices",
+            v,
+        )?;
+        let nnz = ex_vertices.len();
+        let ex_deltas = floats(
+            &read_array(&mut npz, p, "expression_deltas", &[Some(nnz), Some(3)])?,
+            p,
+            "expression_deltas",
+        )?;
+        let ex_scale = floats(
+            &read_array(&mut npz, p, "expression_scale", &[Some(n_expr)])?,
+            p,
+            "expression_scale",
+        )?;
+        if offsets.first() != Some(&0)
+            || offsets.last().map(|&o| o as usize) != Some(nnz)
+            || offsets.windows(2).any(|w| w[0] > w[1])
+        {
+            return Err(bad(
+                p,
+                format!("expression_offsets must rise from 0 to {nnz} (the sparse entries)"),
+            ));
+        }
+        let expressions = meta
+            .expressions
+            .iter()
+            .enumerate()
+            .map(|(k, name)| {
+                let (a, b) = (offsets[k] as usize, offsets[k + 1] as usize);
+                SparseShape {
+                    name: name.clone(),
+                    vertices: ex_vertices[a..b].to_vec(),
+                    deltas: ex_deltas[3 * a..3 * b]
+                        .chunks_exact(3)
+                        .map(|c| [c[0] * ex_scale[k], c[1] * ex_scale[k], c[2] * ex_scale[k]])
+                        .collect(),
+                }
+            })
+            .collect();
+
+        let id_array = read_array(&mut npz, p, "identity_deltas", &[None, Some(v), Some(3)])?;
+        let n_id = id_array.shape()[0];
+        let id_values = floats(&id_array, p, "identity_deltas")?;
+        let id_scale = floats(
+            &read_array(&mut npz, p, "identity_scale", &[Some(n_id)])?,
+            p,
+            "identity_scale",
+        )?;
+        let identities = id_values
+            .chunks_exact(3 * v.max(1))
+            .zip(&id_scale)
+            .map(|(mode, &s)| {
+                mode.chunks_exact(3)
+                    .map(|c| [c[0] * s, c[1] * s, c[2] * s])
+                    .collect()
+            })
+            .collect();
+
+        let lm_tri = indices(
+            &read_array(&mut npz, p, "landmark_triangle", &[None])?,
+            p,
+            "landmark_triangle",
+            faces.len(),
+        )?;
+        let lm_bary = triples(&floats(
+            &read_array(
+                &mut npz,
+                p,
+                "landmark_barycentric",
+                &[Some(lm_tri.len()), Some(3)],
+            )?,
+            p,
+            "landmark_barycentric",
+        )?);
+        if let Some(i) = lm_bary
+            .iter()
+            .position(|b| (b[0] + b[1] + b[2] - 1.0).abs() > 1e-3 || b.iter().any(|&x| x < -1e-4))
+        {
+            return Err(bad(
+                p,
+                format!("landmark {i}'s barycentric coordinates are not a point on its triangle"),
+            ));
+        }
+        let multipie68 = indices(
+            &read_array(&mut npz, p, "multipie68_vertices", &[Some(68)])?,
+            p,
+            "multipie68_vertices",
+            v,
+        )?;
+        let mp68 = indices(
+            &read_array(&mut npz, p, "mediapipe68", &[Some(68), Some(2)])?,
+            p,
+            "mediapipe68",
+            lm_tri.len(),
+        )?;
+        let mediapipe68 = mp68.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
+        for part in &meta.parts {
+            if part.first > part.last || part.last as usize >= v {
+                return Err(bad(
+                    &json_path,
+                    format!(
+                        "part {} spans {}..={}, outside the {v} vertices",
+                        part.name, part.first, part.last
+                    ),
+                ));
+            }
+        }
+
+        let mesh = Mesh {
+            vertices: neutral,
+            faces,
+            ..Mesh::default()
+        };
+        Ok(Self {
+            name: meta.name,
+            mesh,
+            triangle_material,
+            materials: meta.materials,
+            parts: meta.parts,
+            expressions,
+            identities,
+            landmarks: SurfacePoints {
+                triangles: lm_tri,
+                barycentric: lm_bary,
+            },
+            multipie68,
+            mediapipe68,
+        })
+    }
+
+    pub fn vertex_count(&self) -> usize {
+        self.mesh.vertices.len()
+    }
+
+    /// The index of the expression called `name`.
+    pub fn expression_index(&self, name: &str) -> Option<usize> {
+        self.expressions.iter().position(|e| e.name == name)
+    }
+
+    /// `neutral + sum identity[i] * identity_i` (missing weights are 0, extra ones an error).
+    pub fn identity_shape(&self, identity: &[f32]) -> Result<Vec<[f32; 3]>> {
+        if identity.len() > self.identities.len() {
+            return Err(MeshError::invalid(format!(
+                "{} identity weights given; the head has {} identity modes",
+                identity.len(),
+                self.identities.len()
+            )));
+        }
+        let mut out = self.mesh.vertices.clone();
+        for (mode, &w) in self.identities.iter().zip(identity) {
+            if w == 0.0 {
+                continue;
+            }
+            for (o, d) in out.iter_mut().zip(mode) {
+                for k in 0..3 {
+                    o[k] += w * d[k];
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// Adds `sum weights[k] * expression_k` to `base` (one weight per expression).
+    pub fn add_expression(&self, base: &mut [[f32; 3]], weights: &[f32]) -> Result<()> {
+        if weights.len() != self.expressions.len() || base.len() != self.vertex_count() {
+            return Err(MeshError::invalid(format!(
+                "{} expression weights for {} vertices; the head has {} expressions and {} vertices",
+                weights.len(),
+                base.len(),
+                self.expressions.len(),
+                self.vertex_count()
+            )));
+        }
+        for (shape, &w) in self.expressions.iter().zip(weights) {
+            if w == 0.0 {
+                continue;
+            }
+            for (&v, d) in shape.vertices.iter().zip(&shape.deltas) {
+                let o = &mut base[v as usize];
+                for k in 0..3 {
+                    o[k] += w * d[k];
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The default face's 468 vertex positions on the head shape `vertices`.
+    pub fn landmarks(&self, vertices: &[[f32; 3]]) -> Vec<[f32; 3]> {
+        self.sample(vertices, &self.landmarks)
+    }
+
+    /// Points on the surface of the head shape `vertices`.
+    pub fn sample(&self, vertices: &[[f32; 3]], points: &SurfacePoints) -> Vec<[f32; 3]> {
+        points
+            .triangles
+            .iter()
+            .zip(&points.barycentric)
+            .map(|(&t, b)| {
+                let f = self.mesh.faces[t as usize];
+                let mut p = [0.0f32; 3];
+                for (corner, &bw) in f.iter().zip(b) {
+                    let v = vertices[*corner as usize];
+                    for k in 0..3 {
+                        p[k] += bw * v[k];
+                    }
+                }
+                p
+            })
+            .collect()
+    }
+
+    /// Each expression's displacement of the 468 landmarks (the shapes are linear, so this
+    /// is exact for any weights): `[expression][landmark]`.
+    pub fn landmark_expression_basis(&self) -> Vec<Vec<[f32; 3]>> {
+        let zero = vec![[0.0f32; 3]; self.vertex_count()];
+        self.expressions
+            .iter()
+            .map(|shape| {
+                let mut delta = zero.clone();
+                for (&v, d) in shape.vertices.iter().zip(&shape.deltas) {
+                    delta[v as usize] = *d;
+                }
+                self.landmarks(&delta)
+            })
+            .collect()
+    }
+
+    /// The vertex range of the part called `name`.
+    pub fn part(&self, name: &str) -> Option<std::ops::RangeInclusive<u32>> {
+        self.parts
+            .iter()
+            .find(|p| p.name == name)
+            .map(|p| p.first..=p.last)
+    }
+}

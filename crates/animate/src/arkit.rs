@@ -4,10 +4,12 @@
 
 use std::path::Path;
 
-use hava_arkit::{ArkitSolver, ArkitTrack, SolverOptions, arkit_index};
-use hava_export::{FrameSource, NpyFrames};
+use hava_arkit::{
+    ARKIT_NAMES, ArkitSolver, ArkitTrack, SolverOptions, arkit_index, head_shapes_for,
+};
+use hava_export::{BlendshapeGlb, FrameSource, HeadPose, NpyFrames, write_blendshape_glb};
 use hava_mesh::{BlendshapeHead, Mesh};
-use hava_pose::{Axis, EulerConvention, EulerFrame, PoseTrack, Rotation};
+use hava_pose::{Axis, EulerConvention, EulerFrame, Rotation};
 use hava_render::{Chart, Series};
 
 use crate::error::Result;
@@ -21,15 +23,31 @@ const YAW_PITCH_ROLL: EulerConvention = EulerConvention {
     frame: EulerFrame::Intrinsic,
 };
 
-/// Solves and writes `arkit.json` and `arkit.csv` into `dir`.
-pub(crate) fn write_arkit(
-    head_path: &Path,
-    template: &Mesh,
-    face_motion: &Path,
-    pose: Option<&PoseTrack>,
-    fps: f64,
-    dir: &Path,
-) -> Result<Vec<Output>> {
+/// Where [`write_arkit`] reads and writes.
+pub(crate) struct ArkitJob<'a> {
+    pub head_path: &'a Path,
+    pub template: &'a Mesh,
+    pub face_motion: &'a Path,
+    pub pose: Option<&'a HeadPose>,
+    pub fps: f64,
+    pub dir: &'a Path,
+    /// The speech file's stem (the GLB's name) and file name (its extras).
+    pub stem: &'a str,
+    pub audio: Option<&'a str>,
+}
+
+/// Solves and writes `arkit.json`, `arkit.csv`, `arkit.png` and the ICT head driven by the
+/// weights, `<stem>_ict.glb` (the 52 ARKit-named morph targets, the head pose).
+pub(crate) fn write_arkit(job: &ArkitJob) -> Result<Vec<Output>> {
+    let ArkitJob {
+        head_path,
+        template,
+        face_motion,
+        pose,
+        fps,
+        dir,
+        ..
+    } = *job;
     let head = BlendshapeHead::load(head_path)?;
     let metres = template.likely_units().metres_per_unit().unwrap_or(1.0) as f32;
     let in_metres =
@@ -47,8 +65,8 @@ pub(crate) fn write_arkit(
         frames.push(in_metres(&frame));
     }
     let weights = solver.solve(&frames)?;
-    let head_rotation = pose.map(|track| {
-        track
+    let head_rotation = pose.map(|pose| {
+        pose.track
             .rotvecs()
             .iter()
             .map(|&r| {
@@ -78,8 +96,18 @@ pub(crate) fn write_arkit(
         solver.rest_rms_mm(),
         peak_jaw
     );
+    let glb_path = dir.join(format!("{}_ict.glb", job.stem));
+    let bytes = write_head_glb(&head, &solver, &track, pose, metres, job.audio, &glb_path)?;
     Ok(vec![
         Output::new(Format::Arkit, json, &note),
+        Output::new(
+            Format::Arkit,
+            glb_path,
+            &format!(
+                "the ICT head with the 52 ARKit-named morph targets, animated ({:.1} MB)",
+                bytes as f64 / 1e6
+            ),
+        ),
         Output::new(
             Format::Arkit,
             csv,
@@ -87,6 +115,60 @@ pub(crate) fn write_arkit(
         ),
         Output::new(Format::Arkit, picture, "the mouth's weights over time"),
     ])
+}
+
+/// Render-only overlays of ICT's eyes (Unreal's eye shading), left out of the GLB.
+const OVERLAY_MATERIALS: [&str; 3] = ["M_EyeOcclusion", "M_EyeBlend", "M_LacrimalFluid"];
+
+/// The ICT head driven by the solved weights, as a GLB with ARKit-named targets.
+fn write_head_glb(
+    head: &BlendshapeHead,
+    solver: &ArkitSolver,
+    track: &ArkitTrack,
+    pose: Option<&HeadPose>,
+    metres: f32,
+    audio: Option<&str>,
+    path: &Path,
+) -> Result<u64> {
+    let names: Vec<&str> = head.expressions.iter().map(|e| e.name.as_str()).collect();
+    let n = head.vertex_count();
+    let targets: Vec<(String, Vec<[f32; 3]>)> = ARKIT_NAMES
+        .iter()
+        .map(|name| {
+            let mut delta = vec![[0.0f32; 3]; n];
+            for s in head_shapes_for(name, &names) {
+                let shape = &head.expressions[s];
+                for (&v, d) in shape.vertices.iter().zip(&shape.deltas) {
+                    for k in 0..3 {
+                        delta[v as usize][k] += d[k];
+                    }
+                }
+            }
+            (name.to_string(), delta)
+        })
+        .collect();
+    let materials: Vec<(String, Option<[f32; 3]>)> = head
+        .materials
+        .iter()
+        .map(|m| {
+            let drawn = !OVERLAY_MATERIALS.contains(&m.name.as_str());
+            (m.name.clone(), drawn.then_some(m.colour))
+        })
+        .collect();
+    let weights: Vec<Vec<f32>> = track.weights.iter().map(|w| w.to_vec()).collect();
+    let pivot = pose.map(|p| solver.template_to_head(p.pivot.map(|x| x * metres)));
+    let glb = BlendshapeGlb {
+        vertices: &head.mesh.vertices,
+        triangles: &head.mesh.faces,
+        triangle_material: &head.triangle_material,
+        materials: &materials,
+        targets: &targets,
+        weights: &weights,
+        fps: track.fps,
+        pose: pose.zip(pivot).map(|(p, c)| (c, p.track.rotvecs())),
+        audio,
+    };
+    Ok(write_blendshape_glb(&glb, path)?)
 }
 
 /// The mouth's weights over time (left/right pairs averaged).

@@ -608,14 +608,20 @@ pub fn run(options: &AnimateOptions, progress: &mut dyn FnMut(Progress)) -> Resu
             done: 0,
             total: 1,
         });
-        outputs.extend(crate::arkit::write_arkit(
+        let audio = options
+            .speech
+            .file_name()
+            .map(|s| s.to_string_lossy().into_owned());
+        outputs.extend(crate::arkit::write_arkit(&crate::arkit::ArkitJob {
             head_path,
-            &template,
-            &face_path,
-            track.as_ref(),
-            options.fps,
-            &staging.dir,
-        )?);
+            template: &template,
+            face_motion: &face_path,
+            pose: head_pose.as_ref(),
+            fps: options.fps,
+            dir: &staging.dir,
+            stem: &stem,
+            audio: audio.as_deref(),
+        })?);
         progress(Progress {
             stage: Stage::Export(Format::Arkit),
             done: 1,

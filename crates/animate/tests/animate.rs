@@ -362,6 +362,18 @@ fn every_format_is_written_and_reads_back() {
     assert_eq!(arkit.head_rotation.as_ref().map(Vec::len), Some(15));
     let csv = std::fs::read_to_string(out.join("arkit.csv")).unwrap();
     assert_eq!(csv.lines().count(), 16);
+    // The ICT head those weights drive: 52 ARKit-named morph targets, validator-clean.
+    let ict = out.join("talk_ict.glb");
+    let bytes = std::fs::read(&ict).unwrap();
+    let json_len = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
+    let gltf: serde_json::Value = serde_json::from_slice(&bytes[20..20 + json_len]).unwrap();
+    let names = gltf["meshes"][0]["extras"]["targetNames"]
+        .as_array()
+        .unwrap()
+        .clone();
+    assert_eq!(names.len(), 52);
+    assert_eq!(names[17], "jawOpen");
+    validate_glb(&ict);
     let glb = out.join("talk.glb");
     let bytes = std::fs::read(&glb).unwrap();
     assert_eq!(&bytes[..4], b"glTF");

@@ -101,6 +101,8 @@ pub struct ArkitSolver {
     rest_weights: Vec<f64>,
     /// How far the head's best identity stays from the template (mm, RMS).
     rest_rms_mm: f64,
+    /// Head frame -> template frame (row-major 4 x 4, metres).
+    head_to_template: [[f64; 4]; 4],
 }
 
 fn flatten_mm(points: &[[f32; 3]]) -> Vec<f64> {
@@ -222,10 +224,12 @@ impl ArkitSolver {
         let mut shape = neutral.clone();
         let (mut identity_rest, mut basis) = (Vec::new(), Vec::new());
         let (mut neutral_rest, mut up_axis) = (Vec::new(), [0.0; 3]);
+        let mut head_to_template = [[0.0; 4]; 4];
         for _ in 0..4 {
             let similarity = fit_similarity(&shape, &template_m, &fit_weight).map_err(|e| {
                 ArkitError::Invalid(format!("cannot align the head to the template: {e}"))
             })?;
+            head_to_template = similarity;
             let linear = |d: &[[f64; 3]]| -> Vec<f64> {
                 d.iter()
                     .flat_map(|p| {
@@ -320,7 +324,18 @@ impl ArkitSolver {
             rest,
             rest_weights,
             rest_rms_mm,
+            head_to_template,
         })
+    }
+
+    /// A point of the template's frame (metres) in the head's frame: where, for example,
+    /// the template's head-pose pivot lies on the head.
+    pub fn template_to_head(&self, p: [f32; 3]) -> [f32; 3] {
+        let m = &self.head_to_template;
+        // m = [s R | t]: the inverse is R^T (p - t) / s, with s^2 the squared column norm.
+        let s2: f64 = (0..3).map(|r| m[r][0] * m[r][0]).sum();
+        let d: [f64; 3] = std::array::from_fn(|r| f64::from(p[r]) - m[r][3]);
+        std::array::from_fn(|c| ((0..3).map(|r| m[r][c] * d[r]).sum::<f64>() / s2) as f32)
     }
 
     /// The ARKit indices the solver can move (the others stay 0).

@@ -112,6 +112,19 @@ fn readme_first_command_animates_real_speech_into_every_format() {
             check.status.success() && text.contains(" 0 errors, 0 warnings"),
             "{text}"
         );
+        let ict = out.join("arctic_a0007_ict.glb");
+        let check = Command::new("node")
+            .arg(repo().join("scripts/validate_gltf.mjs"))
+            .arg("--no-warnings")
+            .arg(&ict)
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&check.stdout).into_owned()
+            + &String::from_utf8_lossy(&check.stderr);
+        assert!(
+            check.status.success() && text.contains(" 0 errors, 0 warnings"),
+            "{text}"
+        );
     }
 
     if require(

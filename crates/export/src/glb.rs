@@ -273,77 +273,14 @@ pub fn write_glb(
         }],
         weights: (k > 0).then_some(rest_weights),
     });
-    let head = json::Index::<json::Node>::new(1);
-    let pivot_node = doc.root.push(json::Node {
-        children: Some(vec![head]),
-        name: Some("head_pivot".to_string()),
-        translation: pivot,
-        ..Default::default()
-    });
-    let head_node = doc.root.push(json::Node {
-        mesh: Some(mesh),
-        name: Some("head".to_string()),
-        translation: pivot.map(|c| c.map(|x| -x)),
-        ..Default::default()
-    });
-    debug_assert_eq!(head_node, head);
-
-    let mut samplers = Vec::new();
-    let mut channels = Vec::new();
-    if k > 0 || rotations.is_some() {
-        let input = doc.scalar_accessor(&times, true, "time");
-        let mut channel = |output: json::Index<json::Accessor>, node, property| {
-            samplers.push(json::animation::Sampler {
-                extensions: None,
-                extras: None,
-                input,
-                interpolation: Checked::Valid(json::animation::Interpolation::Linear),
-                output,
-            });
-            channels.push(json::animation::Channel {
-                sampler: json::Index::new(samplers.len() as u32 - 1),
-                target: json::animation::Target {
-                    extensions: None,
-                    extras: None,
-                    node,
-                    path: Checked::Valid(property),
-                },
-                extensions: None,
-                extras: None,
-            });
-        };
-        if k > 0 {
-            let output = doc.scalar_accessor(&weights, false, "morph_weights");
-            channel(
-                output,
-                head_node,
-                json::animation::Property::MorphTargetWeights,
-            );
-        }
-        if let Some(rotations) = &rotations {
-            let output = doc.vec4_accessor(rotations, "head_rotation");
-            channel(output, pivot_node, json::animation::Property::Rotation);
-        }
-        doc.root.animations.push(json::Animation {
-            extensions: None,
-            extras: None,
-            channels,
-            name: Some("talking".to_string()),
-            samplers,
-        });
-    }
-    let scene = doc.root.push(json::Scene {
-        extensions: None,
-        extras: raw(&extras)?,
-        name: Some("hava".to_string()),
-        nodes: vec![pivot_node],
-    });
-    doc.root.scene = Some(scene);
-    doc.root.asset = json::Asset {
-        generator: Some(format!("hava-export {}", env!("CARGO_PKG_VERSION"))),
-        extras: raw(&extras)?,
-        ..Default::default()
-    };
+    doc.head_scene(
+        mesh,
+        pivot,
+        &times,
+        (k > 0).then_some(weights.as_slice()),
+        rotations.as_deref(),
+        &extras,
+    )?;
     let bytes = doc.into_glb(path)?;
     write_bytes_atomically(path, &bytes, true)?;
 
@@ -390,7 +327,7 @@ fn check_options(options: &GlbOptions, path: &Path) -> Result<()> {
 
 /// Unit quaternions `[x, y, z, w]` per frame, each on the same hemisphere as the previous
 /// one so that slerp between keys takes the short way.
-fn quaternion_keys(rotvecs: &[[f64; 3]]) -> Vec<[f32; 4]> {
+pub(crate) fn quaternion_keys(rotvecs: &[[f64; 3]]) -> Vec<[f32; 4]> {
     let mut previous = [0.0, 0.0, 0.0, 1.0];
     rotvecs
         .iter()
@@ -407,7 +344,7 @@ fn quaternion_keys(rotvecs: &[[f64; 3]]) -> Vec<[f32; 4]> {
         .collect()
 }
 
-fn raw(value: &Value) -> Result<json::Extras> {
+pub(crate) fn raw(value: &Value) -> Result<json::Extras> {
     let text = serde_json::to_string(value).map_err(|e| {
         ExportError::InvalidAnimation(format!("cannot encode the glTF extras: {e}"))
     })?;
@@ -475,8 +412,8 @@ impl VertexLayout {
 
 /// The glTF JSON being built and its binary buffer.
 #[derive(Default)]
-struct Document {
-    root: json::Root,
+pub(crate) struct Document {
+    pub(crate) root: json::Root,
     bin: Vec<u8>,
 }
 
@@ -533,7 +470,11 @@ impl Document {
         })
     }
 
-    fn vec3_attribute(&mut self, values: &[[f32; 3]], name: &str) -> json::Index<json::Accessor> {
+    pub(crate) fn vec3_attribute(
+        &mut self,
+        values: &[[f32; 3]],
+        name: &str,
+    ) -> json::Index<json::Accessor> {
         let bounds = component_bounds(values.iter().map(|v| v.as_slice()), 3);
         self.accessor(
             &f32_bytes(values.as_flattened()),
@@ -558,7 +499,11 @@ impl Document {
         )
     }
 
-    fn indices(&mut self, indices: &[u32], vertex_count: usize) -> json::Index<json::Accessor> {
+    pub(crate) fn indices(
+        &mut self,
+        indices: &[u32],
+        vertex_count: usize,
+    ) -> json::Index<json::Accessor> {
         let (bytes, component) = if vertex_count <= usize::from(u16::MAX) {
             let bytes: Vec<u8> = indices
                 .iter()
@@ -582,7 +527,7 @@ impl Document {
 
     /// Animation data (no buffer-view target); `bounds` adds min/max (required for
     /// sampler inputs).
-    fn scalar_accessor(
+    pub(crate) fn scalar_accessor(
         &mut self,
         values: &[f32],
         bounds: bool,
@@ -600,7 +545,11 @@ impl Document {
         )
     }
 
-    fn vec4_accessor(&mut self, values: &[[f32; 4]], name: &str) -> json::Index<json::Accessor> {
+    pub(crate) fn vec4_accessor(
+        &mut self,
+        values: &[[f32; 4]],
+        name: &str,
+    ) -> json::Index<json::Accessor> {
         self.accessor(
             &f32_bytes(values.as_flattened()),
             None,
@@ -612,9 +561,96 @@ impl Document {
         )
     }
 
+    /// The scene every hava GLB shares: node `head_pivot` (at the pose pivot, its rotation
+    /// animated) -> node `head` (translated back, holding `mesh`, its morph weights
+    /// animated), one animation `talking` with a key per frame, and `extras` on the asset
+    /// and the scene.
+    pub(crate) fn head_scene(
+        &mut self,
+        mesh: json::Index<json::Mesh>,
+        pivot: Option<[f32; 3]>,
+        times: &[f32],
+        weights: Option<&[f32]>,
+        rotations: Option<&[[f32; 4]]>,
+        extras: &Value,
+    ) -> Result<()> {
+        let head = json::Index::<json::Node>::new(self.root.nodes.len() as u32 + 1);
+        let pivot_node = self.root.push(json::Node {
+            children: Some(vec![head]),
+            name: Some("head_pivot".to_string()),
+            translation: pivot,
+            ..Default::default()
+        });
+        let head_node = self.root.push(json::Node {
+            mesh: Some(mesh),
+            name: Some("head".to_string()),
+            translation: pivot.map(|c| c.map(|x| -x)),
+            ..Default::default()
+        });
+        debug_assert_eq!(head_node, head);
+
+        let mut samplers = Vec::new();
+        let mut channels = Vec::new();
+        if weights.is_some() || rotations.is_some() {
+            let input = self.scalar_accessor(times, true, "time");
+            let mut channel = |output: json::Index<json::Accessor>, node, property| {
+                samplers.push(json::animation::Sampler {
+                    extensions: None,
+                    extras: None,
+                    input,
+                    interpolation: Checked::Valid(json::animation::Interpolation::Linear),
+                    output,
+                });
+                channels.push(json::animation::Channel {
+                    sampler: json::Index::new(samplers.len() as u32 - 1),
+                    target: json::animation::Target {
+                        extensions: None,
+                        extras: None,
+                        node,
+                        path: Checked::Valid(property),
+                    },
+                    extensions: None,
+                    extras: None,
+                });
+            };
+            if let Some(weights) = weights {
+                let output = self.scalar_accessor(weights, false, "morph_weights");
+                channel(
+                    output,
+                    head_node,
+                    json::animation::Property::MorphTargetWeights,
+                );
+            }
+            if let Some(rotations) = rotations {
+                let output = self.vec4_accessor(rotations, "head_rotation");
+                channel(output, pivot_node, json::animation::Property::Rotation);
+            }
+            self.root.animations.push(json::Animation {
+                extensions: None,
+                extras: None,
+                channels,
+                name: Some("talking".to_string()),
+                samplers,
+            });
+        }
+        let scene = self.root.push(json::Scene {
+            extensions: None,
+            extras: raw(extras)?,
+            name: Some("hava".to_string()),
+            nodes: vec![pivot_node],
+        });
+        self.root.scene = Some(scene);
+        self.root.asset = json::Asset {
+            generator: Some(format!("hava-export {}", env!("CARGO_PKG_VERSION"))),
+            extras: raw(extras)?,
+            ..Default::default()
+        };
+        Ok(())
+    }
+
     /// The GLB container: header, JSON chunk (padded with spaces), BIN chunk (padded with
     /// zeros).
-    fn into_glb(mut self, path: &Path) -> Result<Vec<u8>> {
+    pub(crate) fn into_glb(mut self, path: &Path) -> Result<Vec<u8>> {
         while !self.bin.len().is_multiple_of(4) {
             self.bin.push(0);
         }

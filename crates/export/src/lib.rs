@@ -33,6 +33,7 @@
 //! ```
 
 mod atomic;
+pub mod blendshape_glb;
 mod error;
 pub mod glb;
 pub mod npy;
@@ -44,6 +45,7 @@ use std::path::Path;
 use hava_mesh::Mesh;
 use hava_pose::{PoseRig, PoseTrack, Rotation};
 
+pub use blendshape_glb::{BlendshapeGlb, write_blendshape_glb};
 pub use error::{ExportError, Result};
 pub use glb::{GlbOptions, GlbReport, write_glb};
 pub use npy::{NpyReport, NpyStreamWriter, write_npy_arrays, write_pose_npy, write_vertices_npy};

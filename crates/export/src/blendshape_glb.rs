@@ -1,0 +1,180 @@
+//! A GLB of a blendshape head: the base mesh with one primitive per material (its colour as
+//! the base colour), named morph targets (`mesh.extras.targetNames`, the names three.js and
+//! Blender retarget by, e.g. the 52 ARKit names), their weights animated per frame, and the
+//! head pose as rotation keyframes about a pivot: the same scene as [`crate::glb`]'s
+//! (`head_pivot` -> `head`, animation `talking`).
+//!
+//! All primitives share the position accessor and the targets' accessors; targets are
+//! dense (glTF sparse accessors save little when a shape moves most of the face).
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use gltf_json as json;
+use json::validation::Checked;
+use serde_json::{Value, json};
+
+use crate::atomic::write_bytes_atomically;
+use crate::error::{ExportError, Result};
+use crate::glb::{Document, quaternion_keys, raw};
+
+/// What [`write_blendshape_glb`] writes. Positions and deltas in metres.
+pub struct BlendshapeGlb<'a> {
+    pub vertices: &'a [[f32; 3]],
+    pub triangles: &'a [[u32; 3]],
+    /// Material index per triangle; triangles of a material with `colour: None` are left out
+    /// (render-only overlays such as eye occlusion shells).
+    pub triangle_material: &'a [u8],
+    pub materials: &'a [(String, Option<[f32; 3]>)],
+    /// Named targets, each a displacement of every vertex.
+    pub targets: &'a [(String, Vec<[f32; 3]>)],
+    /// Per frame, one weight per target.
+    pub weights: &'a [Vec<f32>],
+    pub fps: f64,
+    /// Rotation pivot and one axis-angle rotation per frame.
+    pub pose: Option<([f32; 3], &'a [[f64; 3]])>,
+    pub audio: Option<&'a str>,
+}
+
+/// Writes the GLB atomically; returns its size in bytes.
+pub fn write_blendshape_glb(glb: &BlendshapeGlb, path: &Path) -> Result<u64> {
+    let n = glb.vertices.len();
+    let frames = glb.weights.len();
+    let bad = |m: String| ExportError::output(path, m);
+    if frames == 0 || !(glb.fps.is_finite() && glb.fps > 0.0) {
+        return Err(bad(format!(
+            "{frames} frames at {} fps: nothing to animate",
+            glb.fps
+        )));
+    }
+    if glb.triangle_material.len() != glb.triangles.len() {
+        return Err(bad("one material per triangle expected".into()));
+    }
+    if let Some((name, _)) = glb.targets.iter().find(|(_, d)| d.len() != n) {
+        return Err(bad(format!("target {name} does not move all {n} vertices")));
+    }
+    if let Some(t) = glb
+        .weights
+        .iter()
+        .position(|w| w.len() != glb.targets.len())
+    {
+        return Err(bad(format!(
+            "frame {t} has no weight for each of the {} targets",
+            glb.targets.len()
+        )));
+    }
+    if let Some((_, rotvecs)) = glb.pose
+        && rotvecs.len() != frames
+    {
+        return Err(bad(format!(
+            "{} head rotations for {frames} frames",
+            rotvecs.len()
+        )));
+    }
+    if glb.triangles.iter().flatten().any(|&v| v as usize >= n)
+        || glb
+            .triangle_material
+            .iter()
+            .any(|&m| usize::from(m) >= glb.materials.len())
+    {
+        return Err(bad(
+            "a triangle names a vertex or material that does not exist".into(),
+        ));
+    }
+    let finite = |v: &[[f32; 3]]| v.iter().flatten().all(|x| x.is_finite());
+    if !finite(glb.vertices)
+        || !glb.targets.iter().all(|(_, d)| finite(d))
+        || !glb.weights.iter().flatten().all(|w| w.is_finite())
+    {
+        return Err(bad("a position, delta or weight is not finite".into()));
+    }
+
+    let mut doc = Document::default();
+    let position = doc.vec3_attribute(glb.vertices, "positions");
+    let targets: Vec<json::Index<json::Accessor>> = glb
+        .targets
+        .iter()
+        .map(|(name, deltas)| doc.vec3_attribute(deltas, name))
+        .collect();
+    let mut primitives = Vec::new();
+    for (m, (name, colour)) in glb.materials.iter().enumerate() {
+        let Some(colour) = colour else { continue };
+        let indices: Vec<u32> = glb
+            .triangles
+            .iter()
+            .zip(glb.triangle_material)
+            .filter(|(_, tm)| usize::from(**tm) == m)
+            .flat_map(|(t, _)| *t)
+            .collect();
+        if indices.is_empty() {
+            continue;
+        }
+        let material = doc.root.push(json::Material {
+            name: Some(name.clone()),
+            pbr_metallic_roughness: json::material::PbrMetallicRoughness {
+                base_color_factor: json::material::PbrBaseColorFactor([
+                    colour[0], colour[1], colour[2], 1.0,
+                ]),
+                metallic_factor: json::material::StrengthFactor(0.0),
+                roughness_factor: json::material::StrengthFactor(0.6),
+                ..Default::default()
+            },
+            ..Default::default()
+        });
+        let index_accessor = doc.indices(&indices, n);
+        let mut attributes = BTreeMap::new();
+        attributes.insert(Checked::Valid(json::mesh::Semantic::Positions), position);
+        primitives.push(json::mesh::Primitive {
+            attributes,
+            extensions: None,
+            extras: None,
+            indices: Some(index_accessor),
+            material: Some(material),
+            mode: Checked::Valid(json::mesh::Mode::Triangles),
+            targets: (!targets.is_empty()).then(|| {
+                targets
+                    .iter()
+                    .map(|&t| json::mesh::MorphTarget {
+                        positions: Some(t),
+                        normals: None,
+                        tangents: None,
+                    })
+                    .collect()
+            }),
+        });
+    }
+    if primitives.is_empty() {
+        return Err(bad("no triangle has a drawn material".into()));
+    }
+    let names: Vec<&str> = glb.targets.iter().map(|(n, _)| n.as_str()).collect();
+    let mesh = doc.root.push(json::Mesh {
+        extensions: None,
+        extras: raw(&json!({ "targetNames": names }))?,
+        name: Some("head".to_string()),
+        primitives,
+        weights: (!glb.targets.is_empty()).then(|| vec![0.0; glb.targets.len()]),
+    });
+    let times: Vec<f32> = (0..frames).map(|i| (i as f64 / glb.fps) as f32).collect();
+    let weights: Vec<f32> = glb.weights.iter().flatten().copied().collect();
+    let rotations = glb.pose.map(|(_, r)| quaternion_keys(r));
+    let mut extras = json!({
+        "generator": "hava",
+        "fps": glb.fps,
+        "frames": frames,
+        "morph_targets": glb.targets.len(),
+    });
+    if let (Some(audio), Value::Object(map)) = (glb.audio, &mut extras) {
+        map.insert("audio".into(), Value::from(audio));
+    }
+    doc.head_scene(
+        mesh,
+        glb.pose.map(|(p, _)| p),
+        &times,
+        (!glb.targets.is_empty()).then_some(weights.as_slice()),
+        rotations.as_deref(),
+        &extras,
+    )?;
+    let bytes = doc.into_glb(path)?;
+    write_bytes_atomically(path, &bytes, true)?;
+    Ok(bytes.len() as u64)
+}

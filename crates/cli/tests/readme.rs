@@ -100,31 +100,22 @@ fn readme_first_command_animates_real_speech_into_every_format() {
     .any(|d| d.join("package.json").exists())
         && runs("node", "--version");
     if require(installed, "Khronos glTF validator not installed") {
-        let check = Command::new("node")
-            .arg(repo().join("scripts/validate_gltf.mjs"))
-            .arg("--no-warnings")
-            .arg(&glb)
-            .output()
-            .unwrap();
-        let text = String::from_utf8_lossy(&check.stdout).into_owned()
-            + &String::from_utf8_lossy(&check.stderr);
-        assert!(
-            check.status.success() && text.contains(" 0 errors, 0 warnings"),
-            "{text}"
-        );
-        let ict = out.join("arctic_a0007_ict.glb");
-        let check = Command::new("node")
-            .arg(repo().join("scripts/validate_gltf.mjs"))
-            .arg("--no-warnings")
-            .arg(&ict)
-            .output()
-            .unwrap();
-        let text = String::from_utf8_lossy(&check.stdout).into_owned()
-            + &String::from_utf8_lossy(&check.stderr);
-        assert!(
-            check.status.success() && text.contains(" 0 errors, 0 warnings"),
-            "{text}"
-        );
+        // The face's GLB and the ICT head driven by the ARKit weights.
+        for file in [glb, out.join("arctic_a0007_ict.glb")] {
+            let check = Command::new("node")
+                .arg(repo().join("scripts/validate_gltf.mjs"))
+                .arg("--no-warnings")
+                .arg(&file)
+                .output()
+                .unwrap();
+            let text = String::from_utf8_lossy(&check.stdout).into_owned()
+                + &String::from_utf8_lossy(&check.stderr);
+            assert!(
+                check.status.success() && text.contains(" 0 errors, 0 warnings"),
+                "{}: {text}",
+                file.display()
+            );
+        }
     }
 
     if require(

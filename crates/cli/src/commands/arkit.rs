@@ -44,6 +44,13 @@ pub struct ArkitArgs {
     /// person's per-vertex median over the clip.
     #[arg(long)]
     pub template: Option<PathBuf>,
+    /// Ridge on the weights (mm^2 per unit weight^2). Larger: sparser, more canonical
+    /// shapes (closer to MediaPipe's scores on real video), looser fit (README "ARKit out").
+    #[arg(long, default_value_t = SolverOptions::default().l2)]
+    pub l2: f64,
+    /// Pull toward the previous frame's weights (mm^2 per unit weight^2).
+    #[arg(long, default_value_t = SolverOptions::default().temporal)]
+    pub temporal: f64,
 }
 
 struct Motion {
@@ -159,13 +166,23 @@ fn load(input: &Path, args: &ArkitArgs) -> Result<Motion> {
 }
 
 pub fn run(args: &ArkitArgs) -> Result<()> {
+    for (name, value) in [("--l2", args.l2), ("--temporal", args.temporal)] {
+        if !(value.is_finite() && value >= 0.0) {
+            bail!("{name} {value}: must be a finite number >= 0");
+        }
+    }
     let head = BlendshapeHead::load(&hava::animate::template::default_head_path()?)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("{}: cannot create the output folder", args.out.display()))?;
     let mut pooled: Vec<(Vec<f64>, Vec<f64>)> = vec![(Vec::new(), Vec::new()); COMPARED.len()];
     for input in &args.inputs {
         let motion = load(input, args)?;
-        let solver = ArkitSolver::fit(&head, &motion.template, SolverOptions::default())
+        let options = SolverOptions {
+            l2: args.l2,
+            temporal: args.temporal,
+            ..SolverOptions::default()
+        };
+        let solver = ArkitSolver::fit(&head, &motion.template, options)
             .with_context(|| format!("{}: cannot fit the ARKit solver", input.display()))?;
         let weights = solver
             .solve(&motion.frames)

@@ -118,6 +118,56 @@ fn readme_first_command_animates_real_speech_into_every_format() {
         }
     }
 
+    // three.js in headless Chromium loads the ICT head with its 52 ARKit-named morph
+    // targets, and playing the animation moves them.
+    let tools = PathBuf::from(
+        std::env::var("HAVA_BROWSER_TOOLS").unwrap_or_else(|_| "/opt/hava-tools".into()),
+    );
+    let browser = PathBuf::from(
+        std::env::var("HAVA_CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into()),
+    );
+    if require(
+        tools.join("node_modules/three").is_dir()
+            && tools.join("node_modules/puppeteer-core").is_dir()
+            && browser.is_file()
+            && runs("node", "--version"),
+        "three.js, puppeteer-core or chromium not installed (see .ci/run)",
+    ) {
+        let shot = tmp.path().join("three.png");
+        let run = Command::new("node")
+            .arg(repo().join("scripts/three_load_glb.mjs"))
+            .arg(out.join("arctic_a0007_ict.glb"))
+            .arg(&shot)
+            .env("HAVA_BROWSER_TOOLS", &tools)
+            .env("HAVA_CHROMIUM", &browser)
+            .output()
+            .unwrap();
+        let stdout = String::from_utf8_lossy(&run.stdout);
+        assert!(
+            run.status.success(),
+            "{stdout}\n{}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        let seen: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+        let meshes = seen["meshes"].as_array().unwrap();
+        assert!(!meshes.is_empty(), "{seen}");
+        let names: Vec<&str> = meshes[0]["targets"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|n| n.as_str().unwrap())
+            .collect();
+        assert_eq!(names, hava::arkit::ARKIT_NAMES);
+        let jaw = meshes[0]["influences"][17].as_f64().unwrap();
+        assert!(jaw > 0.05, "jawOpen at 1 s is {jaw}");
+        let tracks = seen["animations"][0]["tracks"].to_string();
+        assert!(
+            tracks.contains("morphTargetInfluences") && tracks.contains("quaternion"),
+            "{tracks}"
+        );
+        assert!(std::fs::metadata(&shot).unwrap().len() > 10_000);
+    }
+
     if require(
         runs("ffprobe", "-version"),
         "ffmpeg not installed (mp4 check)",

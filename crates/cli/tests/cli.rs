@@ -282,6 +282,14 @@ fn arkit_solves_face_motion_and_refuses_other_topologies() {
         stderr.contains("wrong.npy") && stderr.contains("468"),
         "{stderr}"
     );
+    // A missing file: named, and its cause said once.
+    let run = hava(&["arkit", dir.path().join("none.npy").to_str().unwrap()]);
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        !run.status.success() && stderr.contains("none.npy"),
+        "{stderr}"
+    );
+    assert_eq!(stderr.matches("os error 2").count(), 1, "{stderr}");
 }
 
 #[test]

@@ -4,9 +4,7 @@
 
 use std::path::Path;
 
-use hava_arkit::{
-    ARKIT_NAMES, ArkitSolver, ArkitTrack, SolverOptions, arkit_index, head_shapes_for,
-};
+use hava_arkit::{ARKIT_NAMES, ArkitSolver, ArkitTrack, SolverOptions, arkit_deltas, arkit_index};
 use hava_export::{BlendshapeGlb, FrameSource, HeadPose, NpyFrames, write_blendshape_glb};
 use hava_mesh::{BlendshapeHead, Mesh};
 use hava_pose::{Axis, EulerConvention, EulerFrame, Rotation};
@@ -25,7 +23,7 @@ const YAW_PITCH_ROLL: EulerConvention = EulerConvention {
 
 /// Where [`write_arkit`] reads and writes.
 pub(crate) struct ArkitJob<'a> {
-    pub head_path: &'a Path,
+    pub head: &'a BlendshapeHead,
     pub template: &'a Mesh,
     pub face_motion: &'a Path,
     pub pose: Option<&'a HeadPose>,
@@ -40,7 +38,7 @@ pub(crate) struct ArkitJob<'a> {
 /// weights, `<stem>_ict.glb` (the 52 ARKit-named morph targets, the head pose).
 pub(crate) fn write_arkit(job: &ArkitJob) -> Result<Vec<Output>> {
     let ArkitJob {
-        head_path,
+        head,
         template,
         face_motion,
         pose,
@@ -48,12 +46,11 @@ pub(crate) fn write_arkit(job: &ArkitJob) -> Result<Vec<Output>> {
         dir,
         ..
     } = *job;
-    let head = BlendshapeHead::load(head_path)?;
     let metres = template.likely_units().metres_per_unit().unwrap_or(1.0) as f32;
     let in_metres =
         |v: &[[f32; 3]]| -> Vec<[f32; 3]> { v.iter().map(|p| p.map(|x| x * metres)).collect() };
     let solver = ArkitSolver::fit(
-        &head,
+        head,
         &in_metres(&template.vertices),
         SolverOptions::default(),
     )?;
@@ -97,7 +94,7 @@ pub(crate) fn write_arkit(job: &ArkitJob) -> Result<Vec<Output>> {
         peak_jaw
     );
     let glb_path = dir.join(format!("{}_ict.glb", job.stem));
-    let bytes = write_head_glb(&head, &solver, &track, pose, metres, job.audio, &glb_path)?;
+    let bytes = write_head_glb(head, &solver, &track, pose, metres, job.audio, &glb_path)?;
     Ok(vec![
         Output::new(Format::Arkit, json, &note),
         Output::new(
@@ -130,20 +127,12 @@ fn write_head_glb(
     audio: Option<&str>,
     path: &Path,
 ) -> Result<u64> {
-    let names: Vec<&str> = head.expressions.iter().map(|e| e.name.as_str()).collect();
-    let n = head.vertex_count();
+    // Every ARKit name, so retargeting by name finds all 52 (the head's missing ones empty).
     let targets: Vec<(String, Vec<[f32; 3]>)> = ARKIT_NAMES
         .iter()
-        .map(|name| {
-            let mut delta = vec![[0.0f32; 3]; n];
-            for s in head_shapes_for(name, &names) {
-                let shape = &head.expressions[s];
-                for (&v, d) in shape.vertices.iter().zip(&shape.deltas) {
-                    for k in 0..3 {
-                        delta[v as usize][k] += d[k];
-                    }
-                }
-            }
+        .zip(arkit_deltas(head))
+        .map(|(name, delta)| {
+            let delta = delta.unwrap_or_else(|| vec![[0.0f32; 3]; head.vertex_count()]);
             (name.to_string(), delta)
         })
         .collect();
@@ -201,17 +190,16 @@ fn mouth_chart(track: &ArkitTrack) -> Result<Chart> {
 
 /// Whether `template` has the head's landmark topology (checked before any work).
 pub(crate) fn template_fits(
-    head_path: &Path,
+    head: &BlendshapeHead,
     template: &Mesh,
-) -> Result<std::result::Result<(), String>> {
-    let head = BlendshapeHead::load(head_path)?;
+) -> std::result::Result<(), String> {
     let want = head.landmarks.triangles.len();
-    Ok(if template.num_vertices() == want {
+    if template.num_vertices() == want {
         Ok(())
     } else {
         Err(format!(
             "arkit output needs a template of the default face's topology ({want} vertices); this one has {}",
             template.num_vertices()
         ))
-    })
+    }
 }

@@ -164,17 +164,17 @@ pub fn run(options: &AnimateOptions, progress: &mut dyn FnMut(Progress)) -> Resu
     // ARKit weights come from the default face's motion: other meshes skip them under
     // `all` and fail when they were asked for by name, before any work is done.
     let mut formats = options.formats.clone();
-    let head_path = if formats.contains(&Format::Arkit) {
-        let path = default_head_path()?;
-        if let Err(why) = crate::arkit::template_fits(&path, &template)? {
-            if formats.len() == Format::ALL.len() {
+    let ict_head = if formats.contains(&Format::Arkit) {
+        let head = hava_mesh::BlendshapeHead::load(&default_head_path()?)?;
+        match crate::arkit::template_fits(&head, &template) {
+            Ok(()) => Some(head),
+            Err(why) if formats.len() == Format::ALL.len() => {
                 formats.remove(&Format::Arkit);
                 warnings.push(format!("{why}: skipped"));
-            } else {
-                return Err(AnimateError::Option(why));
+                None
             }
+            Err(why) => return Err(AnimateError::Option(why)),
         }
-        Some(path)
     } else {
         None
     };
@@ -600,9 +600,7 @@ pub fn run(options: &AnimateOptions, progress: &mut dyn FnMut(Progress)) -> Resu
             });
         }
     }
-    if let Some(head_path) = head_path.as_deref()
-        && formats.contains(&Format::Arkit)
-    {
+    if let Some(head) = &ict_head {
         progress(Progress {
             stage: Stage::Export(Format::Arkit),
             done: 0,
@@ -613,7 +611,7 @@ pub fn run(options: &AnimateOptions, progress: &mut dyn FnMut(Progress)) -> Resu
             .file_name()
             .map(|s| s.to_string_lossy().into_owned());
         outputs.extend(crate::arkit::write_arkit(&crate::arkit::ArkitJob {
-            head_path,
+            head,
             template: &template,
             face_motion: &face_path,
             pose: head_pose.as_ref(),

@@ -175,25 +175,13 @@ impl ArkitSolver {
         // In the head's frame: its neutral landmarks, each identity mode's and each ARKit
         // shape's displacement of them (metres).
         let neutral = head.landmarks(&head.mesh.vertices);
-        let head_names: Vec<&str> = head.expressions.iter().map(|e| e.name.as_str()).collect();
-        let expression_basis = head.landmark_expression_basis();
         let mut columns = Vec::new();
         let mut head_basis = Vec::new();
-        for (a, name) in ARKIT_NAMES.iter().enumerate() {
-            let shapes = head_shapes_for(name, &head_names);
-            if shapes.is_empty() {
-                continue;
+        for (a, delta) in arkit_deltas(head).iter().enumerate() {
+            if let Some(delta) = delta {
+                columns.push(a);
+                head_basis.push(to_f64(&head.landmarks(delta)));
             }
-            let mut delta = vec![[0.0f64; 3]; m];
-            for s in shapes {
-                for (d, e) in delta.iter_mut().zip(&expression_basis[s]) {
-                    for k in 0..3 {
-                        d[k] += f64::from(e[k]);
-                    }
-                }
-            }
-            columns.push(a);
-            head_basis.push(delta);
         }
         let identity_basis: Vec<Vec<[f64; 3]>> = head
             .identities
@@ -425,6 +413,30 @@ impl ArkitSolver {
             })
             .collect()
     }
+}
+
+/// Each ARKit shape as a displacement of every head vertex (metres): the sum of the head
+/// shapes it is made of ([`head_shapes_for`]); `None` where the head has none (ICT: tongueOut).
+pub fn arkit_deltas(head: &BlendshapeHead) -> Vec<Option<Vec<[f32; 3]>>> {
+    let names: Vec<&str> = head.expressions.iter().map(|e| e.name.as_str()).collect();
+    ARKIT_NAMES
+        .iter()
+        .map(|name| {
+            let shapes = head_shapes_for(name, &names);
+            (!shapes.is_empty()).then(|| {
+                let mut delta = vec![[0.0f32; 3]; head.vertex_count()];
+                for s in shapes {
+                    let shape = &head.expressions[s];
+                    for (&v, d) in shape.vertices.iter().zip(&shape.deltas) {
+                        for k in 0..3 {
+                            delta[v as usize][k] += d[k];
+                        }
+                    }
+                }
+                delta
+            })
+        })
+        .collect()
 }
 
 /// The head's expression weights (one per head shape) for ARKit weights: each head shape

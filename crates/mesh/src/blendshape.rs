@@ -403,22 +403,6 @@ impl BlendshapeHead {
             .collect()
     }
 
-    /// Each expression's displacement of the 468 landmarks (the shapes are linear, so this
-    /// is exact for any weights): `[expression][landmark]`.
-    pub fn landmark_expression_basis(&self) -> Vec<Vec<[f32; 3]>> {
-        let zero = vec![[0.0f32; 3]; self.vertex_count()];
-        self.expressions
-            .iter()
-            .map(|shape| {
-                let mut delta = zero.clone();
-                for (&v, d) in shape.vertices.iter().zip(&shape.deltas) {
-                    delta[v as usize] = *d;
-                }
-                self.landmarks(&delta)
-            })
-            .collect()
-    }
-
     /// The vertex range of the part called `name`.
     pub fn part(&self, name: &str) -> Option<std::ops::RangeInclusive<u32>> {
         self.parts

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use hava::arkit::{ARKIT_COUNT, ARKIT_NAMES, ArkitSolver, ArkitTrack, SolverOptions, arkit_index};
+use hava::arkit::{ArkitSolver, ArkitTrack, SolverOptions, arkit_index};
 use hava::eval::blendshapes::{ShapeAgreement, agreement, markdown_table};
 use hava::io::NpyArray;
 use hava::mesh::{BlendshapeHead, Mesh};
@@ -58,8 +58,8 @@ struct Motion {
     fps: f64,
     frames: Vec<Vec<[f32; 3]>>,
     template: Vec<[f32; 3]>,
-    /// MediaPipe's scores per frame, by name, when the input has them.
-    scores: Option<Vec<Vec<(String, f32)>>>,
+    /// MediaPipe's scores per frame (hava-track's NAMES order), when the input has them.
+    scores: Option<Vec<Vec<f32>>>,
 }
 
 fn read_frames(path: &Path, scale: f32) -> Result<Vec<Vec<[f32; 3]>>> {
@@ -128,13 +128,7 @@ fn load(input: &Path, args: &ArkitArgs) -> Result<Motion> {
             Some(
                 values
                     .chunks_exact(names.len())
-                    .map(|row| {
-                        names
-                            .iter()
-                            .map(|n| n.to_string())
-                            .zip(row.iter().copied())
-                            .collect()
-                    })
+                    .map(<[f32]>::to_vec)
                     .collect(),
             )
         } else {
@@ -207,11 +201,15 @@ pub fn run(args: &ArkitArgs) -> Result<()> {
         if let Some(scores) = &motion.scores {
             for (k, name) in COMPARED.iter().enumerate() {
                 let a = arkit_index(name).expect("compared shapes are ARKit names");
+                let Some(m) = hava::track::blendshapes::NAMES
+                    .iter()
+                    .position(|n| n == name)
+                else {
+                    continue;
+                };
                 for (w, row) in track.weights.iter().zip(scores) {
-                    if let Some((_, s)) = row.iter().find(|(n, _)| n == name) {
-                        pooled[k].0.push(f64::from(w[a]));
-                        pooled[k].1.push(f64::from(*s));
-                    }
+                    pooled[k].0.push(f64::from(w[a]));
+                    pooled[k].1.push(f64::from(row[m]));
                 }
             }
         }
@@ -231,6 +229,5 @@ pub fn run(args: &ArkitArgs) -> Result<()> {
     let json = args.out.join("agreement.json");
     let text = serde_json::to_string_pretty(&rows)?;
     std::fs::write(&json, text).with_context(|| format!("{}: cannot write", json.display()))?;
-    debug_assert_eq!(ARKIT_NAMES.len(), ARKIT_COUNT);
     Ok(())
 }

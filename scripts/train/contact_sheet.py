@@ -1,12 +1,14 @@
 #!/usr/bin/env python3
-"""Contact sheet of the default face saying three sounds: a bilabial closure (m, b, p), a
-rounded vowel (u), an open vowel (a), for one or more models on one corpus sentence.
+"""Contact sheet of a talking head saying three sounds: a bilabial closure (m, b, p), a
+rounded vowel (u), an open vowel (a), for one or more models and heads on one corpus
+sentence.
 
-For each model, `hava animate` renders the sentence's preview video (still head); the frame
-at the middle of the first phoneme of each kind (from the corpus's phonemes/KEY.json) is
-cut out with ffmpeg, and matplotlib lays the frames out, one row per model, titled with
-the predicted and the true inner-lip gap (signed, vertices 13/14) and mouth width (outer
-corners 61/291) of that frame.
+For each model and head (`--heads`: ict, the ICT head driven by ARKit weights, and/or
+canonical, the bare default face), `hava animate` renders the sentence's preview video
+(still head); the frame at the middle of the longest phoneme of each kind (from the
+corpus's phonemes/KEY.json) is cut out with ffmpeg, and matplotlib lays the frames out,
+one row per model and head, titled with the predicted and the true inner-lip gap (signed,
+vertices 13/14 of the default face) and mouth width (outer corners 61/291) of that frame.
 
   python3 scripts/train/contact_sheet.py --corpus runs/default-model/corpus \\
       --key Synth_11_en-029-m4_sentence03 --model before=OLD.safetensors \\
@@ -56,12 +58,24 @@ def width_mm(frames, index):
     return float(np.linalg.norm(v[LEFT] - v[RIGHT]) * 1000.0)
 
 
+def head_landmarks(head_motion):
+    """The default face's vertices on the ICT head's frames (assets/ict's correspondence:
+    a triangle and barycentric weights per vertex), flattened per frame."""
+    ict = np.load(pathlib.Path(__file__).resolve().parents[2] / "assets/ict/ict_head.npz")
+    corners = ict["triangles"][ict["landmark_triangle"]]  # (468, 3) vertex ids
+    bary = ict["landmark_barycentric"].astype(np.float64)  # (468, 3)
+    points = np.einsum("tlcx,lc->tlx", head_motion[:, corners, :], bary)
+    return points.reshape(points.shape[0], -1)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--corpus", required=True)
     ap.add_argument("--key", required=True)
     ap.add_argument("--model", action="append", required=True, help="LABEL=CHECKPOINT")
     ap.add_argument("--out", required=True)
+    ap.add_argument("--heads", default="canonical",
+                    help="comma-separated heads to show per model: ict, canonical")
     ap.add_argument("--lead-ms", type=float, default=None,
                     help="the corpus's viseme lead (default: its synth.json's, else 0): each "
                          "shape is shown that much before its phoneme's middle")
@@ -81,33 +95,46 @@ def main():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    models = [m.split("=", 1) for m in args.model]
-    fig, axes = plt.subplots(len(models), len(picks), figsize=(3.2 * len(picks), 3.4 * len(models)))
+    rows = [(label, ckpt, head) for label, ckpt in (m.split("=", 1) for m in args.model)
+            for head in args.heads.split(",")]
+    fig, axes = plt.subplots(len(rows), len(picks), figsize=(3.2 * len(picks), 3.4 * len(rows)))
     axes = np.atleast_2d(axes)
     with tempfile.TemporaryDirectory() as tmp:
-        for row, (label, ckpt) in enumerate(models):
-            out = pathlib.Path(tmp) / label
+        for row, (label, ckpt, head) in enumerate(rows):
+            out = pathlib.Path(tmp) / f"{label}_{head}"
             subprocess.run([hava, "animate", str(wav), "--model", ckpt, "--pose", "none",
-                            "--formats", "mp4,npy", "--out", str(out)], check=True,
-                            stdout=subprocess.DEVNULL)
+                            "--head", head, "--formats", "mp4,npy", "--out", str(out)],
+                           check=True, stdout=subprocess.DEVNULL)
             video = next(out.glob("*.mp4"))
-            predicted = np.load(out / "face_motion.npy")
+            # With the ICT head, face_motion.npy is the head's; the network's 468 vertices
+            # are in landmarks.npy.
+            motion = out / "landmarks.npy"
+            predicted = np.load(motion if motion.exists() else out / "face_motion.npy")
             predicted = predicted.reshape(predicted.shape[0], -1)
+            on_head = head_landmarks(np.load(out / "face_motion.npy")) if head == "ict" else None
             for col, (what, t) in enumerate(picks):
-                png = pathlib.Path(tmp) / f"{label}_{col}.png"
+                png = pathlib.Path(tmp) / f"{label}_{head}_{col}.png"
                 subprocess.run(["ffmpeg", "-loglevel", "error", "-y", "-ss", f"{t:.3f}", "-i",
                                 str(video), "-frames:v", "1", str(png)], check=True)
                 frame = min(int(round(t * fps)), len(truth) - 1, len(predicted) - 1)
                 ax = axes[row, col]
                 img = plt.imread(png)
                 h, w = img.shape[:2]
-                ax.imshow(img[int(h * 0.45):int(h * 0.95), int(w * 0.2):int(w * 0.8)])
+                # The lower face: the ICT preview frames the whole face and brow, the
+                # canonical one the mask alone.
+                top, bottom, side = (0.42, 0.9, 0.22) if head == "ict" else (0.45, 0.95, 0.2)
+                ax.imshow(img[int(h * top):int(h * bottom), int(w * side):int(w * (1 - side))])
                 ax.set_xticks([])
                 ax.set_yticks([])
-                ax.set_title(f"{label}: {what}\ngap {gap_mm(predicted, frame):.1f} mm "
-                             f"(truth {gap_mm(truth, frame):.1f}), width "
-                             f"{width_mm(predicted, frame):.1f} ({width_mm(truth, frame):.1f})",
-                             fontsize=9)
+                title = (f"{label} ({head}): {what}\ngap {gap_mm(predicted, frame):.1f} mm "
+                         f"(truth {gap_mm(truth, frame):.1f}), width "
+                         f"{width_mm(predicted, frame):.1f} ({width_mm(truth, frame):.1f})")
+                if on_head is not None:
+                    # The ICT head's own lips: its neutral rests closed, the default
+                    # face's 5.5 mm apart, so its gap reads lower by about that much.
+                    title += (f"\non the head: gap {gap_mm(on_head, frame):.1f}, "
+                              f"width {width_mm(on_head, frame):.1f}")
+                ax.set_title(title, fontsize=9)
         fig.suptitle(f"{args.key} ({info['voice']['name']}, never trained on): \"{info['text']}\"",
                      fontsize=9)
         fig.tight_layout()

@@ -1,12 +1,12 @@
-//! The ARKit output (`arkit.json`, `arkit.csv`): the animation's face motion solved into
-//! ARKit-52 weights on the ICT head's basis (hava-arkit), with the head pose as yaw, pitch
-//! and roll. Only for templates of the default face's topology, the head's landmarks.
+//! The ARKit output (`arkit.json`, `arkit.csv`, `arkit.png`): the ARKit-52 weights solved
+//! from the face motion ([`crate::head`]), with the head pose as yaw, pitch and roll; and
+//! the ICT head's GLB, its 52 ARKit-named morph targets driven by those weights.
 
 use std::path::Path;
 
-use hava_arkit::{ARKIT_NAMES, ArkitSolver, ArkitTrack, SolverOptions, arkit_deltas, arkit_index};
-use hava_export::{BlendshapeGlb, FrameSource, HeadPose, NpyFrames, write_blendshape_glb};
-use hava_mesh::{BlendshapeHead, Mesh};
+use hava_arkit::{ARKIT_COUNT, ARKIT_NAMES, ArkitSolver, ArkitTrack, arkit_deltas, arkit_index};
+use hava_export::{BlendshapeGlb, HeadPose, write_blendshape_glb};
+use hava_mesh::BlendshapeHead;
 use hava_pose::{Axis, EulerConvention, EulerFrame, Rotation};
 use hava_render::{Chart, Series};
 
@@ -21,47 +21,27 @@ const YAW_PITCH_ROLL: EulerConvention = EulerConvention {
     frame: EulerFrame::Intrinsic,
 };
 
-/// Where [`write_arkit`] reads and writes.
+/// What [`write_arkit`] writes.
 pub(crate) struct ArkitJob<'a> {
     pub head: &'a BlendshapeHead,
-    pub template: &'a Mesh,
-    pub face_motion: &'a Path,
+    pub solver: &'a ArkitSolver,
+    /// One set of weights per output frame (solved as the chunks came).
+    pub weights: Vec<[f32; ARKIT_COUNT]>,
     pub pose: Option<&'a HeadPose>,
     pub fps: f64,
     pub dir: &'a Path,
-    /// The speech file's stem (the GLB's name) and file name (its extras).
-    pub stem: &'a str,
-    pub audio: Option<&'a str>,
 }
 
-/// Solves and writes `arkit.json`, `arkit.csv`, `arkit.png` and the ICT head driven by the
-/// weights, `<stem>_ict.glb` (the 52 ARKit-named morph targets, the head pose).
-pub(crate) fn write_arkit(job: &ArkitJob) -> Result<Vec<Output>> {
+/// Writes `arkit.json`, `arkit.csv` and `arkit.png` (the mouth's weights over time).
+pub(crate) fn write_arkit(job: ArkitJob) -> Result<Vec<Output>> {
     let ArkitJob {
         head,
-        template,
-        face_motion,
+        solver,
+        weights,
         pose,
         fps,
         dir,
-        ..
-    } = *job;
-    let metres = template.likely_units().metres_per_unit().unwrap_or(1.0) as f32;
-    let in_metres =
-        |v: &[[f32; 3]]| -> Vec<[f32; 3]> { v.iter().map(|p| p.map(|x| x * metres)).collect() };
-    let solver = ArkitSolver::fit(
-        head,
-        &in_metres(&template.vertices),
-        SolverOptions::default(),
-    )?;
-    let frames_source = NpyFrames::open(face_motion)?;
-    let mut frame = vec![[0.0f32; 3]; frames_source.vertex_count()];
-    let mut frames = Vec::with_capacity(frames_source.frame_count());
-    for t in 0..frames_source.frame_count() {
-        frames_source.read_frame(t, &mut frame)?;
-        frames.push(in_metres(&frame));
-    }
-    let weights = solver.solve(&frames)?;
+    } = job;
     let head_rotation = pose.map(|pose| {
         pose.track
             .rotvecs()
@@ -93,18 +73,8 @@ pub(crate) fn write_arkit(job: &ArkitJob) -> Result<Vec<Output>> {
         solver.rest_rms_mm(),
         peak_jaw
     );
-    let glb_path = dir.join(format!("{}_ict.glb", job.stem));
-    let bytes = write_head_glb(head, &solver, &track, pose, metres, job.audio, &glb_path)?;
     Ok(vec![
         Output::new(Format::Arkit, json, &note),
-        Output::new(
-            Format::Arkit,
-            glb_path,
-            &format!(
-                "the ICT head with the 52 ARKit-named morph targets, animated ({:.1} MB)",
-                bytes as f64 / 1e6
-            ),
-        ),
         Output::new(
             Format::Arkit,
             csv,
@@ -114,16 +84,13 @@ pub(crate) fn write_arkit(job: &ArkitJob) -> Result<Vec<Output>> {
     ])
 }
 
-/// Render-only overlays of ICT's eyes (Unreal's eye shading), left out of the GLB.
-const OVERLAY_MATERIALS: [&str; 3] = ["M_EyeOcclusion", "M_EyeBlend", "M_LacrimalFluid"];
-
-/// The ICT head driven by the solved weights, as a GLB with ARKit-named targets.
-fn write_head_glb(
+/// The ICT head driven by the solved weights, as a GLB with ARKit-named targets; the
+/// head pose (`pose`, its pivot in the head's frame) turns the head's node.
+pub(crate) fn write_head_glb(
     head: &BlendshapeHead,
-    solver: &ArkitSolver,
-    track: &ArkitTrack,
+    weights: &[[f32; ARKIT_COUNT]],
+    fps: f64,
     pose: Option<&HeadPose>,
-    metres: f32,
     audio: Option<&str>,
     path: &Path,
 ) -> Result<u64> {
@@ -139,13 +106,10 @@ fn write_head_glb(
     let materials: Vec<(String, Option<[f32; 3]>)> = head
         .materials
         .iter()
-        .map(|m| {
-            let drawn = !OVERLAY_MATERIALS.contains(&m.name.as_str());
-            (m.name.clone(), drawn.then_some(m.colour))
-        })
+        .enumerate()
+        .map(|(i, m)| (m.name.clone(), (!head.is_overlay(i)).then_some(m.colour)))
         .collect();
-    let weights: Vec<Vec<f32>> = track.weights.iter().map(|w| w.to_vec()).collect();
-    let pivot = pose.map(|p| solver.template_to_head(p.pivot.map(|x| x * metres)));
+    let weights: Vec<Vec<f32>> = weights.iter().map(|w| w.to_vec()).collect();
     let glb = BlendshapeGlb {
         vertices: &head.mesh.vertices,
         triangles: &head.mesh.faces,
@@ -153,8 +117,8 @@ fn write_head_glb(
         materials: &materials,
         targets: &targets,
         weights: &weights,
-        fps: track.fps,
-        pose: pose.zip(pivot).map(|(p, c)| (c, p.track.rotvecs())),
+        fps,
+        pose: pose.map(|p| (p.pivot, p.track.rotvecs())),
         audio,
     };
     Ok(write_blendshape_glb(&glb, path)?)
@@ -186,20 +150,4 @@ fn mouth_chart(track: &ArkitTrack) -> Result<Chart> {
         chart = chart.with_series(Series::from_values(label, &values, 0.0, dt));
     }
     Ok(chart)
-}
-
-/// Whether `template` has the head's landmark topology (checked before any work).
-pub(crate) fn template_fits(
-    head: &BlendshapeHead,
-    template: &Mesh,
-) -> std::result::Result<(), String> {
-    let want = head.landmarks.triangles.len();
-    if template.num_vertices() == want {
-        Ok(())
-    } else {
-        Err(format!(
-            "arkit output needs a template of the default face's topology ({want} vertices); this one has {}",
-            template.num_vertices()
-        ))
-    }
 }

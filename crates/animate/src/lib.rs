@@ -33,6 +33,7 @@
 
 mod arkit;
 mod error;
+mod head;
 pub mod options;
 mod pipeline;
 pub mod posefile;
@@ -42,7 +43,8 @@ pub mod template;
 
 pub use error::{AnimateError, Result};
 pub use options::{
-    AnimateOptions, Format, PoseFileOptions, PoseSource, PoseWeights, Stage1Path, VideoOptions,
+    AnimateOptions, Format, HeadChoice, PoseFileOptions, PoseSource, PoseWeights, Stage1Path,
+    VideoOptions,
 };
 pub use pipeline::{Progress, Stage, run};
 pub use report::{AnimateReport, Output, PoseSummary, Timings};

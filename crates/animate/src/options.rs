@@ -11,18 +11,22 @@ use crate::error::{AnimateError, Result};
 /// An output format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum Format {
-    /// `OUT/obj/00000.obj, ...`: posed vertices with the template's faces and UVs.
+    /// `OUT/obj/00000.obj, ...`: the posed head (the ICT head's or the template's faces).
     Obj,
     /// `OUT/ply/00000.ply, ...`: binary little-endian PLY.
     Ply,
-    /// `OUT/vertices.npy` (T x N x 3 float32, posed) and `OUT/pose.npy` (T x 3 axis-angle).
+    /// `OUT/vertices.npy` (T x N x 3 float32, posed), `OUT/face_motion.npy` (without the
+    /// pose), `OUT/pose.npy` (T x 3 axis-angle) and, with the ICT head, `OUT/landmarks.npy`
+    /// (the network's 468-vertex motion).
     Npy,
-    /// `OUT/<speech stem>.glb`: morph-target face motion plus a rotating head node.
+    /// `OUT/<speech stem>.glb`: the ICT head with its 52 ARKit-named morph targets and
+    /// their weights, or the template's face motion as morph targets; a rotating head node.
     Glb,
     /// `OUT/<speech stem>.mp4` with the speech as soundtrack (PNG frames without ffmpeg).
     Mp4,
-    /// `OUT/arkit.json` and `OUT/arkit.csv` (Live Link Face layout): ARKit-52 weights solved
-    /// from the face motion (default-face topology only; `all` skips it for other meshes).
+    /// `OUT/arkit.json`, `OUT/arkit.csv` (Live Link Face layout) and `OUT/arkit.png`:
+    /// ARKit-52 weights solved from the face motion (default-face topology only; `all`
+    /// skips it for other meshes).
     Arkit,
 }
 
@@ -35,6 +39,12 @@ impl Format {
         Format::Mp4,
         Format::Arkit,
     ];
+
+    /// What `hava animate` writes when no format is named: the animated head as one GLB,
+    /// the preview video and the ARKit weights. The full ICT head's mesh sequences and
+    /// arrays (OBJ, PLY, NPY) take about 100, 50 and 40 MB per second of speech at 60 fps,
+    /// so they are written when asked for.
+    pub const DEFAULT: [Format; 3] = [Format::Glb, Format::Mp4, Format::Arkit];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -147,6 +157,35 @@ pub enum PoseWeights {
     File(PathBuf),
 }
 
+/// The character the outputs show.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum HeadChoice {
+    /// The ICT head with the default face; the template itself when `--template` names one.
+    #[default]
+    Auto,
+    /// ICT-FaceKit's full head (eyes, teeth, tongue), driven by ARKit-52 weights solved
+    /// from the template's motion (templates of the default face's 468-vertex topology).
+    Ict,
+    /// The template mesh itself, as the network moves it (the default face's bare mask
+    /// unless `--template` names another mesh): for research comparisons.
+    Canonical,
+}
+
+impl FromStr for HeadChoice {
+    type Err = AnimateError;
+
+    fn from_str(s: &str) -> Result<Self> {
+        match s.to_ascii_lowercase().as_str() {
+            "auto" => Ok(HeadChoice::Auto),
+            "ict" => Ok(HeadChoice::Ict),
+            "canonical" => Ok(HeadChoice::Canonical),
+            _ => Err(AnimateError::Option(format!(
+                "unknown head {s:?} (choose from auto, ict, canonical)"
+            ))),
+        }
+    }
+}
+
 /// Which implementation runs stage 1 (and the Whisper encoder feeding it).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Stage1Path {
@@ -213,6 +252,12 @@ pub struct AnimateOptions {
     /// Output folder (created).
     pub out: PathBuf,
     pub formats: BTreeSet<Format>,
+    /// Formats the template cannot give (ARKit for meshes without the default face's
+    /// topology) are skipped with a warning instead of failing the run: for `all` and the
+    /// default selection, not for formats named one by one.
+    pub skip_unavailable: bool,
+    /// Which character the mesh outputs (OBJ, PLY, NPY, GLB, mp4) show.
+    pub head: HeadChoice,
     pub stage1: Stage1Path,
     /// Mesh frames per chunk: bounds the working memory (default 128).
     pub chunk_frames: usize,
@@ -227,8 +272,9 @@ pub struct AnimateOptions {
 }
 
 impl AnimateOptions {
-    /// Defaults for `speech`: default template and model, pose `auto` at scale 1 without
-    /// smoothing, 60 fps, every format, into `<speech stem>_animation/`.
+    /// Defaults for `speech`: default template and model, the ICT head, pose `auto` at
+    /// scale 1 without smoothing, 60 fps, the [`Format::DEFAULT`] formats, into
+    /// `<speech stem>_animation/`.
     pub fn new(speech: impl Into<PathBuf>) -> Self {
         let speech = speech.into();
         let out = PathBuf::from(format!("{}_animation", speech_stem(&speech)));
@@ -246,7 +292,9 @@ impl AnimateOptions {
             fps: 60.0,
             model_fps: None,
             out,
-            formats: Format::ALL.into_iter().collect(),
+            formats: Format::DEFAULT.into_iter().collect(),
+            skip_unavailable: true,
+            head: HeadChoice::Auto,
             stage1: Stage1Path::Engine,
             chunk_frames: 128,
             feature_segment_s: 30.0,

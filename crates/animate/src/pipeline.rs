@@ -4,25 +4,30 @@
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
+use hava_arkit::ArkitSolver;
 use hava_engine::{PsmEngine, Stage1Engine, Workspace};
 use hava_export::{
     Animation, GlbOptions, HeadPose, NpyFrames, NpyStreamWriter, SequenceOptions, write_glb,
     write_obj_sequence, write_ply_sequence, write_pose_npy,
 };
 use hava_features::backends::LogMel;
-use hava_mesh::Mesh;
+use hava_mesh::{BlendshapeHead, Mesh};
 use hava_model::{Checkpoint, Device, Expected, ModelError, Stage1, Tensor};
 use hava_pose::{Boundary, GaussianSmoothing, PoseRig, PoseTrack};
 use hava_render::{PreviewSettings, PreviewWriter, RenderOptions, Renderer};
 
+use crate::arkit::{ArkitJob, write_arkit, write_head_glb};
 use crate::error::{AnimateError, Result};
-use crate::options::{AnimateOptions, Format, PoseSource, Stage1Path, speech_stem};
+use crate::head::{IctHead, in_metres, metres_per_unit, solver_for, template_fits};
+use crate::options::{
+    AnimateOptions, Format, HeadChoice, PoseSource, PoseWeights, Stage1Path, speech_stem,
+};
 use crate::report::{AnimateReport, Output, PoseSummary, Timings};
 use crate::stream::{
     FeatureStream, SAMPLE_RATE, SegmentPlan, Timeline, frame_rows, stage1_windows,
 };
 use crate::template::{
-    default_head_path, default_model_path, default_template_path, find_rig, head_rig,
+    default_head_path, default_model_path, default_template_path, find_rig, head_rig, lip_vertices,
 };
 
 /// What a progress callback is told.
@@ -161,16 +166,22 @@ pub fn run(options: &AnimateOptions, progress: &mut dyn FnMut(Progress)) -> Resu
     }
     let n = template.num_vertices();
     let csr = template.neighbours()?;
-    // ARKit weights come from the default face's motion: other meshes skip them under
-    // `all` and fail when they were asked for by name, before any work is done.
+    // The ICT head (the default character, and the ARKit basis) works from the default
+    // face's motion: other meshes skip ARKit under `all` and fail when it or `--head ict`
+    // was asked for by name, before any work is done.
     let mut formats = options.formats.clone();
-    let ict_head = if formats.contains(&Format::Arkit) {
-        let head = hava_mesh::BlendshapeHead::load(&default_head_path()?)?;
-        match crate::arkit::template_fits(&head, &template) {
+    let show_ict = match options.head {
+        HeadChoice::Auto => options.template.is_none(),
+        HeadChoice::Ict => true,
+        HeadChoice::Canonical => false,
+    };
+    let arkit_head = if show_ict || formats.contains(&Format::Arkit) {
+        let head = BlendshapeHead::load(&default_head_path()?)?;
+        match template_fits(&head, &template) {
             Ok(()) => Some(head),
-            Err(why) if formats.len() == Format::ALL.len() => {
+            Err(why) if !show_ict && options.skip_unavailable => {
                 formats.remove(&Format::Arkit);
-                warnings.push(format!("{why}: skipped"));
+                warnings.push(format!("{why}: arkit skipped"));
                 None
             }
             Err(why) => return Err(AnimateError::Option(why)),
@@ -178,6 +189,16 @@ pub fn run(options: &AnimateOptions, progress: &mut dyn FnMut(Progress)) -> Resu
     } else {
         None
     };
+    let solver = arkit_head
+        .as_ref()
+        .map(|head| solver_for(head, &template))
+        .transpose()?;
+    let ict = if show_ict {
+        arkit_head.as_ref().map(IctHead::new)
+    } else {
+        None
+    };
+    let metres = metres_per_unit(&template);
     let model_path = match &options.model {
         Some(p) => p.clone(),
         None => default_model_path()?,
@@ -329,12 +350,15 @@ pub fn run(options: &AnimateOptions, progress: &mut dyn FnMut(Progress)) -> Resu
     };
     timings.pose = t.elapsed();
 
-    let head = match &track {
-        Some(_) => {
-            let rig = find_rig(&template_path, n, options.rig.as_deref())?;
-            Some(head_rig(&template, rig.as_ref(), &options.pose_weights)?)
+    let rig = find_rig(&template_path, n, options.rig.as_deref())?;
+    let head = match (&track, &ict, &solver) {
+        (Some(_), Some(ict), Some(solver)) => {
+            // Only the pivot is taken from the template; the weights are the ICT head's.
+            let template_rig = head_rig(&template, rig.as_ref(), &PoseWeights::Rigid)?;
+            Some(ict.head_rig(solver, &template_rig, metres, &options.pose_weights)?)
         }
-        None => None,
+        (Some(_), ..) => Some(head_rig(&template, rig.as_ref(), &options.pose_weights)?),
+        (None, ..) => None,
     };
     let pose_rig: Option<PoseRig> = head.as_ref().map(|h| h.pose_rig()).transpose()?;
 
@@ -389,11 +413,22 @@ pub fn run(options: &AnimateOptions, progress: &mut dyn FnMut(Progress)) -> Resu
         .map_err(|e| AnimateError::io(&staging.dir, "cannot create staging folder", e))?;
     let formats = &formats;
     let frames = out_tl.frames;
+    // The mesh the outputs show: the ICT head, or the template itself.
+    let shown_mesh = ict.as_ref().map_or(&template, |ict| &ict.mesh);
+    let shown_n = shown_mesh.num_vertices();
     let face_path = staging.dir.join("face_motion.npy");
-    let mut face_writer = NpyStreamWriter::create(&face_path, &[frames, n, 3])?;
+    let mut face_writer = NpyStreamWriter::create(&face_path, &[frames, shown_n, 3])?;
     let mut vertices_writer = if formats.contains(&Format::Npy) {
         Some(NpyStreamWriter::create(
             staging.dir.join("vertices.npy"),
+            &[frames, shown_n, 3],
+        )?)
+    } else {
+        None
+    };
+    let mut landmarks_writer = if ict.is_some() && formats.contains(&Format::Npy) {
+        Some(NpyStreamWriter::create(
+            staging.dir.join("landmarks.npy"),
             &[frames, n, 3],
         )?)
     } else {
@@ -407,7 +442,13 @@ pub fn run(options: &AnimateOptions, progress: &mut dyn FnMut(Progress)) -> Resu
             supersample: options.video.supersample,
             ..RenderOptions::default()
         };
-        let renderer = Renderer::new(&template, render_options)?;
+        let renderer = match &ict {
+            Some(ict) => {
+                let lips = lip_vertices(&template, rig.as_ref())?;
+                ict.renderer(render_options, &lips)?
+            }
+            None => Renderer::new(&template, render_options)?,
+        };
         let mut settings = PreviewSettings::new(options.fps).with_audio(&options.speech);
         settings.force_png_frames = options.video.force_png_frames;
         settings.ffmpeg = options.video.ffmpeg.clone();
@@ -424,7 +465,11 @@ pub fn run(options: &AnimateOptions, progress: &mut dyn FnMut(Progress)) -> Resu
 
     let mut windows = Vec::new();
     let mut face = Vec::new();
+    let mut shown = Vec::new();
     let mut posed = Vec::new();
+    // ARKit weights, solved frame by frame as the chunks come (each depends on the last).
+    let mut solve = solver.as_ref().map(ArkitSolver::stream);
+    let mut arkit_weights = Vec::with_capacity(if solve.is_some() { frames } else { 0 });
     let (mut model_time, mut write_time) = (Duration::ZERO, Duration::ZERO);
     let features_window = cfg.features.window;
     let mut chunks = 0usize;
@@ -452,17 +497,37 @@ pub fn run(options: &AnimateOptions, progress: &mut dyn FnMut(Progress)) -> Resu
             });
         }
         let tw = Instant::now();
-        for f in face.chunks_exact(n * 3) {
+        if let Some(solve) = solve.as_mut() {
+            for f in face.chunks_exact(n * 3) {
+                let weights = solve.next_frame(&in_metres(f.as_chunks::<3>().0, metres))?;
+                arkit_weights.push(weights);
+            }
+        }
+        shown.clear();
+        match &ict {
+            Some(ict) => {
+                for weights in &arkit_weights[start..] {
+                    ict.push_frame(weights, &mut shown)?;
+                }
+                if let Some(w) = landmarks_writer.as_mut() {
+                    for f in face.chunks_exact(n * 3) {
+                        w.write_frame(f)?;
+                    }
+                }
+            }
+            None => shown.extend_from_slice(&face),
+        }
+        for f in shown.chunks_exact(shown_n * 3) {
             face_writer.write_frame(f)?;
         }
         posed.clear();
-        posed.extend_from_slice(&face);
+        posed.extend_from_slice(&shown);
         if let (Some(track), Some(rig)) = (&track, &pose_rig) {
-            for (k, frame) in posed.chunks_exact_mut(n * 3).enumerate() {
+            for (k, frame) in posed.chunks_exact_mut(shown_n * 3).enumerate() {
                 rig.apply_in_place(as_vertices(frame), track.rotvecs()[start + k])?;
             }
         }
-        for frame in posed.chunks_exact_mut(n * 3) {
+        for frame in posed.chunks_exact_mut(shown_n * 3) {
             if let Some(w) = vertices_writer.as_mut() {
                 w.write_frame(frame)?;
             }
@@ -473,7 +538,7 @@ pub fn run(options: &AnimateOptions, progress: &mut dyn FnMut(Progress)) -> Resu
         write_time += tw.elapsed();
         chunks += 1;
         peak_bytes = peak_bytes.max(
-            4 * (windows.capacity() + face.capacity() + posed.capacity())
+            4 * (windows.capacity() + face.capacity() + shown.capacity() + posed.capacity())
                 + stream.peak_bytes()
                 + runner.buffer_bytes(),
         );
@@ -488,16 +553,24 @@ pub fn run(options: &AnimateOptions, progress: &mut dyn FnMut(Progress)) -> Resu
     let mut outputs = Vec::new();
     let face_path = face_writer.finish()?;
     let tw = Instant::now();
+    let shape = format!("T x {shown_n} x 3 float32");
     if let Some(w) = vertices_writer {
         outputs.push(Output::new(
             Format::Npy,
             w.finish()?,
-            "posed vertices (T x N x 3 float32)",
+            &format!("posed vertices ({shape})"),
         ));
         outputs.push(Output::new(
             Format::Npy,
             face_path.clone(),
-            "face motion without head pose (T x N x 3 float32)",
+            &format!("face motion without head pose ({shape})"),
+        ));
+    }
+    if let Some(w) = landmarks_writer {
+        outputs.push(Output::new(
+            Format::Npy,
+            w.finish()?,
+            &format!("the network's face motion, without head pose (T x {n} x 3 float32)"),
         ));
     }
     if let Some((_, writer)) = video {
@@ -543,7 +616,7 @@ pub fn run(options: &AnimateOptions, progress: &mut dyn FnMut(Progress)) -> Resu
         .any(|f| formats.contains(f));
     if needs_frames {
         let face_frames = NpyFrames::open(&face_path)?;
-        let mut animation = Animation::new(&template, &face_frames, options.fps)?;
+        let mut animation = Animation::new(shown_mesh, &face_frames, options.fps)?;
         if let Some(pose) = &head_pose {
             animation = animation.with_pose(pose)?;
         }
@@ -552,7 +625,7 @@ pub fn run(options: &AnimateOptions, progress: &mut dyn FnMut(Progress)) -> Resu
             .file_name()
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_default();
-        let animation = animation.with_audio(audio_name);
+        let animation = animation.with_audio(audio_name.clone());
         for format in [Format::Obj, Format::Ply, Format::Glb] {
             if !formats.contains(&format) {
                 continue;
@@ -571,6 +644,27 @@ pub fn run(options: &AnimateOptions, progress: &mut dyn FnMut(Progress)) -> Resu
                         write_ply_sequence(&animation, &dir, &SequenceOptions::default())?
                     };
                     outputs.push(Output::new(format, dir, &format!("{} files", report.files)));
+                }
+                Format::Glb if ict.is_some() => {
+                    let head = ict.as_ref().map(|i| i.head).expect("checked by the guard");
+                    let path = staging.dir.join(format!("{stem}.glb"));
+                    let audio = Some(audio_name.as_str()).filter(|a| !a.is_empty());
+                    let bytes = write_head_glb(
+                        head,
+                        &arkit_weights,
+                        options.fps,
+                        head_pose.as_ref(),
+                        audio,
+                        &path,
+                    )?;
+                    outputs.push(Output::new(
+                        format,
+                        path,
+                        &format!(
+                            "the ICT head with the 52 ARKit-named morph targets, animated ({:.1} MB)",
+                            bytes as f64 / 1e6
+                        ),
+                    ));
                 }
                 Format::Glb => {
                     let glb_options = GlbOptions {
@@ -600,25 +694,21 @@ pub fn run(options: &AnimateOptions, progress: &mut dyn FnMut(Progress)) -> Resu
             });
         }
     }
-    if let Some(head) = &ict_head {
+    if let (Some(head), Some(solver)) = (&arkit_head, &solver)
+        && formats.contains(&Format::Arkit)
+    {
         progress(Progress {
             stage: Stage::Export(Format::Arkit),
             done: 0,
             total: 1,
         });
-        let audio = options
-            .speech
-            .file_name()
-            .map(|s| s.to_string_lossy().into_owned());
-        outputs.extend(crate::arkit::write_arkit(&crate::arkit::ArkitJob {
+        outputs.extend(write_arkit(ArkitJob {
             head,
-            template: &template,
-            face_motion: &face_path,
+            solver,
+            weights: std::mem::take(&mut arkit_weights),
             pose: head_pose.as_ref(),
             fps: options.fps,
             dir: &staging.dir,
-            stem: &stem,
-            audio: audio.as_deref(),
         })?);
         progress(Progress {
             stage: Stage::Export(Format::Arkit),
@@ -657,7 +747,13 @@ pub fn run(options: &AnimateOptions, progress: &mut dyn FnMut(Progress)) -> Resu
         frames,
         fps: options.fps,
         model_fps,
-        vertices: n,
+        vertices: shown_n,
+        head: ict.as_ref().map(|ict| {
+            format!(
+                "{}, driven by ARKit-52 weights solved from the template's motion",
+                ict.head.name
+            )
+        }),
         stage1: options.stage1,
         pose: PoseSummary {
             source: pose_source,

@@ -71,7 +71,10 @@ pub struct AnimateReport {
     pub fps: f64,
     /// Rate the networks ran at.
     pub model_fps: f64,
+    /// Vertices of the mesh the outputs show.
     pub vertices: usize,
+    /// The character shown when it is not the template itself (the ICT head).
+    pub head: Option<String>,
     pub stage1: Stage1Path,
     pub pose: PoseSummary,
     pub outputs: Vec<Output>,
@@ -110,6 +113,9 @@ impl fmt::Display for AnimateReport {
             self.vertices,
             self.template.display()
         )?;
+        if let Some(head) = &self.head {
+            writeln!(f, "head: {head}")?;
+        }
         writeln!(
             f,
             "model {} (stage 1: {}, run at {} fps)",

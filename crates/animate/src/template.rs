@@ -155,25 +155,10 @@ pub fn head_rig(template: &Mesh, rig: Option<&Rig>, weights: &PoseWeights) -> Re
     };
     let (weights, weights_from) = match weights {
         PoseWeights::Rigid => (None, "rigid (all 1)".to_string()),
-        PoseWeights::File(path) => {
-            let w = hava_mesh::regions::read_weights(path)?;
-            if w.len() != n {
-                return Err(AnimateError::PoseFile {
-                    path: path.clone(),
-                    message: format!("{} pose weights for a template of {n} vertices", w.len()),
-                });
-            }
-            if let Some(i) = w.iter().position(|x| !(0.0..=1.0).contains(x)) {
-                return Err(AnimateError::PoseFile {
-                    path: path.clone(),
-                    message: format!("pose weight {} of vertex {i} is not in [0, 1]", w[i]),
-                });
-            }
-            (
-                Some(w.into_iter().map(|x| x as f32).collect()),
-                format!("weights from {}", path.display()),
-            )
-        }
+        PoseWeights::File(path) => (
+            Some(read_pose_weights(path, n)?),
+            format!("weights from {}", path.display()),
+        ),
         PoseWeights::Auto => match (&resolved, rig) {
             (Some(resolved), Some(rig)) if resolved.groups.contains_key("pose") => (
                 Some(resolved.group("pose").dense(n)),
@@ -194,4 +179,43 @@ pub fn head_rig(template: &Mesh, rig: Option<&Rig>, weights: &PoseWeights) -> Re
         weights,
         description: format!("pivot: {pivot_from}; weights: {weights_from}"),
     })
+}
+
+/// One head-pose weight in `[0, 1]` per vertex of a mesh of `n` vertices, from a `.npy` or
+/// text file.
+pub fn read_pose_weights(path: &Path, n: usize) -> Result<Vec<f32>> {
+    let w = hava_mesh::regions::read_weights(path)?;
+    if w.len() != n {
+        return Err(AnimateError::PoseFile {
+            path: path.to_path_buf(),
+            message: format!("{} pose weights for a mesh of {n} vertices", w.len()),
+        });
+    }
+    if let Some(i) = w.iter().position(|x| !(0.0..=1.0).contains(x)) {
+        return Err(AnimateError::PoseFile {
+            path: path.to_path_buf(),
+            message: format!("pose weight {} of vertex {i} is not in [0, 1]", w[i]),
+        });
+    }
+    Ok(w.into_iter().map(|x| x as f32).collect())
+}
+
+/// The template's lip vertices (its rig's upper and lower lip groups; none without a
+/// rig): where previews tint the lips.
+pub fn lip_vertices(template: &Mesh, rig: Option<&Rig>) -> Result<Vec<usize>> {
+    let Some(rig) = rig else {
+        return Ok(Vec::new());
+    };
+    let lips = &rig.spec.lips;
+    let n = template.num_vertices();
+    let regions = rig.load_regions(None, n)?;
+    let resolved = rig.resolve(&template.vertices, &regions)?;
+    let mut out: Vec<usize> = [&lips.upper, &lips.lower]
+        .into_iter()
+        .filter(|name| resolved.groups.contains_key(name.as_str()))
+        .flat_map(|name| resolved.group(name).vertices.iter().map(|&v| v as usize))
+        .collect();
+    out.sort_unstable();
+    out.dedup();
+    Ok(out)
 }

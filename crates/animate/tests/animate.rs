@@ -7,7 +7,7 @@ use std::process::Command;
 
 use common::*;
 use hava_animate::{
-    AnimateError, AnimateOptions, Format, PoseFileOptions, PoseSource, Stage1Path, run,
+    AnimateError, AnimateOptions, Format, HeadChoice, PoseFileOptions, PoseSource, Stage1Path, run,
 };
 use hava_mesh::Mesh;
 use hava_pose::{PoseRig, Rotation};
@@ -362,18 +362,8 @@ fn every_format_is_written_and_reads_back() {
     assert_eq!(arkit.head_rotation.as_ref().map(Vec::len), Some(15));
     let csv = std::fs::read_to_string(out.join("arkit.csv")).unwrap();
     assert_eq!(csv.lines().count(), 16);
-    // The ICT head those weights drive: 52 ARKit-named morph targets, validator-clean.
-    let ict = out.join("talk_ict.glb");
-    let bytes = std::fs::read(&ict).unwrap();
-    let json_len = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
-    let gltf: serde_json::Value = serde_json::from_slice(&bytes[20..20 + json_len]).unwrap();
-    let names = gltf["meshes"][0]["extras"]["targetNames"]
-        .as_array()
-        .unwrap()
-        .clone();
-    assert_eq!(names.len(), 52);
-    assert_eq!(names[17], "jawOpen");
-    validate_glb(&ict);
+    // With the template named, the outputs show it, not the ICT head.
+    assert!(report.head.is_none() && !out.join("landmarks.npy").exists());
     let glb = out.join("talk.glb");
     let bytes = std::fs::read(&glb).unwrap();
     assert_eq!(&bytes[..4], b"glTF");
@@ -647,8 +637,8 @@ fn head_rigs_come_from_the_template_rig_or_the_default_pivot() {
     assert!(head.pivot[1] < mesh.vertices[top][1] && head.pivot[1] > mesh.vertices[lowest][1]);
 }
 
-/// ARKit weights need the default face's topology: `all` skips them for another mesh (with
-/// a warning), naming `arkit` fails before any work.
+/// ARKit weights and the ICT head need the default face's topology: `all` skips ARKit for
+/// another mesh (with a warning), naming `arkit` or `--head ict` fails before any work.
 #[test]
 fn arkit_needs_the_default_faces_topology() {
     let dir = tempfile::tempdir().unwrap();
@@ -677,7 +667,13 @@ fn arkit_needs_the_default_faces_topology() {
     let err = run(&o, &mut quiet).unwrap_err().to_string();
     assert!(err.contains("468 vertices") && err.contains("64"), "{err}");
     assert!(!out.join("vertices.npy").exists());
+    o.formats = Format::parse_list("npy").unwrap();
+    o.head = HeadChoice::Ict;
+    let err = run(&o, &mut quiet).unwrap_err().to_string();
+    assert!(err.contains("ICT head") && err.contains("64"), "{err}");
+    o.head = HeadChoice::Auto;
     o.formats = Format::ALL.into_iter().collect();
+    o.skip_unavailable = true;
     o.video.size = 64;
     o.video.supersample = 1;
     let report = run(&o, &mut quiet).unwrap();
@@ -690,4 +686,88 @@ fn arkit_needs_the_default_faces_topology() {
         report.warnings
     );
     assert!(out.join("vertices.npy").exists() && !out.join("arkit.json").exists());
+}
+
+fn ict_head() -> hava_mesh::BlendshapeHead {
+    let path = hava_animate::template::default_head_path().unwrap();
+    hava_mesh::BlendshapeHead::load(&path).unwrap()
+}
+
+/// Without a template the outputs show the ICT head: every mesh output is the full head
+/// (NPY, OBJ, PLY, the GLB's 52 ARKit-named targets, the preview), each frame the head
+/// driven by that frame's weights in arkit.json, and the network's own 468-vertex motion
+/// kept in landmarks.npy. `--head canonical` brings the mask back.
+#[test]
+fn the_ict_head_is_the_default_character() {
+    let fx = fixture(17);
+    let speech = speech_file(fx.dir.path(), "talk.wav", 0.5, 9);
+    let out = fx.dir.path().join("ict");
+    let mut o = quick_options(&speech, &fx.model, &out);
+    o.template = None;
+    o.formats = Format::ALL.into_iter().collect();
+    o.video.size = 128;
+    o.video.supersample = 1;
+    o.fps = 30.0;
+    let report = run(&o, &mut quiet).unwrap();
+    println!("{report}");
+    let head = ict_head();
+    let drawn = head.drawn_mesh();
+    let n = head.vertex_count();
+    assert_eq!(report.vertices, n);
+    assert!(report.head.as_deref().is_some_and(|h| h.contains("ARKit")));
+    let (shape, vertices) = read_npy(&out.join("vertices.npy"));
+    assert_eq!(shape, [15, n, 3]);
+    let (shape, unposed) = read_npy(&out.join("face_motion.npy"));
+    assert_eq!(shape, [15, n, 3]);
+    let (shape, _) = read_npy(&out.join("landmarks.npy"));
+    assert_eq!(shape, [15, fx.template.num_vertices(), 3]);
+    // Each frame is the neutral head wearing that frame's ARKit weights.
+    let arkit = hava_arkit::ArkitTrack::read_json(&out.join("arkit.json")).unwrap();
+    assert_eq!(arkit.weights.len(), 15);
+    for t in [0, 7, 14] {
+        let mut expected = head.mesh.vertices.clone();
+        head.add_expression(
+            &mut expected,
+            &hava_arkit::head_weights(&head, &arkit.weights[t]),
+        )
+        .unwrap();
+        let d = max_abs_diff(expected.as_flattened(), frame(&unposed, n, t));
+        assert!(
+            d < 2e-5,
+            "frame {t}: the head differs from its weights by {d} m"
+        );
+    }
+    assert!(
+        max_abs_diff(frame(&unposed, n, 0), frame(&unposed, n, 14)) > 1e-4,
+        "the head moves"
+    );
+    for (dir, ext) in [("obj", "obj"), ("ply", "ply")] {
+        let mesh = Mesh::load(out.join(dir).join(format!("00014.{ext}"))).unwrap();
+        assert_eq!(mesh.faces, drawn.faces, "{dir}: the head's drawn triangles");
+        let d = max_abs_diff(mesh.vertices.as_flattened(), frame(&vertices, n, 14));
+        assert!(d < 1e-6, "{dir} differs from vertices.npy by {d}");
+    }
+    let glb = out.join("talk.glb");
+    let bytes = std::fs::read(&glb).unwrap();
+    let json_len = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
+    let gltf: serde_json::Value = serde_json::from_slice(&bytes[20..20 + json_len]).unwrap();
+    let names = gltf["meshes"][0]["extras"]["targetNames"]
+        .as_array()
+        .unwrap()
+        .clone();
+    assert_eq!(names.len(), 52);
+    assert_eq!(names[17], "jawOpen");
+    validate_glb(&glb);
+    if ffmpeg_installed() {
+        assert!(std::fs::metadata(out.join("talk.mp4")).unwrap().len() > 0);
+    }
+
+    let canonical = fx.dir.path().join("canonical");
+    let mut o = quick_options(&speech, &fx.model, &canonical);
+    o.template = None;
+    o.head = HeadChoice::Canonical;
+    let report = run(&o, &mut quiet).unwrap();
+    assert_eq!(report.vertices, fx.template.num_vertices());
+    let (shape, _) = read_npy(&canonical.join("vertices.npy"));
+    assert_eq!(shape, [30, fx.template.num_vertices(), 3]);
 }

@@ -18,4 +18,4 @@ pub mod solve;
 pub use error::{ArkitError, Result};
 pub use files::ArkitTrack;
 pub use names::{ARKIT_COUNT, ARKIT_NAMES, arkit_index, head_shapes_for, pascal_case};
-pub use solve::{ArkitSolver, SolverOptions, arkit_deltas, head_weights};
+pub use solve::{ArkitSolver, SolveStream, SolverOptions, arkit_deltas, head_weights};

@@ -10,7 +10,9 @@
 //! rest expression, which is jawOpen alone, fitted on the inner lips (the default face
 //! rests with its lips 5.5 mm apart; ICT's neutral closes them). Each frame `x_t` is then
 //!
-//! `min_w |B w - (x_t - rest)|^2 + l2 |w|^2 + temporal |w - w_(t-1)|^2,  0 <= w <= 1`
+//! `min_w |B w - (x_t - rest)|_W^2 + l2 |w|^2 + temporal |w - w_(t-1)|^2,  0 <= w <= 1`
+//!
+//! where `W` weighs the lip contours' landmarks `lip_weight` times the rest
 //!
 //! by projected coordinate descent on the normal equations (a convex box QP; the warm
 //! start from the previous frame makes a few sweeps enough). Millimetres throughout, so
@@ -33,6 +35,10 @@ pub struct SolverOptions {
     pub identity_l2: f64,
     /// Coordinate-descent sweeps per frame (at most; it stops when the weights settle).
     pub max_sweeps: usize,
+    /// How much more the lip contours' landmarks count in each frame's fit than the rest
+    /// of the face: the mouth's shapes are what a viewer reads, and a plain fit over all
+    /// 468 landmarks trades them against the broad face.
+    pub lip_weight: f64,
 }
 
 impl Default for SolverOptions {
@@ -42,6 +48,11 @@ impl Default for SolverOptions {
             temporal: 0.5,
             identity_l2: 10.0,
             max_sweeps: 200,
+            // Measured (README "ARKit out"): from 1 to 10 the ICT head's mouth width follows
+            // the network's at r 0.91 -> 0.96 with 0.36 -> 0.50 of its range, and on real
+            // video pucker, smile and mouthClose agree better with MediaPipe's scores
+            // (jawOpen a little worse); beyond, jawOpen gives way to the lips' own shapes.
+            lip_weight: 10.0,
         }
     }
 }
@@ -93,7 +104,10 @@ pub struct ArkitSolver {
     columns: Vec<usize>,
     /// Column-major basis in the template's frame, millimetres: `basis[c][3 * v + k]`.
     basis: Vec<Vec<f64>>,
-    /// B^T B + (l2 + temporal) I for the per-frame solve.
+    /// The basis with each landmark's rows scaled by its fit weight (the lips'
+    /// `lip_weight`): `W B`, whose products with a frame give `B^T W y`.
+    weighted_basis: Vec<Vec<f64>>,
+    /// B^T W B + (l2 + temporal) I for the per-frame solve.
     frame_qp_hessian: Vec<f64>,
     /// The template minus its rest expression (mm): what zero weights look like.
     rest: Vec<f64>,
@@ -128,6 +142,10 @@ const LOWER_LIP: usize = 14;
 const INNER_LIPS: [usize; 20] = [
     78, 191, 80, 81, 82, 13, 312, 311, 310, 415, 308, 95, 88, 178, 87, 14, 317, 402, 318, 324,
 ];
+/// The outer lip contour (MediaPipe's lipsUpperOuter and lipsLowerOuter).
+const OUTER_LIPS: [usize; 20] = [
+    61, 185, 40, 39, 37, 0, 267, 269, 270, 409, 291, 375, 321, 405, 314, 17, 84, 181, 91, 146,
+];
 
 fn gram(columns: &[Vec<f64>]) -> Vec<f64> {
     let n = columns.len();
@@ -157,6 +175,18 @@ impl ArkitSolver {
         template: &[[f32; 3]],
         options: SolverOptions,
     ) -> Result<Self> {
+        for (name, value) in [
+            ("l2", options.l2),
+            ("temporal", options.temporal),
+            ("identity_l2", options.identity_l2),
+            ("lip_weight", options.lip_weight),
+        ] {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(ArkitError::Invalid(format!(
+                    "solver option {name} {value}: must be a finite number >= 0"
+                )));
+            }
+        }
         let m = head.landmarks.triangles.len();
         if template.len() != m {
             return Err(ArkitError::Invalid(format!(
@@ -300,7 +330,32 @@ impl ArkitSolver {
             }
         }
 
-        let mut frame_qp_hessian = gram(&basis);
+        let mut frame_weight = vec![1.0; m];
+        for &v in INNER_LIPS.iter().chain(&OUTER_LIPS) {
+            frame_weight[v] = options.lip_weight;
+        }
+
+        let weighted_basis: Vec<Vec<f64>> = basis
+            .iter()
+            .map(|c| {
+                c.iter()
+                    .enumerate()
+                    .map(|(i, x)| x * frame_weight[i / 3])
+                    .collect()
+            })
+            .collect();
+        let mut frame_qp_hessian = vec![0.0; n_ex * n_ex];
+        for i in 0..n_ex {
+            for j in i..n_ex {
+                let d: f64 = weighted_basis[i]
+                    .iter()
+                    .zip(&basis[j])
+                    .map(|(a, b)| a * b)
+                    .sum();
+                frame_qp_hessian[i * n_ex + j] = d;
+                frame_qp_hessian[j * n_ex + i] = d;
+            }
+        }
         for i in 0..n_ex {
             frame_qp_hessian[i * n_ex + i] += options.l2 + options.temporal;
         }
@@ -308,6 +363,7 @@ impl ArkitSolver {
             options,
             columns,
             basis,
+            weighted_basis,
             frame_qp_hessian,
             rest,
             rest_weights,
@@ -353,42 +409,22 @@ impl ArkitSolver {
     /// Weights for each frame of an animation of the template (each frame 468 vertices,
     /// metres, head pose not applied), solved in order with the temporal pull.
     pub fn solve(&self, frames: &[Vec<[f32; 3]>]) -> Result<Vec<[f32; ARKIT_COUNT]>> {
-        let n = self.basis.len();
-        let qp = BoxQp {
-            n,
-            hessian: self.frame_qp_hessian.clone(),
-        };
-        let (lo, hi) = (vec![0.0; n], vec![1.0; n]);
-        let mut previous = self.rest_weights.clone();
-        let mut out = Vec::with_capacity(frames.len());
-        for (t, frame) in frames.iter().enumerate() {
-            if frame.len() * 3 != self.rest.len() {
-                return Err(ArkitError::Invalid(format!(
-                    "frame {t} has {} vertices; the template has {}",
-                    frame.len(),
-                    self.rest.len() / 3
-                )));
-            }
-            if frame.iter().any(|p| p.iter().any(|x| !x.is_finite())) {
-                return Err(ArkitError::Invalid(format!(
-                    "frame {t} holds a non-finite vertex"
-                )));
-            }
-            let target: Vec<f64> = flatten_mm(frame)
-                .iter()
-                .zip(&self.rest)
-                .map(|(x, r)| x - r)
-                .collect();
-            let mut g = project(&self.basis, &target);
-            for (gi, &p) in g.iter_mut().zip(&previous) {
-                *gi += self.options.temporal * p;
-            }
-            let mut w = previous.clone();
-            qp.solve(&g, &lo, &hi, &mut w, self.options.max_sweeps);
-            out.push(self.to_arkit(&w));
-            previous = w;
+        let mut stream = self.stream();
+        frames.iter().map(|f| stream.next_frame(f)).collect()
+    }
+
+    /// A frame-by-frame solve (each frame's weights depend on the frames before it only),
+    /// for animations produced in chunks: the same weights as [`ArkitSolver::solve`].
+    pub fn stream(&self) -> SolveStream<'_> {
+        SolveStream {
+            solver: self,
+            qp: BoxQp {
+                n: self.basis.len(),
+                hessian: self.frame_qp_hessian.clone(),
+            },
+            previous: self.rest_weights.clone(),
+            frames: 0,
         }
-        Ok(out)
     }
 
     /// The landmark positions (metres) the weights give on the fitted rest: what the
@@ -412,6 +448,52 @@ impl ArkitSolver {
                 ]
             })
             .collect()
+    }
+}
+
+/// [`ArkitSolver`]'s solve in progress: the previous frame's weights.
+pub struct SolveStream<'a> {
+    solver: &'a ArkitSolver,
+    qp: BoxQp,
+    previous: Vec<f64>,
+    frames: usize,
+}
+
+impl SolveStream<'_> {
+    /// The weights of the next frame (468 vertices, metres, head pose not applied).
+    pub fn next_frame(&mut self, frame: &[[f32; 3]]) -> Result<[f32; ARKIT_COUNT]> {
+        let solver = self.solver;
+        let t = self.frames;
+        if frame.len() * 3 != solver.rest.len() {
+            return Err(ArkitError::Invalid(format!(
+                "frame {t} has {} vertices; the template has {}",
+                frame.len(),
+                solver.rest.len() / 3
+            )));
+        }
+        if frame.iter().any(|p| p.iter().any(|x| !x.is_finite())) {
+            return Err(ArkitError::Invalid(format!(
+                "frame {t} holds a non-finite vertex"
+            )));
+        }
+        let target: Vec<f64> = flatten_mm(frame)
+            .iter()
+            .zip(&solver.rest)
+            .map(|(x, r)| x - r)
+            .collect();
+        let mut g = project(&solver.weighted_basis, &target);
+        for (gi, &p) in g.iter_mut().zip(&self.previous) {
+            *gi += solver.options.temporal * p;
+        }
+        let n = self.qp.n;
+        let (lo, hi) = (vec![0.0; n], vec![1.0; n]);
+        let mut w = self.previous.clone();
+        self.qp
+            .solve(&g, &lo, &hi, &mut w, solver.options.max_sweeps);
+        let out = solver.to_arkit(&w);
+        self.previous = w;
+        self.frames += 1;
+        Ok(out)
     }
 }
 

@@ -204,3 +204,94 @@ fn the_default_face_rests_with_its_lips_parted() {
         "rest frame solves {worst} away from the rest weights"
     );
 }
+
+/// Chunked animation solves frame by frame: the stream gives the whole solve's weights.
+#[test]
+fn streamed_solve_equals_the_whole_solve() {
+    let scene = Scene::new();
+    let template = scene.landmarks(&[0.0; ARKIT_COUNT]);
+    let frames: Vec<Vec<[f32; 3]>> = truth(20).iter().map(|w| scene.landmarks(w)).collect();
+    let solver = ArkitSolver::fit(&scene.head, &template, SolverOptions::default()).unwrap();
+    let whole = solver.solve(&frames).unwrap();
+    let mut stream = solver.stream();
+    for (t, frame) in frames.iter().enumerate() {
+        assert_eq!(stream.next_frame(frame).unwrap(), whole[t], "frame {t}");
+    }
+}
+
+#[test]
+fn negative_or_non_finite_solver_options_are_refused() {
+    let scene = Scene::new();
+    let template = scene.landmarks(&[0.0; ARKIT_COUNT]);
+    for options in [
+        SolverOptions {
+            lip_weight: -1.0,
+            ..SolverOptions::default()
+        },
+        SolverOptions {
+            l2: f64::NAN,
+            ..SolverOptions::default()
+        },
+    ] {
+        let err = ArkitSolver::fit(&scene.head, &template, options)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("must be a finite number"), "{err}");
+    }
+}
+
+/// Motion the basis cannot express exactly (the mouth narrowed sideways without the rest
+/// of ICT's pucker) is fitted closer at the lips when they weigh more: the lip weight does
+/// what it claims.
+#[test]
+fn the_lip_weight_fits_the_mouth_closer() {
+    let scene = Scene::new();
+    let template = scene.landmarks(&[0.0; ARKIT_COUNT]);
+    let (left, right) = (61usize, 291usize);
+    // Every landmark within 25 mm of the mouth's centre pulled 20% toward it along the
+    // corner-to-corner axis.
+    let centre: [f32; 3] = std::array::from_fn(|k| 0.5 * (template[left][k] + template[right][k]));
+    let across: [f32; 3] = std::array::from_fn(|k| template[left][k] - template[right][k]);
+    let norm = across.iter().map(|a| a * a).sum::<f32>().sqrt();
+    let across = across.map(|a| a / norm);
+    let narrowed: Vec<[f32; 3]> = template
+        .iter()
+        .map(|p| {
+            let d: [f32; 3] = std::array::from_fn(|k| p[k] - centre[k]);
+            if d.iter().map(|x| x * x).sum::<f32>().sqrt() > 0.025 {
+                return *p;
+            }
+            let along: f32 = (0..3).map(|k| d[k] * across[k]).sum();
+            std::array::from_fn(|k| p[k] - 0.2 * along * across[k])
+        })
+        .collect();
+    let width = |p: &[[f32; 3]]| -> f32 {
+        (0..3)
+            .map(|k| (p[left][k] - p[right][k]).powi(2))
+            .sum::<f32>()
+            .sqrt()
+    };
+    let fitted_width = |lip_weight: f64| {
+        let options = SolverOptions {
+            lip_weight,
+            temporal: 0.0,
+            ..SolverOptions::default()
+        };
+        let solver = ArkitSolver::fit(&scene.head, &template, options).unwrap();
+        let w = solver.solve(std::slice::from_ref(&narrowed)).unwrap();
+        width(&solver.reconstruct(&w[0]))
+    };
+    let target = width(&narrowed);
+    let (plain, weighted) = (fitted_width(1.0), fitted_width(10.0));
+    eprintln!(
+        "mouth width: template {:.1} mm, target {:.1}, plain fit {:.1}, lip-weighted {:.1}",
+        1000.0 * width(&template),
+        1000.0 * target,
+        1000.0 * plain,
+        1000.0 * weighted
+    );
+    assert!(
+        (weighted - target).abs() < (plain - target).abs(),
+        "lip weight 10: {weighted} vs plain {plain}, target {target}"
+    );
+}

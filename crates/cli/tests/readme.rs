@@ -1,7 +1,8 @@
 //! The README's first command, as a user runs it on a fresh clone after `hava setup`:
-//! `hava animate ../shared/assets/speech/faceformer_test.wav --out out/` with the committed
-//! default model and face, every format. The GLB must pass the Khronos validator and the
-//! mp4 must carry video and the speech.
+//! `hava animate assets/speech/arctic_a0007.wav --out out/` with the committed default
+//! model, face and ICT head, every format. Every mesh output is the full ICT head; the GLB
+//! must pass the Khronos validator and load in three.js, the mp4 must carry video and the
+//! speech.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -58,15 +59,13 @@ fn readme_first_command_animates_real_speech_into_every_format() {
     eprintln!("{stdout}");
     assert!(stdout.contains("default.safetensors"), "{stdout}");
 
-    // 4.0 s at 60 fps.
+    // 4.0 s at 60 fps. The default formats: the head's GLB, the preview, the ARKit
+    // weights; the full head's mesh sequences and arrays only when asked for.
     let frames = 240;
-    for dir in ["obj", "ply"] {
-        let n = std::fs::read_dir(out.join(dir)).unwrap().count();
-        assert_eq!(n, frames, "{dir}/");
+    for absent in ["obj", "ply", "vertices.npy"] {
+        assert!(!out.join(absent).exists(), "{absent} written by default");
     }
-    for npy in ["vertices.npy", "face_motion.npy", "pose.npy"] {
-        assert!(out.join(npy).is_file(), "{npy}");
-    }
+    assert!(stdout.contains("head: ict_facekit_light"), "{stdout}");
 
     // ARKit weights: the jaw opens and closes, the mouth rounds and spreads.
     let arkit = hava::arkit::ArkitTrack::read_json(&out.join("arkit.json")).unwrap();
@@ -100,22 +99,20 @@ fn readme_first_command_animates_real_speech_into_every_format() {
     .any(|d| d.join("package.json").exists())
         && runs("node", "--version");
     if require(installed, "Khronos glTF validator not installed") {
-        // The face's GLB and the ICT head driven by the ARKit weights.
-        for file in [glb, out.join("arctic_a0007_ict.glb")] {
-            let check = Command::new("node")
-                .arg(repo().join("scripts/validate_gltf.mjs"))
-                .arg("--no-warnings")
-                .arg(&file)
-                .output()
-                .unwrap();
-            let text = String::from_utf8_lossy(&check.stdout).into_owned()
-                + &String::from_utf8_lossy(&check.stderr);
-            assert!(
-                check.status.success() && text.contains(" 0 errors, 0 warnings"),
-                "{}: {text}",
-                file.display()
-            );
-        }
+        // The ICT head driven by the ARKit weights.
+        let check = Command::new("node")
+            .arg(repo().join("scripts/validate_gltf.mjs"))
+            .arg("--no-warnings")
+            .arg(&glb)
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&check.stdout).into_owned()
+            + &String::from_utf8_lossy(&check.stderr);
+        assert!(
+            check.status.success() && text.contains(" 0 errors, 0 warnings"),
+            "{}: {text}",
+            glb.display()
+        );
     }
 
     // three.js in headless Chromium loads the ICT head with its 52 ARKit-named morph
@@ -136,7 +133,7 @@ fn readme_first_command_animates_real_speech_into_every_format() {
         let shot = tmp.path().join("three.png");
         let run = Command::new("node")
             .arg(repo().join("scripts/three_load_glb.mjs"))
-            .arg(out.join("arctic_a0007_ict.glb"))
+            .arg(&glb)
             .arg(&shot)
             .env("HAVA_BROWSER_TOOLS", &tools)
             .env("HAVA_CHROMIUM", &browser)

@@ -19,6 +19,9 @@ use crate::error::{MeshError, Result};
 pub const HEAD_NPZ: &str = "ict_head.npz";
 pub const HEAD_JSON: &str = "ict_head.json";
 
+/// Render-only overlay materials of ICT-FaceKit's eyes ([`BlendshapeHead::is_overlay`]).
+pub const OVERLAY_MATERIALS: [&str; 3] = ["M_EyeOcclusion", "M_EyeBlend", "M_LacrimalFluid"];
+
 /// One expression shape: the vertices it moves and their displacement (metres).
 #[derive(Debug, Clone, PartialEq)]
 pub struct SparseShape {
@@ -401,6 +404,35 @@ impl BlendshapeHead {
                 p
             })
             .collect()
+    }
+
+    /// Whether material `index` is one of the head's render overlays: ICT's eye occlusion,
+    /// eye blend and lacrimal fluid are transparent layers in its Unreal shading, and
+    /// drawn opaque they would hide the eyes.
+    pub fn is_overlay(&self, index: usize) -> bool {
+        self.materials
+            .get(index)
+            .is_some_and(|m| OVERLAY_MATERIALS.contains(&m.name.as_str()))
+    }
+
+    /// The neutral head with the overlay triangles left out ([`BlendshapeHead::is_overlay`]):
+    /// what exporters and the renderer draw. Every vertex is kept, so vertex indices stay
+    /// the head's.
+    pub fn drawn_mesh(&self) -> Mesh {
+        let faces = self
+            .mesh
+            .faces
+            .iter()
+            .zip(&self.triangle_material)
+            .filter(|(_, m)| !self.is_overlay(usize::from(**m)))
+            .map(|(f, _)| *f)
+            .collect();
+        Mesh {
+            vertices: self.mesh.vertices.clone(),
+            faces,
+            uvs: None,
+            normals: None,
+        }
     }
 
     /// The vertex range of the part called `name`.

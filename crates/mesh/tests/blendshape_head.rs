@@ -193,3 +193,24 @@ fn bad_head_files_are_refused_with_their_name() {
         "{err}"
     );
 }
+
+/// What exporters and previews draw: every vertex, every triangle but the eye overlays.
+#[test]
+fn the_drawn_mesh_leaves_out_only_the_overlays() {
+    let head = head();
+    let drawn = head.drawn_mesh();
+    assert_eq!(drawn.vertices, head.mesh.vertices);
+    let overlay_triangles = head
+        .triangle_material
+        .iter()
+        .filter(|&&m| head.is_overlay(usize::from(m)))
+        .count();
+    assert!(overlay_triangles > 0);
+    assert_eq!(drawn.faces.len() + overlay_triangles, head.mesh.faces.len());
+    let names: Vec<&str> = (0..head.materials.len())
+        .filter(|&m| head.is_overlay(m))
+        .map(|m| head.materials[m].name.as_str())
+        .collect();
+    assert_eq!(names, ["M_EyeBlend", "M_EyeOcclusion", "M_LacrimalFluid"]);
+    drawn.validate().unwrap();
+}

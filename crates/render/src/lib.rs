@@ -1,4 +1,5 @@
-//! hava's pictures: a CPU mesh rasteriser of its own ([`raster`]), perceptual colour maps
+//! hava's pictures: a CPU mesh rasteriser of its own ([`raster`]) and the preview palette
+//! of a blendshape head ([`look`]), perceptual colour maps
 //! and colour bars ([`colormap`]), error heatmaps ([`heatmap`]), line charts for loss and
 //! pose curves ([`plot`]), and preview videos encoded by an `ffmpeg` subprocess with a
 //! PNG-frames fallback ([`video`]). Text is drawn with a built-in bitmap font ([`font`]),
@@ -13,6 +14,7 @@ mod error;
 pub mod font;
 pub mod heatmap;
 mod image;
+pub mod look;
 pub mod plot;
 pub mod raster;
 pub mod video;
@@ -21,6 +23,7 @@ pub use colormap::{Colormap, ColourBar, ColourScale};
 pub use error::{RenderError, Result};
 pub use heatmap::{HeatmapOptions, HeatmapView, render_heatmap, save_heatmap};
 pub use image::{MAX_IMAGE_SIDE, RgbaImage};
+pub use look::head_colours;
 pub use plot::{Chart, Series, YScale};
 pub use raster::{Camera, CameraOptions, FrontFaces, RenderOptions, Renderer};
 pub use video::{PreviewOutcome, PreviewSettings, PreviewWriter, write_preview};

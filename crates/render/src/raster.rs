@@ -233,6 +233,8 @@ pub struct Renderer {
     camera: Camera,
     faces: Vec<[u32; 3]>,
     num_vertices: usize,
+    /// Base colour per vertex (sRGB), in place of `surface_colour` when set.
+    vertex_colours: Option<Vec<[u8; 3]>>,
     /// True when the template's faces wind clockwise seen from outside; normals and
     /// facing are then flipped so "front" means outside.
     flip_winding: bool,
@@ -279,6 +281,15 @@ impl Renderer {
     /// A renderer for meshes with `template`'s topology; the camera is framed on the
     /// template's bounding box and never moves afterwards.
     pub fn new(template: &Mesh, options: RenderOptions) -> Result<Self> {
+        let bbox = template
+            .bounding_box()
+            .ok_or_else(|| RenderError::invalid("template mesh has no vertices"))?;
+        Self::framed_on(template, options, &bbox)
+    }
+
+    /// As [`Renderer::new`], with the camera framed on `bbox` (a part of the template,
+    /// such as a head's face, rather than all of it).
+    pub fn framed_on(template: &Mesh, options: RenderOptions, bbox: &BoundingBox) -> Result<Self> {
         template
             .validate()
             .map_err(|e| RenderError::invalid(format!("template mesh: {e}")))?;
@@ -295,10 +306,7 @@ impl Renderer {
             options.width.saturating_mul(options.supersample),
             options.height.saturating_mul(options.supersample),
         )?;
-        let bbox = template
-            .bounding_box()
-            .ok_or_else(|| RenderError::invalid("template mesh has no vertices"))?;
-        let camera = Camera::framing(&bbox, &options.camera, options.width, options.height)?;
+        let camera = Camera::framing(bbox, &options.camera, options.width, options.height)?;
         Ok(Self {
             flip_winding: match options.front_faces {
                 FrontFaces::Auto => winds_clockwise(&template.vertices, &template.faces),
@@ -309,7 +317,22 @@ impl Renderer {
             camera,
             faces: template.faces.clone(),
             num_vertices: template.vertices.len(),
+            vertex_colours: None,
         })
+    }
+
+    /// Paints the surface with one base colour per vertex (interpolated across each
+    /// triangle) instead of the options' surface colour.
+    pub fn with_vertex_colours(mut self, colours: Vec<[u8; 3]>) -> Result<Self> {
+        if colours.len() != self.num_vertices {
+            return Err(RenderError::invalid(format!(
+                "{} vertex colours for a mesh of {} vertices",
+                colours.len(),
+                self.num_vertices
+            )));
+        }
+        self.vertex_colours = Some(colours);
+        Ok(self)
     }
 
     pub fn camera(&self) -> &Camera {
@@ -411,6 +434,7 @@ impl Renderer {
                     triangles: &triangles,
                     normals: &normals,
                     scalars,
+                    colours: self.vertex_colours.as_deref(),
                     options: &self.options,
                     lights: &lights,
                 };
@@ -479,6 +503,7 @@ struct Shading<'a> {
     triangles: &'a [ScreenTriangle],
     normals: &'a [[f32; 3]],
     scalars: Option<(&'a [f32], &'a ColourScale)>,
+    colours: Option<&'a [[u8; 3]]>,
     options: &'a RenderOptions,
     lights: &'a Lights,
 }
@@ -583,7 +608,13 @@ fn shade(tri: &ScreenTriangle, [w0, w1]: [f32; 2], shading: &Shading) -> [u8; 4]
                 let value = w[0] * values[a] + w[1] * values[b] + w[2] * values[c];
                 scale.rgb(value).map(f32::from)
             }
-            None => shading.options.surface_colour.map(f32::from),
+            None => match shading.colours {
+                Some(colours) => {
+                    let [ca, cb, cc] = [a, b, c].map(|v| colours[v].map(f32::from));
+                    [0, 1, 2].map(|k| w[0] * ca[k] + w[1] * cb[k] + w[2] * cc[k])
+                }
+                None => shading.options.surface_colour.map(f32::from),
+            },
         };
         // Error maps keep more of their colour: lighting only modulates them.
         let light = match shading.scalars {
@@ -656,11 +687,11 @@ fn winds_clockwise(vertices: &[[f32; 3]], faces: &[[u32; 3]]) -> bool {
     outwardness < 0.0
 }
 
-fn sub(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
+pub(crate) fn sub(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
 
-fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
+pub(crate) fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
@@ -672,7 +703,7 @@ fn cross(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
     ]
 }
 
-fn normalise(v: [f32; 3]) -> [f32; 3] {
+pub(crate) fn normalise(v: [f32; 3]) -> [f32; 3] {
     let len = dot(v, v).sqrt();
     v.map(|c| c / len)
 }

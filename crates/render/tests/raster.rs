@@ -457,3 +457,53 @@ fn geometry_behind_the_camera_is_dropped_without_panicking() {
     let image = renderer.render(&around).unwrap();
     assert_eq!(image.width(), 64);
 }
+
+#[test]
+fn vertex_colours_paint_the_surface_and_must_match_the_mesh() {
+    let mesh = sphere();
+    let colours: Vec<[u8; 3]> = mesh
+        .vertices
+        .iter()
+        .map(|p| {
+            if p[0] < 0.0 {
+                [220, 30, 30]
+            } else {
+                [30, 30, 220]
+            }
+        })
+        .collect();
+    let renderer = Renderer::new(&mesh, options(96, 96, 1))
+        .unwrap()
+        .with_vertex_colours(colours)
+        .unwrap();
+    let image = renderer.render(&mesh.vertices).unwrap();
+    let (left, right) = (image.pixel(30, 48), image.pixel(66, 48));
+    assert!(left[0] > 2 * left[2], "left half is red: {left:?}");
+    assert!(right[2] > 2 * right[0], "right half is blue: {right:?}");
+    let err = Renderer::new(&mesh, options(96, 96, 1))
+        .unwrap()
+        .with_vertex_colours(vec![[0, 0, 0]; 3])
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("3 vertex colours"), "{err}");
+}
+
+#[test]
+fn framing_on_a_part_fills_the_picture_with_it() {
+    let mesh = sphere();
+    let whole = Renderer::new(&mesh, options(96, 96, 1)).unwrap();
+    let bbox = mesh.bounding_box().unwrap();
+    let centre = bbox.centre();
+    let size = bbox.size();
+    let quarter = hava_mesh::BoundingBox {
+        min: [0, 1, 2].map(|k| centre[k] - 0.25 * size[k]),
+        max: [0, 1, 2].map(|k| centre[k] + 0.25 * size[k]),
+    };
+    let close = Renderer::framed_on(&mesh, options(96, 96, 1), &quarter).unwrap();
+    let far = covered(&whole.render(&mesh.vertices).unwrap()).len();
+    let near = covered(&close.render(&mesh.vertices).unwrap()).len();
+    assert!(
+        near > far * 2,
+        "framed on the middle: {near} px vs {far} px"
+    );
+}

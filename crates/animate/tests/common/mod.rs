@@ -210,6 +210,7 @@ pub fn quick_options(speech: &Path, model: &Path, out: &Path) -> hava_animate::A
     o.model = Some(model.to_path_buf());
     o.out = out.to_path_buf();
     o.formats = hava_animate::Format::parse_list("npy").unwrap();
+    o.skip_unavailable = false;
     o.chunk_frames = 16;
     o
 }

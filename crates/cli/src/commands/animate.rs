@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::Args;
-use hava::animate::{AnimateOptions, Format, PoseSource, Stage1Path};
+use hava::animate::{AnimateOptions, Format, HeadChoice, PoseSource, Stage1Path};
 
 use crate::progress;
 
@@ -46,9 +46,15 @@ pub struct AnimateArgs {
     /// Output folder (default: <speech stem>_animation).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Formats to write: obj,ply,npy,glb,mp4 (or all).
-    #[arg(long, default_value = "all")]
-    pub formats: String,
+    /// Formats to write: obj,ply,npy,glb,mp4,arkit, or all (default: glb,mp4,arkit; the
+    /// full head's OBJ/PLY/NPY take ~100/50/40 MB per second of speech).
+    #[arg(long)]
+    pub formats: Option<String>,
+    /// The character shown: ict (ICT-FaceKit's full head driven by ARKit-52 weights; the
+    /// default with the default face), canonical (the template mesh itself: the bare
+    /// 468-vertex mask, or the --template mesh), or auto.
+    #[arg(long, default_value = "auto")]
+    pub head: HeadChoice,
     /// Use the generic candle paths (stage 1 and the Whisper encoder) instead of the fast engine.
     #[arg(long)]
     pub reference: bool,
@@ -72,7 +78,14 @@ pub fn run(args: &AnimateArgs) -> Result<()> {
     if let Some(out) = &args.out {
         options.out = out.clone();
     }
-    options.formats = Format::parse_list(&args.formats)?;
+    if let Some(list) = &args.formats {
+        options.formats = Format::parse_list(list)?;
+        // Only `all` lets a format the template cannot give be skipped.
+        options.skip_unavailable = list
+            .split(',')
+            .any(|item| item.trim().eq_ignore_ascii_case("all"));
+    }
+    options.head = args.head;
     if args.reference {
         options.stage1 = Stage1Path::Reference;
     }

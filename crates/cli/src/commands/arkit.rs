@@ -51,6 +51,9 @@ pub struct ArkitArgs {
     /// Pull toward the previous frame's weights (mm^2 per unit weight^2).
     #[arg(long, default_value_t = SolverOptions::default().temporal)]
     pub temporal: f64,
+    /// How much more the lip contours count in each frame's fit than the rest of the face.
+    #[arg(long, default_value_t = SolverOptions::default().lip_weight)]
+    pub lip_weight: f64,
 }
 
 struct Motion {
@@ -160,7 +163,11 @@ fn load(input: &Path, args: &ArkitArgs) -> Result<Motion> {
 }
 
 pub fn run(args: &ArkitArgs) -> Result<()> {
-    for (name, value) in [("--l2", args.l2), ("--temporal", args.temporal)] {
+    for (name, value) in [
+        ("--l2", args.l2),
+        ("--temporal", args.temporal),
+        ("--lip-weight", args.lip_weight),
+    ] {
         if !(value.is_finite() && value >= 0.0) {
             bail!("{name} {value}: must be a finite number >= 0");
         }
@@ -174,6 +181,7 @@ pub fn run(args: &ArkitArgs) -> Result<()> {
         let options = SolverOptions {
             l2: args.l2,
             temporal: args.temporal,
+            lip_weight: args.lip_weight,
             ..SolverOptions::default()
         };
         let solver = ArkitSolver::fit(&head, &motion.template, options)

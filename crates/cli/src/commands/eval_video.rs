@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use hava::animate::{AnimateOptions, Format, PoseSource};
+use hava::animate::{AnimateOptions, Format, HeadChoice, PoseSource};
 use hava::eval::Landmarks;
 use hava::eval::tracked::{self, MouthSeries, VideoArticulation, VideoPool};
 use hava::render::{Chart, Series};
@@ -86,6 +86,8 @@ pub fn run(args: &EvalVideoArgs) -> Result<()> {
         options.model = args.model.clone();
         options.pose = PoseSource::None;
         options.formats = BTreeSet::from([Format::Npy]);
+        // The network's own motion of the default face is what meets the tracked lips.
+        options.head = HeadChoice::Canonical;
         options.out = args.out.join("animation").join(&stem);
         options.cache_dir = args.cache_dir.clone();
         let report = hava::animate::run(&options, &mut |_| {})?;

@@ -12,7 +12,7 @@
 //!
 //! `min_w |B w - (x_t - rest)|_W^2 + l2 |w|^2 + temporal |w - w_(t-1)|^2,  0 <= w <= 1`
 //!
-//! where `W` weighs the lip contours' landmarks `lip_weight` times the rest
+//! where `W` weighs the lip contours' and the chin's landmarks `lip_weight` times the rest
 //!
 //! by projected coordinate descent on the normal equations (a convex box QP; the warm
 //! start from the previous frame makes a few sweeps enough). Millimetres throughout, so
@@ -35,9 +35,9 @@ pub struct SolverOptions {
     pub identity_l2: f64,
     /// Coordinate-descent sweeps per frame (at most; it stops when the weights settle).
     pub max_sweeps: usize,
-    /// How much more the lip contours' landmarks count in each frame's fit than the rest
-    /// of the face: the mouth's shapes are what a viewer reads, and a plain fit over all
-    /// 468 landmarks trades them against the broad face.
+    /// How much more the lip contours' and the chin's landmarks count in each frame's fit
+    /// than the rest of the face: the mouth's shapes are what a viewer reads, and a plain
+    /// fit over all 468 landmarks trades them against the broad face.
     pub lip_weight: f64,
 }
 
@@ -49,9 +49,9 @@ impl Default for SolverOptions {
             identity_l2: 10.0,
             max_sweeps: 200,
             // Measured (README "ARKit out"): from 1 to 10 the ICT head's mouth width follows
-            // the network's at r 0.91 -> 0.96 with 0.36 -> 0.50 of its range, and on real
-            // video pucker, smile and mouthClose agree better with MediaPipe's scores
-            // (jawOpen a little worse); beyond, jawOpen gives way to the lips' own shapes.
+            // the network's at r 0.91 -> 0.97 with 0.36 -> 0.46 of its range, and on real
+            // video pucker, smile, stretch and mouthClose agree better with MediaPipe's
+            // scores. Without the chin in the weighting jawOpen gave way to the lips' shapes.
             lip_weight: 10.0,
         }
     }
@@ -141,6 +141,13 @@ const UPPER_LIP: usize = 13;
 const LOWER_LIP: usize = 14;
 const INNER_LIPS: [usize; 20] = [
     78, 191, 80, 81, 82, 13, 312, 311, 310, 415, 308, 95, 88, 178, 87, 14, 317, 402, 318, 324,
+];
+/// The chin and the jaw's lower contour (MediaPipe's face oval below the mouth corners and
+/// the chin's midline): weighed with the lips, so an opening is still told apart as the
+/// jaw's (the chin drops) or the lips' own.
+const CHIN: [usize; 21] = [
+    132, 58, 172, 136, 150, 149, 176, 148, 152, 377, 400, 378, 379, 365, 397, 288, 361, 175, 199,
+    200, 18,
 ];
 /// The outer lip contour (MediaPipe's lipsUpperOuter and lipsLowerOuter).
 const OUTER_LIPS: [usize; 20] = [
@@ -331,7 +338,7 @@ impl ArkitSolver {
         }
 
         let mut frame_weight = vec![1.0; m];
-        for &v in INNER_LIPS.iter().chain(&OUTER_LIPS) {
+        for &v in INNER_LIPS.iter().chain(&OUTER_LIPS).chain(&CHIN) {
             frame_weight[v] = options.lip_weight;
         }
 
@@ -370,6 +377,12 @@ impl ArkitSolver {
             rest_rms_mm,
             head_to_template,
         })
+    }
+
+    /// The similarity from the head's frame to the template's (row-major `[s R | t]`,
+    /// metres): how the head's landmarks were laid onto the template.
+    pub fn head_to_template(&self) -> [[f64; 4]; 4] {
+        self.head_to_template
     }
 
     /// A point of the template's frame (metres) in the head's frame: where, for example,

@@ -32,6 +32,8 @@ pub enum SynthError {
     Data(#[from] hava_io::Error),
     #[error("pose: {0}")]
     Pose(#[from] hava_pose::PoseError),
+    #[error("ICT head: {0}")]
+    Arkit(#[from] hava_arkit::ArkitError),
     #[error("invalid synthesis options: {0}")]
     InvalidOptions(String),
 }

@@ -24,12 +24,14 @@ use serde::{Deserialize, Serialize};
 use crate::corpus;
 use crate::error::{Result, SynthError};
 use crate::espeak::{self, Utterance, Voice};
+use crate::ict::{IctFaces, Style, arkit_weights};
 use crate::identity::identity_template;
 use crate::motion::{Deformer, FaceControls};
 use crate::prosody;
 use crate::rig::{ResolvedRig, Rig};
 use crate::rng::Rng;
 use crate::viseme::{self, PhonemeClass, Segment, Viseme};
+use hava_arkit::ARKIT_COUNT;
 
 /// The voices used when none are given: several English accents and variants, and French,
 /// German, Spanish and Japanese.
@@ -76,6 +78,12 @@ pub struct SynthOptions {
     /// trained without a lead, moved its lips ~100 ms after a real speaker's.
     #[serde(default)]
     pub viseme_lead_s: f64,
+    /// Drive the subjects through this blendshape head (ICT-FaceKit's `ict_head.npz`)
+    /// instead of the rig's deformations: subjects are its identities, frames its ARKit
+    /// shapes at the template's landmarks, the weights saved in `arkit_npy/` ([`crate::ict`]).
+    /// The template must have the head's landmark topology (the default face).
+    #[serde(default)]
+    pub ict_head: Option<PathBuf>,
 }
 
 impl SynthOptions {
@@ -100,6 +108,7 @@ impl SynthOptions {
             apply_pose: false,
             corpus_dir: None,
             viseme_lead_s: 0.0,
+            ict_head: None,
         }
     }
 }
@@ -166,6 +175,32 @@ pub struct Animation {
     pub pose: PoseTrack,
     pub segments: Vec<Segment>,
     pub energy_db: Vec<f64>,
+    /// The ARKit-52 weights of each frame, when the face was driven through a blendshape
+    /// head ([`Face::Ict`]).
+    pub arkit: Option<Vec<[f32; ARKIT_COUNT]>>,
+}
+
+/// What moves a subject's template: the rig's deformations, or a blendshape head's ARKit
+/// shapes ([`crate::ict`]).
+#[derive(Debug, Clone, Copy)]
+pub enum Face<'a> {
+    Rig(&'a Deformer),
+    Ict(&'a IctFaces, Style),
+}
+
+impl<'a> From<&'a Deformer> for Face<'a> {
+    fn from(deformer: &'a Deformer) -> Self {
+        Face::Rig(deformer)
+    }
+}
+
+impl Face<'_> {
+    fn num_vertices(&self) -> usize {
+        match self {
+            Face::Rig(d) => d.rig().num_vertices,
+            Face::Ict(faces, _) => faces.num_vertices(),
+        }
+    }
 }
 
 impl Animation {
@@ -178,13 +213,14 @@ impl Animation {
     }
 }
 
-/// Animates `utterance` on `rest` (a subject template) through `deformer` (its rig);
+/// Animates `utterance` on `rest` (a subject template) through `face` (its rig, or a
+/// blendshape head);
 /// `rng` drives blinks, brows and the head track. With `pose_rig` the head pose is also
 /// applied to the vertices. The mouth leads the phonemes by `viseme_lead_s` seconds
 /// ([`SynthOptions::viseme_lead_s`]); prosody (accents, nods, brows) keeps their times.
-pub fn animate(
+pub fn animate<'a>(
     utterance: &Utterance,
-    deformer: &Deformer,
+    face: impl Into<Face<'a>>,
     rest: &[[f32; 3]],
     fps: f64,
     rng: &mut Rng,
@@ -196,11 +232,12 @@ pub fn animate(
             "fps {fps} must be in (0, 1000]"
         )));
     }
+    let face = face.into();
     let n = rest.len();
-    if n != deformer.rig().num_vertices {
+    if n != face.num_vertices() {
         return Err(SynthError::InvalidOptions(format!(
-            "template has {n} vertices, the rig was resolved for {}",
-            deformer.rig().num_vertices
+            "template has {n} vertices, the face was made for {}",
+            face.num_vertices()
         )));
     }
     let frames = ((utterance.duration_s() * fps).round() as usize).max(1);
@@ -221,13 +258,21 @@ pub fn animate(
     let brow = prosody::brows(rng, &pitch, &accents, fps);
     let pose = prosody::head_pose(rng, &accents, &energy, fps)?;
     let mut vertices = vec![[0.0f32; 3]; frames * n];
+    let mut arkit = Vec::new();
     for (i, frame) in vertices.chunks_exact_mut(n).enumerate() {
         let controls = FaceControls {
             viseme: visemes[i],
             blink: blink[i],
             brow: brow[i],
         };
-        deformer.deform(rest, &controls, frame);
+        match face {
+            Face::Rig(deformer) => deformer.deform(rest, &controls, frame),
+            Face::Ict(faces, style) => {
+                let weights = arkit_weights(&controls, faces.rest_jaw(), style);
+                faces.deform(rest, &weights, frame);
+                arkit.push(weights);
+            }
+        }
     }
     if let Some(rig) = pose_rig {
         rig.apply_sequence(&mut vertices, n, &pose)?;
@@ -242,6 +287,7 @@ pub fn animate(
         pose,
         segments,
         energy_db: energy,
+        arkit: matches!(face, Face::Ict(..)).then_some(arkit),
     })
 }
 
@@ -277,11 +323,17 @@ impl Setup {
         );
         // Weights from the base head, points carried along: every subject's mouth moves
         // the same way for the same phonemes, whatever its head shape.
+        let deformer = self.carried(&template)?;
+        Ok((template, deformer))
+    }
+
+    /// The rig resolved on the base head and carried onto `template` (a subject's shape).
+    pub fn carried(&self, template: &[[f32; 3]]) -> Result<Deformer> {
         let resolved: ResolvedRig = self
             .rig
             .resolve(&self.base.vertices, &self.regions)?
-            .carried_to(&self.base.vertices, &template)?;
-        Ok((template, Deformer::new(resolved)))
+            .carried_to(&self.base.vertices, template)?;
+        Ok(Deformer::new(resolved))
     }
 
     /// The head-pose rig for a subject template: the rig's pivot (or hava-pose's default)
@@ -521,8 +573,21 @@ pub fn generate_plan(
     }
     let sample_rate = espeak::sample_rate()?;
     let setup = Setup::load(&options.template, &options.rig, options.regions.as_deref())?;
+    let ict = match &options.ict_head {
+        Some(path) => Some(IctFaces::new(
+            hava_mesh::BlendshapeHead::load(path)?,
+            &setup.base.vertices,
+            setup.rig.spec.units_per_mm,
+        )?),
+        None => None,
+    };
     let out = &options.out_dir;
-    for sub in ["wav", "vertices_npy", "poses_npy", "phonemes"] {
+    let folders: &[&str] = if ict.is_some() {
+        &["wav", "vertices_npy", "poses_npy", "phonemes", "arkit_npy"]
+    } else {
+        &["wav", "vertices_npy", "poses_npy", "phonemes"]
+    };
+    for sub in folders {
         let dir = out.join(sub);
         std::fs::create_dir_all(&dir).map_err(|e| SynthError::io(&dir, e))?;
     }
@@ -535,7 +600,22 @@ pub fn generate_plan(
         let name = &subject.name;
         let voice = &subject.voice;
         let index = subject.identity_index;
-        let (template, deformer) = setup.subject(options.seed, index, options.identity_mm)?;
+        let (template, deformer, style) = match &ict {
+            Some(faces) => {
+                let (template, style) = faces.subject(options.seed, index)?;
+                let deformer = setup.carried(&template)?;
+                (template, deformer, Some(style))
+            }
+            None => {
+                let (template, deformer) =
+                    setup.subject(options.seed, index, options.identity_mm)?;
+                (template, deformer, None)
+            }
+        };
+        let face = match (&ict, style) {
+            (Some(faces), Some(style)) => Face::Ict(faces, style),
+            _ => Face::Rig(&deformer),
+        };
         let pose_rig = if options.apply_pose {
             Some(setup.pose_rig(&deformer, &template)?)
         } else {
@@ -556,7 +636,7 @@ pub fn generate_plan(
             speech_seconds += t0.elapsed().as_secs_f64();
             let anim = animate(
                 &utterance,
-                &deformer,
+                face,
                 &template,
                 options.fps,
                 &mut rng,
@@ -574,6 +654,13 @@ pub fn generate_plan(
                 &[frames, template.len() * 3],
                 anim.vertices.as_flattened(),
             )?;
+            if let Some(weights) = &anim.arkit {
+                hava_io::npy::write_f32(
+                    out.join("arkit_npy").join(format!("{id}.npy")),
+                    &[frames, ARKIT_COUNT],
+                    weights.as_flattened(),
+                )?;
+            }
             let pose: Vec<f32> = anim.pose.rotvecs_f32().as_flattened().to_vec();
             hava_io::npy::write_f32(
                 out.join("poses_npy").join(format!("{id}.npy")),

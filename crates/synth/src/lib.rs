@@ -5,7 +5,8 @@
 //! become mouth targets by articulatory class, blended with coarticulation ([`viseme`]),
 //! and move a template through a rig described in TOML ([`rig`], [`motion`]); blinks, brows
 //! and a prosody-driven head pose are added ([`prosody`]); every subject gets its own
-//! template shape ([`identity`]). [`generate()`] writes the result in the FaceFormer layout
+//! template shape ([`identity`]); or the subjects are a blendshape head's identities moved
+//! by its ARKit shapes ([`ict`]). [`generate()`] writes the result in the FaceFormer layout
 //! (wav, vertices_npy, templates.pkl) plus poses, phoneme timings and a manifest.
 //!
 //! Everything is seeded and reproducible. This crate knows nothing of models or terminals:
@@ -15,6 +16,7 @@ pub mod corpus;
 pub mod error;
 pub mod espeak;
 pub mod generate;
+pub mod ict;
 pub mod identity;
 pub mod motion;
 pub mod prosody;
@@ -24,7 +26,7 @@ pub mod viseme;
 
 pub use error::{Result, SynthError};
 pub use generate::{
-    Animation, DEFAULT_VOICES, Progress, SequenceInfo, Setup, SubjectInfo, SubjectPlan,
+    Animation, DEFAULT_VOICES, Face, Progress, SequenceInfo, Setup, SubjectInfo, SubjectPlan,
     SynthOptions, SynthSummary, animate, generate, generate_plan, plan_subjects, subject_voice,
 };
 pub use rig::{ResolvedRig, Rig};

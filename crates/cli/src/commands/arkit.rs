@@ -51,7 +51,8 @@ pub struct ArkitArgs {
     /// Pull toward the previous frame's weights (mm^2 per unit weight^2).
     #[arg(long, default_value_t = SolverOptions::default().temporal)]
     pub temporal: f64,
-    /// How much more the lip contours count in each frame's fit than the rest of the face.
+    /// How much more the lip contours and the chin count in each frame's fit than the rest
+    /// of the face.
     #[arg(long, default_value_t = SolverOptions::default().lip_weight)]
     pub lip_weight: f64,
 }

@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::Result;
+use anyhow::{Result, bail};
 use clap::Args;
 use hava::synth::SynthOptions;
 
@@ -41,6 +41,11 @@ pub struct SynthArgs {
     /// lips anticipate the sound).
     #[arg(long, default_value_t = 0.0)]
     pub viseme_lead_ms: f64,
+    /// What moves the faces: rig (the rig's deformations of the template's shapes) or ict
+    /// (ICT-FaceKit's identities and ARKit shapes at the template's landmarks, the weights
+    /// saved in arkit_npy/; default-face templates).
+    #[arg(long, default_value = "rig")]
+    pub head: String,
 }
 
 pub fn run(args: &SynthArgs) -> Result<()> {
@@ -52,6 +57,11 @@ pub fn run(args: &SynthArgs) -> Result<()> {
     options.fps = args.fps;
     options.seed = args.seed;
     options.viseme_lead_s = args.viseme_lead_ms / 1000.0;
+    options.ict_head = match args.head.as_str() {
+        "rig" => None,
+        "ict" => Some(hava::animate::template::default_head_path()?),
+        other => bail!("--head {other:?}: choose rig or ict"),
+    };
     let bar = progress::bar(0, "synth");
     let summary = hava::synth::generate(&options, &mut |p| {
         bar.set_length(p.total as u64);

@@ -1,0 +1,52 @@
+#!/usr/bin/env bash
+# The default model retrained on the corpus driven through the ICT head (README "The ICT
+# head"): the same 17 voices, split and 100 ms viseme lead as scripts/train/default_model.sh,
+# but every subject is one of ICT-FaceKit's identities and every frame its ARKit shapes at
+# the default face's landmarks (`hava data synth --head ict`), so what the network learns is
+# what the ICT head can show. Stage 1 starts from the shipped weights (the speech-to-mouth
+# mapping carries over; the shapes change) and trains EPOCHS more epochs; stage 2 (head
+# pose) is kept. Then the gates on held-out voices, against the rig corpus's model, and
+# against real people's lips when the test-only video is at hand.
+#
+#   bash scripts/train/ict_model.sh [WORK_DIR] [EPOCHS] [SENTENCES]
+#
+# Rerunning resumes: the corpus, features and training skip what exists (`--resume`).
+set -euo pipefail
+repo="$(cd "$(dirname "$0")/../.." && pwd)"
+work="${1:-$repo/runs/ict-model}"
+epochs="${2:-8}"
+sentences="${3:-24}"
+hava="${HAVA_BIN:-hava}"
+config="$repo/assets/models/default.toml"
+split="$repo/assets/models/default_split.txt"
+face="$repo/assets/face"
+shipped="${HAVA_BASE_MODEL:-$repo/assets/models/default.safetensors}"
+mkdir -p "$work"
+
+voices="en-us,en-us+f3,en-gb+m3,en-gb-x-rp+f2,en-us+m7,en-gb-scotland+f4,fr-fr+m1,de+f2,es+m2,ja+f1"
+voices="$voices,en-029+m4,en-us-nyc+f5,en-gb-x-gbclan+m2,fr-be+f4,de+m5,ja+m3,es-419+f3"
+if [ ! -f "$work/corpus/synth.json" ]; then
+  "$hava" data synth --head ict --template "$face/canonical_face.obj" --rig "$face/rig.toml" \
+    --out "$work/corpus" --sentences "$sentences" --seed 1 --voices "$voices" --viseme-lead-ms 100
+fi
+"$hava" features "$work/corpus" --backend whisper-base
+
+start=(--init "$shipped")
+[ -f "$work/stage1/state.safetensors" ] && start=(--resume)
+"$hava" train stage1 --data "$work/corpus" --config "$config" --split-file "$split" \
+  --topology "$face/canonical_face.obj" --rig "$face/rig.toml" \
+  --out "$work/stage1" --epochs "$epochs" --lr 3e-4 "${start[@]}"
+"$hava" model pack --stage1 "$work/stage1/best.safetensors" --stage2 "$shipped" \
+  --out "$work/default-ict.safetensors" --f16
+
+for s in test_voices test_languages; do
+  "$hava" eval --data "$work/corpus" --split-file "$split" --split "$s" \
+    --model "$work/default-ict.safetensors" --model "$shipped" --model template \
+    --out "$work/eval-$s"
+done
+videos="$repo/../shared/assets/video/obama"
+if [ -d "$videos" ]; then
+  for m in "$work/default-ict.safetensors" "$shipped"; do
+    "$hava" eval-video "$videos"/clip0*.mp4 --model "$m" --out "$work/eval-video-$(basename "$m" .safetensors)"
+  done
+fi

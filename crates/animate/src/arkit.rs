@@ -8,7 +8,7 @@ use hava_arkit::{ARKIT_COUNT, ARKIT_NAMES, ArkitSolver, ArkitTrack, arkit_deltas
 use hava_export::{BlendshapeGlb, HeadPose, write_blendshape_glb};
 use hava_mesh::BlendshapeHead;
 use hava_pose::{Axis, EulerConvention, EulerFrame, Rotation};
-use hava_render::{Chart, Series};
+use hava_render::{Chart, Series, head_colours};
 
 use crate::error::Result;
 use crate::options::Format;
@@ -84,10 +84,13 @@ pub(crate) fn write_arkit(job: ArkitJob) -> Result<Vec<Output>> {
     ])
 }
 
-/// The ICT head driven by the solved weights, as a GLB with ARKit-named targets; the
-/// head pose (`pose`, its pivot in the head's frame) turns the head's node.
+/// The ICT head driven by the solved weights, as a GLB with ARKit-named targets, painted
+/// as the preview is (`lips`: the default face's lip vertices); the head pose (`pose`, its
+/// pivot in the head's frame) turns the head's node.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn write_head_glb(
     head: &BlendshapeHead,
+    lips: &[usize],
     weights: &[[f32; ARKIT_COUNT]],
     fps: f64,
     pose: Option<&HeadPose>,
@@ -107,7 +110,13 @@ pub(crate) fn write_head_glb(
         .materials
         .iter()
         .enumerate()
-        .map(|(i, m)| (m.name.clone(), (!head.is_overlay(i)).then_some(m.colour)))
+        .map(|(i, m)| (m.name.clone(), (!head.is_overlay(i)).then_some([1.0; 3])))
+        .collect();
+    // The preview's palette as vertex colours (glTF's are linear, the palette sRGB), on
+    // white materials.
+    let colours: Vec<[f32; 3]> = head_colours(head, lips)
+        .into_iter()
+        .map(|c| c.map(srgb_to_linear))
         .collect();
     let weights: Vec<Vec<f32>> = weights.iter().map(|w| w.to_vec()).collect();
     let glb = BlendshapeGlb {
@@ -115,6 +124,7 @@ pub(crate) fn write_head_glb(
         triangles: &head.mesh.faces,
         triangle_material: &head.triangle_material,
         materials: &materials,
+        vertex_colours: Some(&colours),
         targets: &targets,
         weights: &weights,
         fps,
@@ -122,6 +132,16 @@ pub(crate) fn write_head_glb(
         audio,
     };
     Ok(write_blendshape_glb(&glb, path)?)
+}
+
+/// An sRGB byte as a linear value in [0, 1] (IEC 61966-2-1).
+fn srgb_to_linear(c: u8) -> f32 {
+    let c = f32::from(c) / 255.0;
+    if c <= 0.04045 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    }
 }
 
 /// The mouth's weights over time (left/right pairs averaged).

@@ -351,6 +351,12 @@ pub fn run(options: &AnimateOptions, progress: &mut dyn FnMut(Progress)) -> Resu
     timings.pose = t.elapsed();
 
     let rig = find_rig(&template_path, n, options.rig.as_deref())?;
+    // Where the ICT head's preview and GLB tint the lips.
+    let lips = if ict.is_some() {
+        lip_vertices(&template, rig.as_ref())?
+    } else {
+        Vec::new()
+    };
     let head = match (&track, &ict, &solver) {
         (Some(_), Some(ict), Some(solver)) => {
             // Only the pivot is taken from the template; the weights are the ICT head's.
@@ -443,10 +449,7 @@ pub fn run(options: &AnimateOptions, progress: &mut dyn FnMut(Progress)) -> Resu
             ..RenderOptions::default()
         };
         let renderer = match &ict {
-            Some(ict) => {
-                let lips = lip_vertices(&template, rig.as_ref())?;
-                ict.renderer(render_options, &lips)?
-            }
+            Some(ict) => ict.renderer(render_options, &lips)?,
             None => Renderer::new(&template, render_options)?,
         };
         let mut settings = PreviewSettings::new(options.fps).with_audio(&options.speech);
@@ -651,6 +654,7 @@ pub fn run(options: &AnimateOptions, progress: &mut dyn FnMut(Progress)) -> Resu
                     let audio = Some(audio_name.as_str()).filter(|a| !a.is_empty());
                     let bytes = write_head_glb(
                         head,
+                        &lips,
                         &arkit_weights,
                         options.fps,
                         head_pose.as_ref(),

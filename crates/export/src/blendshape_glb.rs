@@ -5,7 +5,8 @@
 //! (`head_pivot` -> `head`, animation `talking`).
 //!
 //! All primitives share the position accessor and the targets' accessors; targets are
-//! dense (glTF sparse accessors save little when a shape moves most of the face).
+//! sparse accessors holding only the vertices each shape moves (ICT's ARKit shapes move a
+//! quarter of the head's vertices between them: 17 MB dense), an empty one no data.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -26,6 +27,9 @@ pub struct BlendshapeGlb<'a> {
     /// (render-only overlays such as eye occlusion shells).
     pub triangle_material: &'a [u8],
     pub materials: &'a [(String, Option<[f32; 3]>)],
+    /// Linear RGB per vertex (`COLOR_0`, which glTF multiplies into the base colour: give
+    /// white materials to show these alone).
+    pub vertex_colours: Option<&'a [[f32; 3]]>,
     /// Named targets, each a displacement of every vertex.
     pub targets: &'a [(String, Vec<[f32; 3]>)],
     /// Per frame, one weight per target.
@@ -81,6 +85,14 @@ pub fn write_blendshape_glb(glb: &BlendshapeGlb, path: &Path) -> Result<u64> {
             "a triangle names a vertex or material that does not exist".into(),
         ));
     }
+    if let Some(colours) = glb.vertex_colours
+        && (colours.len() != n || !colours.iter().flatten().all(|c| (0.0..=1.0).contains(c)))
+    {
+        return Err(bad(format!(
+            "{} vertex colours for {n} vertices, or one outside [0, 1]",
+            colours.len()
+        )));
+    }
     let finite = |v: &[[f32; 3]]| v.iter().flatten().all(|x| x.is_finite());
     if !finite(glb.vertices)
         || !glb.targets.iter().all(|(_, d)| finite(d))
@@ -91,10 +103,11 @@ pub fn write_blendshape_glb(glb: &BlendshapeGlb, path: &Path) -> Result<u64> {
 
     let mut doc = Document::default();
     let position = doc.vec3_attribute(glb.vertices, "positions");
+    let colours = glb.vertex_colours.map(|c| doc.colour_attribute(c));
     let targets: Vec<json::Index<json::Accessor>> = glb
         .targets
         .iter()
-        .map(|(name, deltas)| doc.vec3_attribute(deltas, name))
+        .map(|(name, deltas)| doc.sparse_vec3_attribute(deltas, name))
         .collect();
     let mut primitives = Vec::new();
     for (m, (name, colour)) in glb.materials.iter().enumerate() {
@@ -124,6 +137,9 @@ pub fn write_blendshape_glb(glb: &BlendshapeGlb, path: &Path) -> Result<u64> {
         let index_accessor = doc.indices(&indices, n);
         let mut attributes = BTreeMap::new();
         attributes.insert(Checked::Valid(json::mesh::Semantic::Positions), position);
+        if let Some(colours) = colours {
+            attributes.insert(Checked::Valid(json::mesh::Semantic::Colors(0)), colours);
+        }
         primitives.push(json::mesh::Primitive {
             attributes,
             extensions: None,

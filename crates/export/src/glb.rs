@@ -487,6 +487,101 @@ impl Document {
         )
     }
 
+    /// A VEC3 morph-target attribute stored sparse: only the vertices it moves (the rest
+    /// read as zero), or no data at all when it moves none. Dense when sparse would not
+    /// be smaller. min/max cover the zeros too, as glTF defines them on the whole array.
+    pub(crate) fn sparse_vec3_attribute(
+        &mut self,
+        values: &[[f32; 3]],
+        name: &str,
+    ) -> json::Index<json::Accessor> {
+        let moved: Vec<u32> = (0..values.len() as u32)
+            .filter(|&i| values[i as usize] != [0.0; 3])
+            .collect();
+        let small_index = values.len() <= usize::from(u16::MAX);
+        let entry = 12 + if small_index { 2 } else { 4 };
+        if moved.len() * entry >= values.len() * 12 {
+            return self.vec3_attribute(values, name);
+        }
+        let (mut min, mut max) = ([0.0f32; 3], [0.0f32; 3]);
+        for &i in &moved {
+            for k in 0..3 {
+                min[k] = min[k].min(values[i as usize][k]);
+                max[k] = max[k].max(values[i as usize][k]);
+            }
+        }
+        let sparse = (!moved.is_empty()).then(|| {
+            let (index_bytes, component) = if small_index {
+                let bytes: Vec<u8> = moved
+                    .iter()
+                    .flat_map(|&i| (i as u16).to_le_bytes())
+                    .collect();
+                (
+                    bytes,
+                    json::accessor::IndexComponentType(json::accessor::ComponentType::U16),
+                )
+            } else {
+                let bytes: Vec<u8> = moved.iter().flat_map(|i| i.to_le_bytes()).collect();
+                (
+                    bytes,
+                    json::accessor::IndexComponentType(json::accessor::ComponentType::U32),
+                )
+            };
+            let picked: Vec<f32> = moved.iter().flat_map(|&i| values[i as usize]).collect();
+            // Sparse data views carry no buffer target (glTF 2.0, 3.6.2.4).
+            let indices = self.view(&index_bytes, None);
+            let data = self.view(&f32_bytes(&picked), None);
+            json::accessor::sparse::Sparse {
+                count: USize64(moved.len() as u64),
+                indices: json::accessor::sparse::Indices {
+                    buffer_view: indices,
+                    byte_offset: USize64(0),
+                    component_type: Checked::Valid(component),
+                    extensions: None,
+                    extras: Default::default(),
+                },
+                values: json::accessor::sparse::Values {
+                    buffer_view: data,
+                    byte_offset: USize64(0),
+                    extensions: None,
+                    extras: Default::default(),
+                },
+                extensions: None,
+                extras: Default::default(),
+            }
+        });
+        let to_json = |v: [f32; 3]| Value::from(v.map(f64::from).to_vec());
+        self.root.push(json::Accessor {
+            buffer_view: None,
+            byte_offset: None,
+            count: USize64(values.len() as u64),
+            component_type: Checked::Valid(json::accessor::GenericComponentType(
+                json::accessor::ComponentType::F32,
+            )),
+            extensions: None,
+            extras: Default::default(),
+            type_: Checked::Valid(json::accessor::Type::Vec3),
+            min: Some(to_json(min)),
+            max: Some(to_json(max)),
+            name: Some(name.to_string()),
+            normalized: false,
+            sparse,
+        })
+    }
+
+    /// Linear RGB per vertex (`COLOR_0`).
+    pub(crate) fn colour_attribute(&mut self, values: &[[f32; 3]]) -> json::Index<json::Accessor> {
+        self.accessor(
+            &f32_bytes(values.as_flattened()),
+            Some(json::buffer::Target::ArrayBuffer),
+            values.len(),
+            json::accessor::ComponentType::F32,
+            json::accessor::Type::Vec3,
+            None,
+            "colours",
+        )
+    }
+
     fn vec2_attribute(&mut self, values: &[[f32; 2]]) -> json::Index<json::Accessor> {
         self.accessor(
             &f32_bytes(values.as_flattened()),

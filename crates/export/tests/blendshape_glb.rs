@@ -43,8 +43,12 @@ fn targets_weights_materials_and_pose_are_written_as_given() {
         ("overlay".to_string(), None),
     ];
     let rotvecs: Vec<[f64; 3]> = (0..20).map(|t| [0.0, 0.01 * t as f64, 0.0]).collect();
+    let vertex_colours: Vec<[f32; 3]> = (0..mesh.num_vertices())
+        .map(|v| [0.5, (v % 5) as f32 / 5.0, 1.0])
+        .collect();
     let path = dir.path().join("head.glb");
     let glb = BlendshapeGlb {
+        vertex_colours: Some(&vertex_colours),
         vertices: &mesh.vertices,
         triangles: &mesh.faces,
         triangle_material: &triangle_material,
@@ -69,12 +73,31 @@ fn targets_weights_materials_and_pose_are_written_as_given() {
         .map(|p| file.indices(p["indices"].as_u64().unwrap() as usize).len() / 3)
         .sum();
     assert_eq!(drawn, triangle_material.iter().filter(|&&m| m < 2).count());
-    // Both primitives share the targets, and the targets hold the deltas.
+    // Both primitives share the targets, and the targets hold the deltas: dense where a
+    // shape moves most vertices, sparse where it moves few, no data where it moves none.
+    let mut storage = Vec::new();
     for (k, (_, delta)) in targets.iter().enumerate() {
         let a = primitives[0]["targets"][k]["POSITION"].as_u64().unwrap();
         assert_eq!(primitives[1]["targets"][k]["POSITION"].as_u64().unwrap(), a);
         assert_eq!(file.floats(a as usize), delta.as_flattened());
+        let accessor = &file.json["accessors"][a as usize];
+        storage.push((
+            accessor["bufferView"].is_u64(),
+            accessor["sparse"]["count"].as_u64(),
+        ));
     }
+    let moved = |k: usize| targets[k].1.iter().filter(|d| **d != [0.0; 3]).count() as u64;
+    assert_eq!(
+        storage,
+        [(true, None), (false, Some(moved(1))), (false, None)],
+        "jawOpen moves 6 in 7 vertices, mouthSmileLeft 2 in 3, tongueOut none"
+    );
+    // Vertex colours, when given, are every primitive's COLOR_0.
+    let colours = &primitives[0]["attributes"]["COLOR_0"];
+    assert!(colours.is_u64());
+    assert_eq!(primitives[1]["attributes"]["COLOR_0"], *colours);
+    let expected: Vec<f32> = vertex_colours.iter().flatten().copied().collect();
+    assert_eq!(file.floats(colours.as_u64().unwrap() as usize), expected);
     let (head, _) = file.node("head");
     let (_, out) = file.channel_output(head, "weights").unwrap();
     assert_eq!(file.floats(out), weights.concat());
@@ -109,6 +132,7 @@ fn bad_inputs_are_refused_naming_the_file() {
     weights[3].pop();
     let path = dir.path().join("bad.glb");
     let glb = BlendshapeGlb {
+        vertex_colours: None,
         vertices: &mesh.vertices,
         triangles: &mesh.faces,
         triangle_material: &triangle_material,
@@ -121,5 +145,18 @@ fn bad_inputs_are_refused_naming_the_file() {
     };
     let err = write_blendshape_glb(&glb, &path).unwrap_err().to_string();
     assert!(err.contains("bad.glb") && err.contains("frame 3"), "{err}");
+    let mut whole = weights.clone();
+    whole[3].push(0.0);
+    let too_few = vec![[0.5f32; 3]; 4];
+    let glb = BlendshapeGlb {
+        vertex_colours: Some(&too_few),
+        weights: &whole,
+        ..glb
+    };
+    let err = write_blendshape_glb(&glb, &path).unwrap_err().to_string();
+    assert!(
+        err.contains("bad.glb") && err.contains("4 vertex colours"),
+        "{err}"
+    );
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
 }

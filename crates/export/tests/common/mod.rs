@@ -191,9 +191,19 @@ impl Glb {
         (accessor, &self.bin[start..start + len])
     }
 
-    /// Float accessor values, flattened.
+    /// The bytes of buffer view `view` from `offset`.
+    fn view_bytes(&self, view: u64, offset: u64) -> &[u8] {
+        let view = &self.json["bufferViews"][view as usize];
+        let start = (view["byteOffset"].as_u64().unwrap_or(0) + offset) as usize;
+        let end = view["byteOffset"].as_u64().unwrap_or(0) as usize
+            + view["byteLength"].as_u64().unwrap() as usize;
+        &self.bin[start..end]
+    }
+
+    /// Float accessor values, flattened, as glTF defines them: the buffer view's data (zeros
+    /// without one), then a sparse accessor's entries substituted at their indices.
     pub fn floats(&self, index: usize) -> Vec<f32> {
-        let (accessor, bytes) = self.accessor_bytes(index);
+        let accessor = &self.json["accessors"][index];
         assert_eq!(accessor["componentType"], 5126);
         let width = match accessor["type"].as_str().unwrap() {
             "SCALAR" => 1,
@@ -203,10 +213,44 @@ impl Glb {
             other => panic!("unexpected accessor type {other}"),
         };
         let count = accessor["count"].as_u64().unwrap() as usize * width;
-        bytes[..count * 4]
-            .chunks_exact(4)
-            .map(|b| f32::from_le_bytes(b.try_into().unwrap()))
-            .collect()
+        let floats = |bytes: &[u8], n: usize| -> Vec<f32> {
+            bytes[..n * 4]
+                .chunks_exact(4)
+                .map(|b| f32::from_le_bytes(b.try_into().unwrap()))
+                .collect()
+        };
+        let mut values = match accessor["bufferView"].as_u64() {
+            Some(_) => floats(self.accessor_bytes(index).1, count),
+            None => vec![0.0; count],
+        };
+        let sparse = &accessor["sparse"];
+        if !sparse.is_null() {
+            let n = sparse["count"].as_u64().unwrap() as usize;
+            let at = |v: &serde_json::Value| {
+                self.view_bytes(
+                    v["bufferView"].as_u64().unwrap(),
+                    v["byteOffset"].as_u64().unwrap_or(0),
+                )
+            };
+            let index_bytes = at(&sparse["indices"]);
+            let indices: Vec<usize> = match sparse["indices"]["componentType"].as_u64().unwrap() {
+                5123 => index_bytes[..n * 2]
+                    .chunks_exact(2)
+                    .map(|b| usize::from(u16::from_le_bytes([b[0], b[1]])))
+                    .collect(),
+                5125 => index_bytes[..n * 4]
+                    .chunks_exact(4)
+                    .map(|b| u32::from_le_bytes(b.try_into().unwrap()) as usize)
+                    .collect(),
+                other => panic!("unexpected sparse index type {other}"),
+            };
+            let entries = floats(at(&sparse["values"]), n * width);
+            for (k, &i) in indices.iter().enumerate() {
+                values[i * width..(i + 1) * width]
+                    .copy_from_slice(&entries[k * width..(k + 1) * width]);
+            }
+        }
+        values
     }
 
     /// Index accessor values (u16 or u32).

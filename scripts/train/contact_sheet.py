@@ -8,7 +8,10 @@ canonical, the bare default face), `hava animate` renders the sentence's preview
 (still head); the frame at the middle of the longest phoneme of each kind (from the
 corpus's phonemes/KEY.json) is cut out with ffmpeg, and matplotlib lays the frames out,
 one row per model and head, titled with the predicted and the true inner-lip gap (signed,
-vertices 13/14 of the default face) and mouth width (outer corners 61/291) of that frame.
+vertices 13/14 of the default face) and mouth width (outer corners 61/291) of that frame,
+each as its change from the rest (the default face for the prediction, the subject's own
+template for the truth: the subjects of a corpus made with `--head ict` are other heads),
+and the ICT head's own, from its rest (the default face's rest expression on it).
 
   python3 scripts/train/contact_sheet.py --corpus runs/default-model/corpus \\
       --key Synth_11_en-029-m4_sentence03 --model before=OLD.safetensors \\
@@ -58,6 +61,15 @@ def width_mm(frames, index):
     return float(np.linalg.norm(v[LEFT] - v[RIGHT]) * 1000.0)
 
 
+DEFAULT_FACE = pathlib.Path(__file__).resolve().parents[2] / "assets/face/canonical_face.obj"
+
+
+def load_obj_vertices(path):
+    """The `v` lines of an OBJ file."""
+    return [[float(x) for x in line.split()[1:4]]
+            for line in pathlib.Path(path).read_text().splitlines() if line.startswith("v ")]
+
+
 def head_landmarks(head_motion):
     """The default face's vertices on the ICT head's frames (assets/ict's correspondence:
     a triangle and barycentric weights per vertex), flattened per frame."""
@@ -88,6 +100,11 @@ def main():
         (corpus / "synth.json").read_text())["options"].get("viseme_lead_s", 0.0)
     picks = [(what, max(t - lead_s, 0.0)) for what, t in pick_times(info["phonemes"])]
     truth = np.load(corpus / "vertices_npy" / f"{args.key}.npy")
+    import pickle
+
+    subject = args.key.rsplit("_sentence", 1)[0]
+    with open(corpus / "templates.pkl", "rb") as f:
+        truth_rest = np.asarray(pickle.load(f)[subject], dtype=np.float64).reshape(1, -1)
     wav = corpus / "wav" / f"{args.key}.wav"
 
     import matplotlib
@@ -112,6 +129,12 @@ def main():
             predicted = np.load(motion if motion.exists() else out / "face_motion.npy")
             predicted = predicted.reshape(predicted.shape[0], -1)
             on_head = head_landmarks(np.load(out / "face_motion.npy")) if head == "ict" else None
+            # The rests: the default face (what `hava animate` animates), and on the ICT
+            # head its frame where the network's face is nearest the default face (the
+            # solver maps the template itself to the rest expression).
+            rest = np.asarray(load_obj_vertices(DEFAULT_FACE)).reshape(1, -1)
+            nearest = int(np.argmin(np.linalg.norm(predicted - rest, axis=1)))
+            head_rest = on_head[nearest:nearest + 1] if on_head is not None else None
             for col, (what, t) in enumerate(picks):
                 png = pathlib.Path(tmp) / f"{label}_{head}_{col}.png"
                 subprocess.run(["ffmpeg", "-loglevel", "error", "-y", "-ss", f"{t:.3f}", "-i",
@@ -126,14 +149,17 @@ def main():
                 ax.imshow(img[int(h * top):int(h * bottom), int(w * side):int(w * (1 - side))])
                 ax.set_xticks([])
                 ax.set_yticks([])
-                title = (f"{label} ({head}): {what}\ngap {gap_mm(predicted, frame):.1f} mm "
-                         f"(truth {gap_mm(truth, frame):.1f}), width "
-                         f"{width_mm(predicted, frame):.1f} ({width_mm(truth, frame):.1f})")
+                d_gap = gap_mm(predicted, frame) - gap_mm(rest, 0)
+                d_width = width_mm(predicted, frame) - width_mm(rest, 0)
+                t_gap = gap_mm(truth, frame) - gap_mm(truth_rest, 0)
+                t_width = width_mm(truth, frame) - width_mm(truth_rest, 0)
+                title = (f"{label} ({head}): {what}\ngap {d_gap:+.1f} mm (truth {t_gap:+.1f}), "
+                         f"width {d_width:+.1f} ({t_width:+.1f})")
                 if on_head is not None:
                     # The ICT head's own lips: its neutral rests closed, the default
                     # face's 5.5 mm apart, so its gap reads lower by about that much.
-                    title += (f"\non the head: gap {gap_mm(on_head, frame):.1f}, "
-                              f"width {width_mm(on_head, frame):.1f}")
+                    title += (f"\non the head: gap {gap_mm(on_head, frame) - gap_mm(head_rest, 0):+.1f}, "
+                              f"width {width_mm(on_head, frame) - width_mm(head_rest, 0):+.1f}")
                 ax.set_title(title, fontsize=9)
         fig.suptitle(f"{args.key} ({info['voice']['name']}, never trained on): \"{info['text']}\"",
                      fontsize=9)

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Trains the default model (assets/models/default.safetensors) from scratch:
+# Trains the rig corpus's model (assets/models/rig.safetensors, the default model until
+# scripts/train/ict_model.sh retrained it through the ICT head, and its starting point) from scratch:
 # synthetic corpus of the default face -> Whisper base features -> stage 1 -> stage 2 ->
 # one f16 checkpoint -> the articulation gates on held-out voices. Every step is
 # resumable: rerun the script after an interruption and it continues where it stopped
@@ -62,16 +63,16 @@ warm_restart stage1-lead2 stage1-lead corpus-lead 6
   --out "$work/stage2" $(resume "$work/stage2")
 
 "$hava" model pack --stage1 "$work/stage1-lead2/best.safetensors" \
-  --stage2 "$work/stage2/best.safetensors" --out "$repo/assets/models/default.safetensors" --f16
+  --stage2 "$work/stage2/best.safetensors" --out "$repo/assets/models/rig.safetensors" --f16
 
 # The gates (README "The default model"): articulation on voices never trained on.
 for s in test_voices test_languages; do
   "$hava" eval --data "$work/corpus-lead" --split-file "$split" --split "$s" \
-    --model "$repo/assets/models/default.safetensors" --model template --out "$work/eval-$s"
+    --model "$repo/assets/models/rig.safetensors" --model template --out "$work/eval-$s"
 done
 # Against real people, when the test-only video is at hand.
 videos="$repo/../shared/assets/video/obama"
 if [ -d "$videos" ]; then
-  "$hava" eval-video "$videos"/clip0*.mp4 --model "$repo/assets/models/default.safetensors" \
+  "$hava" eval-video "$videos"/clip0*.mp4 --model "$repo/assets/models/rig.safetensors" \
     --out "$work/eval-video"
 fi

@@ -3,9 +3,12 @@
 # head"): the same 17 voices, split and 100 ms viseme lead as scripts/train/default_model.sh,
 # but every subject is one of ICT-FaceKit's identities and every frame its ARKit shapes at
 # the default face's landmarks (`hava data synth --head ict`), so what the network learns is
-# what the ICT head can show. Stage 1 starts from the shipped weights (the speech-to-mouth
-# mapping carries over; the shapes change) and trains EPOCHS more epochs; stage 2 (head
-# pose) is kept. Then the gates on held-out voices, against the rig corpus's model, and
+# what the ICT head can show. Stage 1 starts from the rig corpus's model
+# (assets/models/rig.safetensors, scripts/train/default_model.sh; or HAVA_BASE_MODEL: the
+# speech-to-mouth mapping carries over, the shapes change) and trains EPOCHS epochs, then
+# EPOCHS more from the best of those; its stage 2 (head pose) is kept. Writes
+# assets/models/default.safetensors. About 1 hour on 2 cores (features 25 min, stage 1
+# 2 x 14 min, the evaluations 10 min). Then the gates on held-out voices, against the rig corpus's model, and
 # against real people's lips when the test-only video is at hand.
 #
 #   bash scripts/train/ict_model.sh [WORK_DIR] [EPOCHS] [SENTENCES]
@@ -20,7 +23,8 @@ hava="${HAVA_BIN:-hava}"
 config="$repo/assets/models/default.toml"
 split="$repo/assets/models/default_split.txt"
 face="$repo/assets/face"
-shipped="${HAVA_BASE_MODEL:-$repo/assets/models/default.safetensors}"
+rig="${HAVA_BASE_MODEL:-$repo/assets/models/rig.safetensors}"
+out="$repo/assets/models/default.safetensors"
 mkdir -p "$work"
 
 voices="en-us,en-us+f3,en-gb+m3,en-gb-x-rp+f2,en-us+m7,en-gb-scotland+f4,fr-fr+m1,de+f2,es+m2,ja+f1"
@@ -31,22 +35,29 @@ if [ ! -f "$work/corpus/synth.json" ]; then
 fi
 "$hava" features "$work/corpus" --backend whisper-base
 
-start=(--init "$shipped")
-[ -f "$work/stage1/state.safetensors" ] && start=(--resume)
-"$hava" train stage1 --data "$work/corpus" --config "$config" --split-file "$split" \
-  --topology "$face/canonical_face.obj" --rig "$face/rig.toml" \
-  --out "$work/stage1" --epochs "$epochs" --lr 3e-4 "${start[@]}"
-"$hava" model pack --stage1 "$work/stage1/best.safetensors" --stage2 "$shipped" \
-  --out "$work/default-ict.safetensors" --f16
+# warm_start RUN FROM: stage 1 in $work/RUN from FROM's weights (or resuming RUN), EPOCHS
+# epochs at lr 3e-4 with the config's cosine decay.
+warm_start() {
+  local start=(--init "$2")
+  [ -f "$work/$1/state.safetensors" ] && start=(--resume)
+  "$hava" train stage1 --data "$work/corpus" --config "$config" --split-file "$split" \
+    --topology "$face/canonical_face.obj" --rig "$face/rig.toml" \
+    --out "$work/$1" --epochs "$epochs" --lr 3e-4 "${start[@]}"
+}
+warm_start stage1 "$rig"
+# A second warm restart from the best of those (held-out closure recall 0.775 -> 0.781).
+warm_start stage1-ft "$work/stage1/best.safetensors"
+"$hava" model pack --stage1 "$work/stage1-ft/best.safetensors" --stage2 "$rig" \
+  --out "$out" --f16
 
 for s in test_voices test_languages; do
   "$hava" eval --data "$work/corpus" --split-file "$split" --split "$s" \
-    --model "$work/default-ict.safetensors" --model "$shipped" --model template \
+    --model "$out" --model "$rig" --model template \
     --out "$work/eval-$s"
 done
 videos="$repo/../shared/assets/video/obama"
 if [ -d "$videos" ]; then
-  for m in "$work/default-ict.safetensors" "$shipped"; do
+  for m in "$out" "$rig"; do
     "$hava" eval-video "$videos"/clip0*.mp4 --model "$m" --out "$work/eval-video-$(basename "$m" .safetensors)"
   done
 fi

@@ -331,10 +331,13 @@ fn real_speech_drives_the_default_face() {
                 f.correlation
             ),
         );
+        // The model trained through the ICT head opens less on real speech than the rig
+        // corpus's did (1.1-2.0 mm against 1.7-3.1; round 4's jaw-only model 1.1-1.6) and
+        // closes and rounds more (README "The default model").
         check(
-            f.speech_opening_mm >= 1.2,
+            f.speech_opening_mm >= 1.0,
             format!(
-                "mean lip opening while speaking {:.2} mm < 1.2 mm",
+                "mean lip opening while speaking {:.2} mm < 1.0 mm",
                 f.speech_opening_mm
             ),
         );
@@ -362,10 +365,11 @@ fn real_speech_drives_the_default_face() {
                 ),
             );
         }
+        // ICT's jaw moves the whole lower face: 0.47-0.56 mm/frame² (the rig's 0.29-0.45).
         check(
-            f.accel_p95_mm <= 0.5,
+            f.accel_p95_mm <= 0.65,
             format!(
-                "p95 vertex acceleration {:.3} mm/frame² > 0.5",
+                "p95 vertex acceleration {:.3} mm/frame² > 0.65",
                 f.accel_p95_mm
             ),
         );

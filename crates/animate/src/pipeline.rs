@@ -422,8 +422,19 @@ pub fn run(options: &AnimateOptions, progress: &mut dyn FnMut(Progress)) -> Resu
     // The mesh the outputs show: the ICT head, or the template itself.
     let shown_mesh = ict.as_ref().map_or(&template, |ict| &ict.mesh);
     let shown_n = shown_mesh.num_vertices();
-    let face_path = staging.dir.join("face_motion.npy");
-    let mut face_writer = NpyStreamWriter::create(&face_path, &[frames, shown_n, 3])?;
+    // OBJ, PLY and the template's GLB read the face motion back when the whole sequence is
+    // there; the ICT head's GLB and the ARKit files are made from the streamed weights.
+    let needs_frames = formats.contains(&Format::Obj)
+        || formats.contains(&Format::Ply)
+        || (formats.contains(&Format::Glb) && ict.is_none());
+    let mut face_writer = if needs_frames || formats.contains(&Format::Npy) {
+        Some(NpyStreamWriter::create(
+            staging.dir.join("face_motion.npy"),
+            &[frames, shown_n, 3],
+        )?)
+    } else {
+        None
+    };
     let mut vertices_writer = if formats.contains(&Format::Npy) {
         Some(NpyStreamWriter::create(
             staging.dir.join("vertices.npy"),
@@ -520,8 +531,10 @@ pub fn run(options: &AnimateOptions, progress: &mut dyn FnMut(Progress)) -> Resu
             }
             None => shown.extend_from_slice(&face),
         }
-        for f in shown.chunks_exact(shown_n * 3) {
-            face_writer.write_frame(f)?;
+        if let Some(w) = face_writer.as_mut() {
+            for f in shown.chunks_exact(shown_n * 3) {
+                w.write_frame(f)?;
+            }
         }
         posed.clear();
         posed.extend_from_slice(&shown);
@@ -554,10 +567,10 @@ pub fn run(options: &AnimateOptions, progress: &mut dyn FnMut(Progress)) -> Resu
     timings.stage1 = model_time + setup_time;
     timings.features_and_windows = stage1_started.elapsed() - model_time - write_time;
     let mut outputs = Vec::new();
-    let face_path = face_writer.finish()?;
+    let face_path = face_writer.map(NpyStreamWriter::finish).transpose()?;
     let tw = Instant::now();
     let shape = format!("T x {shown_n} x 3 float32");
-    if let Some(w) = vertices_writer {
+    if let (Some(w), Some(face_path)) = (vertices_writer, &face_path) {
         outputs.push(Output::new(
             Format::Npy,
             w.finish()?,
@@ -614,89 +627,92 @@ pub fn run(options: &AnimateOptions, progress: &mut dyn FnMut(Progress)) -> Resu
             "head pose (T x 3 axis-angle radians)",
         ));
     }
-    let needs_frames = [Format::Obj, Format::Ply, Format::Glb]
-        .iter()
-        .any(|f| formats.contains(f));
-    if needs_frames {
-        let face_frames = NpyFrames::open(&face_path)?;
-        let mut animation = Animation::new(shown_mesh, &face_frames, options.fps)?;
-        if let Some(pose) = &head_pose {
-            animation = animation.with_pose(pose)?;
-        }
-        let audio_name = options
-            .speech
-            .file_name()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        let animation = animation.with_audio(audio_name.clone());
-        for format in [Format::Obj, Format::Ply, Format::Glb] {
-            if !formats.contains(&format) {
-                continue;
+    let audio_name = options
+        .speech
+        .file_name()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let face_frames = match &face_path {
+        Some(path) if needs_frames => Some(NpyFrames::open(path)?),
+        _ => None,
+    };
+    let animation = match &face_frames {
+        Some(face_frames) => {
+            let mut animation = Animation::new(shown_mesh, face_frames, options.fps)?;
+            if let Some(pose) = &head_pose {
+                animation = animation.with_pose(pose)?;
             }
-            progress(Progress {
-                stage: Stage::Export(format),
-                done: 0,
-                total: 1,
-            });
-            match format {
-                Format::Obj | Format::Ply => {
-                    let dir = staging.dir.join(format.name());
-                    let report = if format == Format::Obj {
-                        write_obj_sequence(&animation, &dir, &SequenceOptions::default())?
-                    } else {
-                        write_ply_sequence(&animation, &dir, &SequenceOptions::default())?
-                    };
-                    outputs.push(Output::new(format, dir, &format!("{} files", report.files)));
-                }
-                Format::Glb if ict.is_some() => {
-                    let head = ict.as_ref().map(|i| i.head).expect("checked by the guard");
-                    let path = staging.dir.join(format!("{stem}.glb"));
-                    let audio = Some(audio_name.as_str()).filter(|a| !a.is_empty());
-                    let bytes = write_head_glb(
-                        head,
-                        &lips,
-                        &arkit_weights,
-                        options.fps,
-                        head_pose.as_ref(),
-                        audio,
-                        &path,
-                    )?;
-                    outputs.push(Output::new(
-                        format,
-                        path,
-                        &format!(
-                            "the ICT head with the 52 ARKit-named morph targets, animated ({:.1} MB)",
-                            bytes as f64 / 1e6
-                        ),
-                    ));
-                }
-                Format::Glb => {
-                    let glb_options = GlbOptions {
-                        metres_per_unit: template.likely_units().metres_per_unit().unwrap_or(1.0),
-                        ..GlbOptions::default()
-                    };
-                    let path = staging.dir.join(format!("{stem}.glb"));
-                    let report = write_glb(&animation, &path, &glb_options)?;
-                    if let Some(w) = &report.warning {
-                        warnings.push(w.clone());
-                    }
-                    outputs.push(Output::new(
-                        format,
-                        path,
-                        &format!(
-                            "{} morph targets, max error {:.4} mm",
-                            report.morph_targets, report.max_error_mm
-                        ),
-                    ));
-                }
-                _ => unreachable!("only whole-sequence formats here"),
-            }
-            progress(Progress {
-                stage: Stage::Export(format),
-                done: 1,
-                total: 1,
-            });
+            Some(animation.with_audio(audio_name.clone()))
         }
+        None => None,
+    };
+    for format in [Format::Obj, Format::Ply, Format::Glb] {
+        if !formats.contains(&format) {
+            continue;
+        }
+        progress(Progress {
+            stage: Stage::Export(format),
+            done: 0,
+            total: 1,
+        });
+        match (format, &animation) {
+            (Format::Glb, _) if ict.is_some() => {
+                let head = ict.as_ref().map(|i| i.head).expect("checked by the guard");
+                let path = staging.dir.join(format!("{stem}.glb"));
+                let audio = Some(audio_name.as_str()).filter(|a| !a.is_empty());
+                let bytes = write_head_glb(
+                    head,
+                    &lips,
+                    &arkit_weights,
+                    options.fps,
+                    head_pose.as_ref(),
+                    audio,
+                    &path,
+                )?;
+                outputs.push(Output::new(
+                    format,
+                    path,
+                    &format!(
+                        "the ICT head with the 52 ARKit-named morph targets, animated ({:.1} MB)",
+                        bytes as f64 / 1e6
+                    ),
+                ));
+            }
+            (Format::Obj | Format::Ply, Some(animation)) => {
+                let dir = staging.dir.join(format.name());
+                let report = if format == Format::Obj {
+                    write_obj_sequence(animation, &dir, &SequenceOptions::default())?
+                } else {
+                    write_ply_sequence(animation, &dir, &SequenceOptions::default())?
+                };
+                outputs.push(Output::new(format, dir, &format!("{} files", report.files)));
+            }
+            (Format::Glb, Some(animation)) => {
+                let glb_options = GlbOptions {
+                    metres_per_unit: template.likely_units().metres_per_unit().unwrap_or(1.0),
+                    ..GlbOptions::default()
+                };
+                let path = staging.dir.join(format!("{stem}.glb"));
+                let report = write_glb(animation, &path, &glb_options)?;
+                if let Some(w) = &report.warning {
+                    warnings.push(w.clone());
+                }
+                outputs.push(Output::new(
+                    format,
+                    path,
+                    &format!(
+                        "{} morph targets, max error {:.4} mm",
+                        report.morph_targets, report.max_error_mm
+                    ),
+                ));
+            }
+            _ => unreachable!("the face motion is streamed for these formats"),
+        }
+        progress(Progress {
+            stage: Stage::Export(format),
+            done: 1,
+            total: 1,
+        });
     }
     if let (Some(head), Some(solver)) = (&arkit_head, &solver)
         && formats.contains(&Format::Arkit)
@@ -720,7 +736,8 @@ pub fn run(options: &AnimateOptions, progress: &mut dyn FnMut(Progress)) -> Resu
             total: 1,
         });
     }
-    if !formats.contains(&Format::Npy) {
+    if let Some(face_path) = face_path.filter(|_| !formats.contains(&Format::Npy)) {
+        drop(face_frames);
         std::fs::remove_file(&face_path)
             .map_err(|e| AnimateError::io(&face_path, "cannot remove temporary file", e))?;
     }

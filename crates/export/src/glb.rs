@@ -498,8 +498,12 @@ impl Document {
         let moved: Vec<u32> = (0..values.len() as u32)
             .filter(|&i| values[i as usize] != [0.0; 3])
             .collect();
-        let small_index = values.len() <= usize::from(u16::MAX);
-        let entry = 12 + if small_index { 2 } else { 4 };
+        let entry = 12
+            + if values.len() <= usize::from(u16::MAX) {
+                2
+            } else {
+                4
+            };
         if moved.len() * entry >= values.len() * 12 {
             return self.vec3_attribute(values, name);
         }
@@ -511,32 +515,17 @@ impl Document {
             }
         }
         let sparse = (!moved.is_empty()).then(|| {
-            let (index_bytes, component) = if small_index {
-                let bytes: Vec<u8> = moved
-                    .iter()
-                    .flat_map(|&i| (i as u16).to_le_bytes())
-                    .collect();
-                (
-                    bytes,
-                    json::accessor::IndexComponentType(json::accessor::ComponentType::U16),
-                )
-            } else {
-                let bytes: Vec<u8> = moved.iter().flat_map(|i| i.to_le_bytes()).collect();
-                (
-                    bytes,
-                    json::accessor::IndexComponentType(json::accessor::ComponentType::U32),
-                )
-            };
+            let (index_data, component) = index_bytes(&moved, values.len());
             let picked: Vec<f32> = moved.iter().flat_map(|&i| values[i as usize]).collect();
             // Sparse data views carry no buffer target (glTF 2.0, 3.6.2.4).
-            let indices = self.view(&index_bytes, None);
+            let indices = self.view(&index_data, None);
             let data = self.view(&f32_bytes(&picked), None);
             json::accessor::sparse::Sparse {
                 count: USize64(moved.len() as u64),
                 indices: json::accessor::sparse::Indices {
                     buffer_view: indices,
                     byte_offset: USize64(0),
-                    component_type: Checked::Valid(component),
+                    component_type: Checked::Valid(json::accessor::IndexComponentType(component)),
                     extensions: None,
                     extras: Default::default(),
                 },
@@ -599,16 +588,7 @@ impl Document {
         indices: &[u32],
         vertex_count: usize,
     ) -> json::Index<json::Accessor> {
-        let (bytes, component) = if vertex_count <= usize::from(u16::MAX) {
-            let bytes: Vec<u8> = indices
-                .iter()
-                .flat_map(|&i| (i as u16).to_le_bytes())
-                .collect();
-            (bytes, json::accessor::ComponentType::U16)
-        } else {
-            let bytes: Vec<u8> = indices.iter().flat_map(|i| i.to_le_bytes()).collect();
-            (bytes, json::accessor::ComponentType::U32)
-        };
+        let (bytes, component) = index_bytes(indices, vertex_count);
         self.accessor(
             &bytes,
             Some(json::buffer::Target::ElementArrayBuffer),
@@ -789,6 +769,21 @@ fn f32_bytes(values: &[f32]) -> Vec<u8> {
 }
 
 /// Per-component min and max as JSON arrays (the exact f32 values, as the validator checks).
+/// Vertex indices as glTF stores them: u16 when every vertex of `vertex_count` fits, else
+/// u32 (little-endian).
+fn index_bytes(indices: &[u32], vertex_count: usize) -> (Vec<u8>, json::accessor::ComponentType) {
+    if vertex_count <= usize::from(u16::MAX) {
+        let bytes = indices
+            .iter()
+            .flat_map(|&i| (i as u16).to_le_bytes())
+            .collect();
+        (bytes, json::accessor::ComponentType::U16)
+    } else {
+        let bytes = indices.iter().flat_map(|i| i.to_le_bytes()).collect();
+        (bytes, json::accessor::ComponentType::U32)
+    }
+}
+
 fn component_bounds<'a>(values: impl Iterator<Item = &'a [f32]>, width: usize) -> (Value, Value) {
     let mut min = vec![f32::INFINITY; width];
     let mut max = vec![f32::NEG_INFINITY; width];

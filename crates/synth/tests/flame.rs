@@ -8,6 +8,9 @@
 
 use std::path::{Path, PathBuf};
 
+mod common;
+
+use common::espeak_ok;
 use hava_synth::espeak::{self, Voice};
 use hava_synth::motion::FaceControls;
 use hava_synth::rng::Rng;
@@ -38,23 +41,6 @@ fn setup() -> Option<Setup> {
         )
         .expect("FLAME rig loads"),
     )
-}
-
-fn espeak_ok() -> bool {
-    if espeak::is_available() {
-        true
-    } else {
-        // .ci/run sets this: in CI a missing tool is a failure, not a skip.
-        assert!(
-            std::env::var_os("HAVA_REQUIRE_TOOLS").is_none(),
-            "HAVA_REQUIRE_TOOLS is set but a required tool is missing (espeak-ng not available)"
-        );
-        eprintln!(
-            "SKIPPED: espeak-ng not available ({}); install the Debian package espeak-ng",
-            espeak::sample_rate().unwrap_err()
-        );
-        false
-    }
 }
 
 const MM: f64 = 0.001;

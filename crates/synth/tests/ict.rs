@@ -6,11 +6,14 @@
 
 use std::path::{Path, PathBuf};
 
+mod common;
+
+use common::espeak_ok;
 use hava_arkit::{ARKIT_COUNT, ArkitSolver, SolverOptions, arkit_index};
 use hava_mesh::BlendshapeHead;
 use hava_synth::ict::{IctFaces, Style, arkit_weights};
 use hava_synth::motion::FaceControls;
-use hava_synth::{SynthOptions, Viseme, espeak, generate};
+use hava_synth::{SynthOptions, Viseme, generate};
 
 fn assets() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets")
@@ -132,12 +135,7 @@ fn subjects_are_ict_identities_resting_like_the_template() {
 
 #[test]
 fn the_ict_corpus_saves_weights_the_solver_gives_back() {
-    if !espeak::is_available() {
-        assert!(
-            std::env::var_os("HAVA_REQUIRE_TOOLS").is_none(),
-            "HAVA_REQUIRE_TOOLS is set but a required tool is missing (espeak-ng not available)"
-        );
-        eprintln!("SKIPPED: espeak-ng not available; install the Debian package espeak-ng");
+    if !espeak_ok() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();

@@ -5,7 +5,10 @@
 
 use std::path::{Path, PathBuf};
 
-use hava_synth::{SubjectPlan, SynthOptions, corpus, espeak, generate_plan, plan_subjects};
+mod common;
+
+use common::espeak_ok;
+use hava_synth::{SubjectPlan, SynthOptions, corpus, generate_plan, plan_subjects};
 
 fn face() -> (PathBuf, PathBuf) {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/face");
@@ -89,12 +92,7 @@ fn read_template(path: &Path, subject: &str) -> Vec<f32> {
 
 #[test]
 fn a_written_plan_has_the_names_texts_and_shapes_asked_for() {
-    if !espeak::is_available() {
-        assert!(
-            std::env::var_os("HAVA_REQUIRE_TOOLS").is_none(),
-            "HAVA_REQUIRE_TOOLS is set but a required tool is missing (espeak-ng not available)"
-        );
-        eprintln!("SKIPPED: espeak-ng not available; install the Debian package espeak-ng");
+    if !espeak_ok() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();

@@ -5,8 +5,8 @@ sentence.
 
 For each model and head (`--heads`: ict, the ICT head driven by ARKit weights, and/or
 canonical, the bare default face), `hava animate` renders the sentence's preview video
-(still head); the frame at the middle of the longest phoneme of each kind (from the
-corpus's phonemes/KEY.json) is cut out with ffmpeg, and matplotlib lays the frames out,
+(still head); per kind the frame where the truth shows the shape most within that kind's
+phonemes (corpus's phonemes/KEY.json, shifted by the viseme lead) is cut out with ffmpeg, and matplotlib lays the frames out,
 one row per model and head, titled with the predicted and the true inner-lip gap (signed,
 vertices 13/14 of the default face) and mouth width (outer corners 61/291) of that frame,
 each as its change from the rest (the default face for the prediction, the subject's own
@@ -29,24 +29,37 @@ import tempfile
 
 import numpy as np
 
-# (title, phoneme class as hava-synth names it)
+# (title, phoneme class as hava-synth names it, what the truth does most there)
 KINDS = [
-    ("closed on /{}/", "Bilabial"),
-    ("rounded on /{}/", "CloseRoundedVowel"),
-    ("open on /{}/", "OpenVowel"),
+    ("closed on /{}/", "Bilabial", "min gap"),
+    ("rounded on /{}/", "CloseRoundedVowel", "min width"),
+    ("open on /{}/", "OpenVowel", "max gap"),
 ]
 UPPER, LOWER, LEFT, RIGHT = 13, 14, 291, 61
 
 
-def pick_times(phonemes):
+def pick_frames(phonemes, truth, fps, lead_s):
+    """Per kind, the frame within the class's phonemes (shifted earlier by the viseme lead,
+    as the corpus's mouth leads its sound) where the truth shows the shape most: the
+    smallest gap on a bilabial, the narrowest mouth on a rounded vowel, the widest opening
+    on an open vowel."""
     picks = []
-    for label, cls in KINDS:
-        # The longest of the class: its middle frame shows the shape most clearly.
+    for label, cls, extreme in KINDS:
         hits = [p for p in phonemes if p["class"] == cls]
         if not hits:
             raise SystemExit(f"the sentence has no {cls} phoneme")
-        hit = max(hits, key=lambda p: p["end_s"] - p["start_s"])
-        picks.append((label.format(hit["name"]), 0.5 * (hit["start_s"] + hit["end_s"])))
+        best = None
+        for hit in hits:
+            first = max(int(round((hit["start_s"] - lead_s) * fps)), 0)
+            last = min(int(round((hit["end_s"] - lead_s) * fps)), len(truth) - 1)
+            for frame in range(first, last + 1):
+                value = gap_mm(truth, frame) if extreme.endswith("gap") else width_mm(truth, frame)
+                score = -value if extreme.startswith("min") else value
+                if best is None or score > best[0]:
+                    best = (score, frame, hit["name"])
+        if best is None:
+            raise SystemExit(f"the sentence's {cls} phonemes have no frames")
+        picks.append((label.format(best[2]), best[1]))
     return picks
 
 
@@ -90,7 +103,7 @@ def main():
                     help="comma-separated heads to show per model: ict, canonical")
     ap.add_argument("--lead-ms", type=float, default=None,
                     help="the corpus's viseme lead (default: its synth.json's, else 0): each "
-                         "shape is shown that much before its phoneme's middle")
+                         "phoneme is looked for that much earlier")
     args = ap.parse_args()
     hava = os.environ.get("HAVA_BIN", "hava")
     corpus = pathlib.Path(args.corpus)
@@ -98,8 +111,9 @@ def main():
     fps = info["fps"]
     lead_s = args.lead_ms / 1000.0 if args.lead_ms is not None else json.loads(
         (corpus / "synth.json").read_text())["options"].get("viseme_lead_s", 0.0)
-    picks = [(what, max(t - lead_s, 0.0)) for what, t in pick_times(info["phonemes"])]
     truth = np.load(corpus / "vertices_npy" / f"{args.key}.npy")
+    truth = truth.reshape(truth.shape[0], -1)
+    picks = pick_frames(info["phonemes"], truth, fps, lead_s)
     import pickle
 
     subject = args.key.rsplit("_sentence", 1)[0]
@@ -135,11 +149,12 @@ def main():
             rest = np.asarray(load_obj_vertices(DEFAULT_FACE)).reshape(1, -1)
             nearest = int(np.argmin(np.linalg.norm(predicted - rest, axis=1)))
             head_rest = on_head[nearest:nearest + 1] if on_head is not None else None
-            for col, (what, t) in enumerate(picks):
+            for col, (what, frame) in enumerate(picks):
+                frame = min(frame, len(predicted) - 1)
+                t = (frame + 0.5) / fps
                 png = pathlib.Path(tmp) / f"{label}_{head}_{col}.png"
                 subprocess.run(["ffmpeg", "-loglevel", "error", "-y", "-ss", f"{t:.3f}", "-i",
                                 str(video), "-frames:v", "1", str(png)], check=True)
-                frame = min(int(round(t * fps)), len(truth) - 1, len(predicted) - 1)
                 ax = axes[row, col]
                 img = plt.imread(png)
                 h, w = img.shape[:2]

@@ -6,12 +6,16 @@
 # what the ICT head can show. Stage 1 starts from the rig corpus's model
 # (assets/models/rig.safetensors, scripts/train/default_model.sh; or HAVA_BASE_MODEL: the
 # speech-to-mouth mapping carries over, the shapes change) and trains EPOCHS epochs, then
-# EPOCHS more from the best of those; its stage 2 (head pose) is kept. Writes
-# assets/models/default.safetensors. About 1 hour on 2 cores (features 25 min, stage 1
-# 2 x 14 min, the evaluations 10 min). Then the gates on held-out voices, against the rig corpus's model, and
-# against real people's lips when the test-only video is at hand.
+# EPOCHS more from the best of those. Trained on 10 voices it fits them (held-out voices'
+# lip gap r 0.84, its training voices' 0.99), so 24 more training voices are made apart
+# (`--seed 2`, 16 sentences each, none with a held-out voice's accent), joined to the
+# corpus with `hava data merge`, and stage 1 trains EPOCHS more on all 34 voices. Its stage 2
+# (head pose) is kept. Writes assets/models/default.safetensors. About 2 hours on 2 cores
+# (features 25 + 15 min, stage 1 2 x 14 + 35 min, the evaluations 10 min). Then the gates
+# on held-out voices, against the rig corpus's model, and against real people's lips when
+# the test-only video is at hand.
 #
-#   bash scripts/train/ict_model.sh [WORK_DIR] [EPOCHS] [SENTENCES]
+#   bash scripts/train/ict_model.sh [WORK_DIR] [EPOCHS] [SENTENCES] [EXTRA_SENTENCES]
 #
 # Rerunning resumes: the corpus, features and training skip what exists (`--resume`).
 set -euo pipefail
@@ -19,6 +23,7 @@ repo="$(cd "$(dirname "$0")/../.." && pwd)"
 work="${1:-$repo/runs/ict-model}"
 epochs="${2:-8}"
 sentences="${3:-24}"
+extra_sentences="${4:-16}"
 hava="${HAVA_BIN:-hava}"
 config="$repo/assets/models/default.toml"
 split="$repo/assets/models/default_split.txt"
@@ -29,25 +34,38 @@ mkdir -p "$work"
 
 voices="en-us,en-us+f3,en-gb+m3,en-gb-x-rp+f2,en-us+m7,en-gb-scotland+f4,fr-fr+m1,de+f2,es+m2,ja+f1"
 voices="$voices,en-029+m4,en-us-nyc+f5,en-gb-x-gbclan+m2,fr-be+f4,de+m5,ja+m3,es-419+f3"
-if [ ! -f "$work/corpus/synth.json" ]; then
-  "$hava" data synth --head ict --template "$face/canonical_face.obj" --rig "$face/rig.toml" \
-    --out "$work/corpus" --sentences "$sentences" --seed 1 --voices "$voices" --viseme-lead-ms 100
-fi
-"$hava" features "$work/corpus" --backend whisper-base
+# The extra training voices (the split file's last train lines).
+extra="en-us+m1,en-us+f2,en-us+klatt,en-us+Andy,en-us+m3,en-gb+f1,en-gb+m5,en-gb+klatt3"
+extra="$extra,en-gb+Annie,en-gb-x-rp+m2,en-gb-x-rp+klatt2,en-gb-x-rp+f5,en-gb-scotland+m6"
+extra="$extra,en-gb-scotland+klatt4,en-gb-x-gbcwmd+m4,en-gb-x-gbcwmd+f2,en-gb-x-gbcwmd+klatt"
+extra="$extra,fr-fr+f2,fr-fr+m3,de+m1,de+klatt,es+f1,es+m6,ja+m2"
 
-# warm_start RUN FROM: stage 1 in $work/RUN from FROM's weights (or resuming RUN), EPOCHS
-# epochs at lr 3e-4 with the config's cosine decay.
+# synth DIR SEED SENTENCES VOICES: a corpus through the ICT head, with its features.
+synth() {
+  if [ ! -f "$work/$1/synth.json" ]; then
+    "$hava" data synth --head ict --template "$face/canonical_face.obj" --rig "$face/rig.toml" \
+      --out "$work/$1" --sentences "$3" --seed "$2" --voices "$4" --viseme-lead-ms 100
+  fi
+  "$hava" features "$work/$1" --backend whisper-base
+}
+
+# warm_start RUN FROM DATA: stage 1 in $work/RUN from FROM's weights (or resuming RUN) on
+# $work/DATA, EPOCHS epochs at lr 3e-4 with the config's cosine decay.
 warm_start() {
   local start=(--init "$2")
   [ -f "$work/$1/state.safetensors" ] && start=(--resume)
-  "$hava" train stage1 --data "$work/corpus" --config "$config" --split-file "$split" \
+  "$hava" train stage1 --data "$work/$3" --config "$config" --split-file "$split" \
     --topology "$face/canonical_face.obj" --rig "$face/rig.toml" \
     --out "$work/$1" --epochs "$epochs" --lr 3e-4 "${start[@]}"
 }
-warm_start stage1 "$rig"
+synth base 1 "$sentences" "$voices"
+warm_start stage1 "$rig" base
 # A second warm restart from the best of those (held-out closure recall 0.775 -> 0.781).
-warm_start stage1-ft "$work/stage1/best.safetensors"
-"$hava" model pack --stage1 "$work/stage1-ft/best.safetensors" --stage2 "$rig" \
+warm_start stage1-ft "$work/stage1/best.safetensors" base
+synth extra 2 "$extra_sentences" "$extra"
+[ -f "$work/corpus/dataset.json" ] || "$hava" data merge "$work/base" "$work/extra" --out "$work/corpus"
+warm_start stage1-voices "$work/stage1-ft/best.safetensors" corpus
+"$hava" model pack --stage1 "$work/stage1-voices/best.safetensors" --stage2 "$rig" \
   --out "$out" --f16
 
 for s in test_voices test_languages; do

@@ -157,6 +157,20 @@ fn data_check_passes_clean_and_fails_broken_datasets() {
 }
 
 #[test]
+fn data_merge_refuses_a_subject_twice_in_one_line() {
+    let fixture = repo().join("crates/data/tests/fixtures/datasets/faceformer");
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("merged");
+    let f = fixture.to_str().unwrap();
+    let run = hava(&["data", "merge", f, f, "--out", out.to_str().unwrap()]);
+    assert!(!run.status.success());
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(stderr.contains("is also in"), "{stderr}");
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    assert!(!out.exists());
+}
+
+#[test]
 fn track_writes_every_output_of_a_real_clip_and_refuses_a_missing_file() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("track");

@@ -1,7 +1,7 @@
 //! hava's datasets: one [`Dataset`] type over every layout training and evaluation read
 //! (VOCASET as VOCA ships it, the FaceFormer/CodeTalker layout, a MeshTalk/Multiface
-//! layout), the standard and custom splits ([`split`]), and `hava data check`
-//! ([`check()`]).
+//! layout), the standard and custom splits ([`split`]), `hava data merge` ([`merge()`]),
+//! and `hava data check` ([`check()`]).
 //!
 //! A dataset is a list of sequences (subject, sentence, audio, vertices `T x N x 3`, the
 //! subject's template, an optional head pose track `T x 3`, fps). Opening one builds only a
@@ -51,6 +51,7 @@
 pub mod check;
 mod error;
 pub mod faceformer;
+pub mod merge;
 pub mod meshtalk;
 mod problem;
 pub mod split;
@@ -69,6 +70,7 @@ use serde::Serialize;
 
 pub use check::{CheckOptions, CheckReport, SubjectSummary, Verdict, check, check_with};
 pub use error::{DataError, Result};
+pub use merge::{MergeSummary, merge};
 pub use problem::{Problem, ProblemKind, Severity};
 pub use split::{SplitPattern, SplitSpec};
 

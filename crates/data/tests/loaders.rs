@@ -478,3 +478,128 @@ fn datasets_are_readable_from_several_threads() {
         }
     });
 }
+
+/// The fixture `faceformer` cut into one dataset per subject (templates rewritten by
+/// hava's pickle writer), each with the same features manifest and a feature file of its own.
+fn split_by_subject(root: &std::path::Path) -> Vec<std::path::PathBuf> {
+    let whole = Dataset::open(fixture("faceformer")).unwrap();
+    let mut parts = Vec::new();
+    for (i, (subject, template)) in whole.templates().iter().enumerate() {
+        let part = root.join(format!("part{i}"));
+        for dir in ["wav", "vertices_npy", "poses_npy"] {
+            std::fs::create_dir_all(part.join(dir)).unwrap();
+            for entry in std::fs::read_dir(fixture("faceformer").join(dir)).unwrap() {
+                let path = entry.unwrap().path();
+                let name = path.file_name().unwrap().to_str().unwrap().to_owned();
+                if name.starts_with(subject.as_str()) {
+                    std::fs::copy(&path, part.join(dir).join(name)).unwrap();
+                }
+            }
+        }
+        let array = hava_io::NpyArray::new(
+            vec![template.len(), 3],
+            hava_io::ArrayData::Float32(flatten(template)),
+            false,
+        )
+        .unwrap();
+        hava_io::pickle_writer::write(
+            part.join("templates.pkl"),
+            &hava_io::pickle_writer::str_dict([(subject.clone(), hava_io::PyValue::Array(array))]),
+        )
+        .unwrap();
+        let features = part.join("features/whisper-base");
+        std::fs::create_dir_all(&features).unwrap();
+        std::fs::write(
+            features.join("features.json"),
+            r#"{"backend": "whisper-base"}"#,
+        )
+        .unwrap();
+        std::fs::write(features.join(format!("{subject}_sentence01.npy")), subject).unwrap();
+        parts.push(part);
+    }
+    assert_eq!(parts.len(), 2);
+    parts
+}
+
+#[test]
+fn merged_parts_read_as_the_whole() {
+    let tmp = tempfile::tempdir().unwrap();
+    let parts = split_by_subject(tmp.path());
+    let out = tmp.path().join("merged");
+    let summary = hava_data::merge(&parts, &out).unwrap();
+    assert_eq!(
+        (summary.subjects, summary.sequences, summary.fps),
+        (2, 4, 60.0)
+    );
+    let merged = Dataset::open(&out).unwrap();
+    assert!(merged.problems().is_empty(), "{:?}", merged.problems());
+    assert_matches_manifest(&merged, &manifest()["faceformer"]);
+    let whole = Dataset::open(fixture("faceformer")).unwrap();
+    for seq in 0..whole.len() {
+        let info = whole.info(seq).unwrap();
+        let other = merged.find(&info.subject, &info.sentence).unwrap();
+        assert_eq!(
+            merged.read_vertices(other).unwrap(),
+            whole.read_vertices(seq).unwrap()
+        );
+        assert_eq!(
+            merged.pose(other).unwrap().map(|p| p.len()),
+            whole.pose(seq).unwrap().map(|p| p.len())
+        );
+    }
+    let features: Vec<_> = std::fs::read_dir(out.join("features/whisper-base"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    assert_eq!(features.len(), 3, "{features:?}");
+    let manifest: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("dataset.json")).unwrap()).unwrap();
+    assert_eq!(manifest["merged_from"].as_array().unwrap().len(), 2);
+}
+
+#[test]
+fn merge_refuses_shared_subjects_other_rates_differing_files_and_a_used_folder() {
+    let tmp = tempfile::tempdir().unwrap();
+    let parts = split_by_subject(tmp.path());
+    let out = tmp.path().join("merged");
+    let message = |inputs: &[std::path::PathBuf]| {
+        let e = hava_data::merge(inputs, &out).unwrap_err().to_string();
+        assert!(!out.exists(), "a failed merge left {}", out.display());
+        let leftovers: Vec<_> = std::fs::read_dir(tmp.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .filter(|n| n.contains("merging"))
+            .collect();
+        assert!(leftovers.is_empty(), "{leftovers:?}");
+        e
+    };
+
+    let e = message(&[parts[0].clone(), parts[0].clone()]);
+    assert!(e.contains("subject") && e.contains("is also in"), "{e}");
+    let e = message(&[parts[0].clone()]);
+    assert!(e.contains("at least two"), "{e}");
+
+    std::fs::write(
+        parts[1].join("features/whisper-base/features.json"),
+        r#"{"backend": "log-mel"}"#,
+    )
+    .unwrap();
+    let e = message(&parts);
+    assert!(
+        e.contains("features.json") && e.contains("different"),
+        "{e}"
+    );
+
+    std::fs::write(parts[1].join("dataset.json"), r#"{"fps": 30.0}"#).unwrap();
+    let e = message(&parts);
+    assert!(e.contains("30 fps") && e.contains("60 fps"), "{e}");
+
+    std::fs::create_dir(&out).unwrap();
+    std::fs::write(out.join("keep.txt"), "earlier work").unwrap();
+    let e = hava_data::merge(&parts, &out).unwrap_err().to_string();
+    assert!(e.contains("not empty"), "{e}");
+    assert_eq!(
+        std::fs::read_to_string(out.join("keep.txt")).unwrap(),
+        "earlier work"
+    );
+}

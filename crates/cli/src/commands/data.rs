@@ -22,6 +22,19 @@ pub enum DataCommand {
     /// SPEAKER_SENTENCE.mp4: soundtracks, tracked faces without head pose, head poses,
     /// per-speaker neutral templates.
     FromVideo(FromVideoArgs),
+    /// Join FaceFormer-layout datasets (disjoint subjects, one frame rate) into a new folder:
+    /// files hard-linked, templates united, precomputed features kept.
+    Merge(MergeArgs),
+}
+
+#[derive(Args)]
+pub struct MergeArgs {
+    /// The datasets to join (two or more).
+    #[arg(required = true, num_args = 2..)]
+    pub inputs: Vec<PathBuf>,
+    /// The new dataset folder.
+    #[arg(long)]
+    pub out: PathBuf,
 }
 
 #[derive(Args)]
@@ -51,7 +64,21 @@ pub fn run(args: &DataArgs) -> Result<()> {
         DataCommand::Check(check) => run_check(check),
         DataCommand::Synth(synth) => super::synth::run(synth),
         DataCommand::FromVideo(args) => run_from_video(args),
+        DataCommand::Merge(args) => run_merge(args),
     }
+}
+
+fn run_merge(args: &MergeArgs) -> Result<()> {
+    let summary = hava::data::merge(&args.inputs, &args.out)?;
+    println!(
+        "{}: {} subjects, {} sequences at {} fps ({} files linked)",
+        args.out.display(),
+        summary.subjects,
+        summary.sequences,
+        summary.fps,
+        summary.files
+    );
+    Ok(())
 }
 
 fn run_from_video(args: &FromVideoArgs) -> Result<()> {

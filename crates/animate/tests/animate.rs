@@ -271,46 +271,6 @@ fn scale_and_smoothing_apply_to_a_file_pose() {
     );
 }
 
-/// The Khronos validator as hava-export's tests run it; `false` (after saying so) when it
-/// is not installed.
-fn validate_glb(path: &Path) -> bool {
-    let base = PathBuf::from(
-        std::env::var("HAVA_GLTF_VALIDATOR").unwrap_or_else(|_| "/opt/hava-tools".into()),
-    );
-    let installed = [base.clone(), base.join("node_modules/gltf-validator")]
-        .iter()
-        .any(|d| d.join("package.json").exists())
-        && Command::new("node")
-            .arg("--version")
-            .output()
-            .is_ok_and(|o| o.status.success());
-    if !installed {
-        assert!(
-            std::env::var_os("HAVA_REQUIRE_TOOLS").is_none(),
-            "HAVA_REQUIRE_TOOLS is set but the glTF validator is unavailable"
-        );
-        eprintln!(
-            "SKIPPED: Khronos glTF validation of {}: validator not installed",
-            path.display()
-        );
-        return false;
-    }
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts/validate_gltf.mjs");
-    let output = Command::new("node")
-        .arg(&script)
-        .arg("--no-warnings")
-        .arg(path)
-        .output()
-        .unwrap();
-    let text = String::from_utf8_lossy(&output.stdout).into_owned()
-        + &String::from_utf8_lossy(&output.stderr);
-    assert!(
-        output.status.success() && text.contains(" 0 errors, 0 warnings"),
-        "{text}"
-    );
-    true
-}
-
 fn ffmpeg_installed() -> bool {
     Command::new("ffmpeg")
         .arg("-version")
@@ -367,7 +327,7 @@ fn every_format_is_written_and_reads_back() {
     let glb = out.join("talk.glb");
     let bytes = std::fs::read(&glb).unwrap();
     assert_eq!(&bytes[..4], b"glTF");
-    validate_glb(&glb);
+    hava_testkit::validate_gltf(&glb);
     let mp4 = out.join("talk.mp4");
     if ffmpeg_installed() {
         assert!(std::fs::metadata(&mp4).unwrap().len() > 0);
@@ -387,12 +347,7 @@ fn every_format_is_written_and_reads_back() {
             assert!(text.contains("video") && text.contains("audio"), "{text}");
         }
     } else {
-        // .ci/run sets this: in CI a missing tool is a failure, not a skip.
-        assert!(
-            std::env::var_os("HAVA_REQUIRE_TOOLS").is_none(),
-            "HAVA_REQUIRE_TOOLS is set but a required tool is missing (mp4 check, ffmpeg not installed)"
-        );
-        eprintln!("SKIPPED: mp4 check, ffmpeg not installed (PNG frames checked below)");
+        hava_testkit::skip("mp4 check, ffmpeg not installed (PNG frames checked below)");
     }
     // Without ffmpeg (here: forced) the preview is PNG frames, and the report says so.
     let png_out = fx.dir.path().join("png");
@@ -757,7 +712,7 @@ fn the_ict_head_is_the_default_character() {
         .clone();
     assert_eq!(names.len(), 52);
     assert_eq!(names[17], "jawOpen");
-    validate_glb(&glb);
+    hava_testkit::validate_gltf(&glb);
     if ffmpeg_installed() {
         assert!(std::fs::metadata(out.join("talk.mp4")).unwrap().len() > 0);
     }

@@ -33,7 +33,7 @@ const RIGHT_CORNER: usize = 61;
 const FPS: f64 = 60.0;
 
 fn shared_speech_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/assets/speech")
+    hava_testkit::repo().join("../shared/assets/speech")
 }
 
 fn default_model() -> PathBuf {
@@ -48,14 +48,6 @@ fn whisper_installed() -> bool {
             hava_features::setup::installed(&hava_features::setup::whisper_base_dir(&dir))
         })
         .is_some()
-}
-
-fn skip_or_fail(why: &str) {
-    assert!(
-        std::env::var_os("HAVA_REQUIRE_TOOLS").is_none(),
-        "HAVA_REQUIRE_TOOLS is set but a required tool is missing ({why})"
-    );
-    eprintln!("SKIPPED: {why}");
 }
 
 /// Mean-square energy of the 16 kHz speech per output frame, smoothed over ~100 ms
@@ -269,11 +261,11 @@ fn real_speech_drives_the_default_face() {
         return;
     }
     if !default_model().is_file() {
-        skip_or_fail(&format!("{} is absent", default_model().display()));
+        hava_testkit::skip(&format!("{} is absent", default_model().display()));
         return;
     }
     if !whisper_installed() {
-        skip_or_fail("Whisper base weights not installed: run `hava setup`");
+        hava_testkit::skip("Whisper base weights not installed: run `hava setup`");
         return;
     }
     let template = Mesh::load(default_face()).unwrap();

@@ -5,18 +5,12 @@
 //! Needs espeak-ng (skips loudly without; fails under HAVA_REQUIRE_TOOLS, where the Whisper
 //! weights must be installed too, so CI runs the default speech backend).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 use serde_json::Value;
 
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn require_tools() -> bool {
-    std::env::var_os("HAVA_REQUIRE_TOOLS").is_some()
-}
+use hava_testkit::{repo, tools_required};
 
 fn finite(v: &Value, what: &str) -> f64 {
     let x = v
@@ -29,11 +23,7 @@ fn finite(v: &Value, what: &str) -> f64 {
 #[test]
 fn quick_synth_experiment_writes_a_complete_report() {
     if !hava::synth::espeak::is_available() {
-        assert!(
-            !require_tools(),
-            "HAVA_REQUIRE_TOOLS is set but a required tool is missing (espeak-ng not available)"
-        );
-        eprintln!("SKIPPED: espeak-ng not available; install the Debian package espeak-ng");
+        hava_testkit::skip("espeak-ng not available; install the Debian package espeak-ng");
         return;
     }
     let dir = tempfile::tempdir().unwrap();
@@ -96,7 +86,7 @@ fn quick_synth_experiment_writes_a_complete_report() {
     assert_eq!(json["format"], "hava-experiment/1");
     assert_eq!(json["quick"], true);
     let backend = json["features"]["backend"].as_str().unwrap();
-    if require_tools() {
+    if tools_required() {
         assert_eq!(backend, "whisper-base", "CI has the Whisper weights");
     }
     if backend != "whisper-base" {

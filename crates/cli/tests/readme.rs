@@ -4,30 +4,10 @@
 //! must pass the Khronos validator and load in three.js, the mp4 must carry video and the
 //! speech.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::Command;
 
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn require(tool_ok: bool, why: &str) -> bool {
-    if !tool_ok {
-        assert!(
-            std::env::var_os("HAVA_REQUIRE_TOOLS").is_none(),
-            "HAVA_REQUIRE_TOOLS is set but a required tool is missing ({why})"
-        );
-        eprintln!("SKIPPED: {why}");
-    }
-    tool_ok
-}
-
-fn runs(cmd: &str, arg: &str) -> bool {
-    Command::new(cmd)
-        .arg(arg)
-        .output()
-        .is_ok_and(|o| o.status.success())
-}
+use hava_testkit::{repo, require, runs};
 
 #[test]
 fn readme_first_command_animates_real_speech_into_every_format() {
@@ -88,32 +68,8 @@ fn readme_first_command_animates_real_speech_into_every_format() {
     );
 
     let glb = out.join("arctic_a0007.glb");
-    let validator = PathBuf::from(
-        std::env::var("HAVA_GLTF_VALIDATOR").unwrap_or_else(|_| "/opt/hava-tools".into()),
-    );
-    let installed = [
-        validator.clone(),
-        validator.join("node_modules/gltf-validator"),
-    ]
-    .iter()
-    .any(|d| d.join("package.json").exists())
-        && runs("node", "--version");
-    if require(installed, "Khronos glTF validator not installed") {
-        // The ICT head driven by the ARKit weights.
-        let check = Command::new("node")
-            .arg(repo().join("scripts/validate_gltf.mjs"))
-            .arg("--no-warnings")
-            .arg(&glb)
-            .output()
-            .unwrap();
-        let text = String::from_utf8_lossy(&check.stdout).into_owned()
-            + &String::from_utf8_lossy(&check.stderr);
-        assert!(
-            check.status.success() && text.contains(" 0 errors, 0 warnings"),
-            "{}: {text}",
-            glb.display()
-        );
-    }
+    // The ICT head driven by the ARKit weights.
+    hava_testkit::validate_gltf(&glb);
 
     // three.js in headless Chromium loads the ICT head with its 52 ARKit-named morph
     // targets, and playing the animation moves them.

@@ -391,13 +391,8 @@ fn installed_dir() -> Option<PathBuf> {
 
 fn real_weights() -> Option<PathBuf> {
     installed_dir().or_else(|| {
-        // .ci/run sets this: in CI a missing tool is a failure, not a skip.
-        assert!(
-            std::env::var_os("HAVA_REQUIRE_TOOLS").is_none(),
-            "HAVA_REQUIRE_TOOLS is set but a required tool is missing (Whisper base weights not installed)"
-        );
-        eprintln!(
-            "SKIPPED: Whisper base weights not installed: run `hava setup` (or set HAVA_CACHE_DIR)"
+        hava_testkit::skip(
+            "Whisper base weights not installed: run `hava setup` (or set HAVA_CACHE_DIR)",
         );
         None
     })

@@ -15,18 +15,17 @@ fn model() -> Option<&'static WhisperModel> {
     static MODEL: OnceLock<Option<WhisperModel>> = OnceLock::new();
     MODEL
         .get_or_init(|| {
-            let dir = hava_features::setup::whisper_base_dir(&hava_features::setup::resolve_cache_dir(None).ok()?);
+            let dir = hava_features::setup::whisper_base_dir(
+                &hava_features::setup::resolve_cache_dir(None).ok()?,
+            );
             hava_features::setup::installed(&dir)?;
             Some(WhisperModel::load(&dir, &Device::Cpu).expect("installed weights load"))
         })
         .as_ref()
         .or_else(|| {
-            // .ci/run sets this: in CI a missing tool is a failure, not a skip.
-            assert!(
-                std::env::var_os("HAVA_REQUIRE_TOOLS").is_none(),
-                "HAVA_REQUIRE_TOOLS is set but a required tool is missing (Whisper base weights not installed)"
+            hava_testkit::skip(
+                "Whisper base weights not installed: run `hava setup` (or set HAVA_CACHE_DIR)",
             );
-            eprintln!("SKIPPED: Whisper base weights not installed: run `hava setup` (or set HAVA_CACHE_DIR)");
             None
         })
 }
@@ -59,12 +58,7 @@ fn transcribes_espeak_speech() {
         .arg(sentence)
         .status();
     if !matches!(status, Ok(s) if s.success()) {
-        // .ci/run sets this: in CI a missing tool is a failure, not a skip.
-        assert!(
-            std::env::var_os("HAVA_REQUIRE_TOOLS").is_none(),
-            "HAVA_REQUIRE_TOOLS is set but a required tool is missing (espeak-ng is not installed)"
-        );
-        eprintln!("SKIPPED: espeak-ng is not installed (apt-get install -y espeak-ng)");
+        hava_testkit::skip("espeak-ng is not installed (apt-get install -y espeak-ng)");
         return;
     }
     let transcript = transcribe(model, &load_16k(&wav)).unwrap();

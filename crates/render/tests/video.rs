@@ -14,14 +14,9 @@ use hava_render::{
 fn have_ffmpeg(test: &str) -> bool {
     let ok = ffmpeg_available(Path::new("ffmpeg")) && ffmpeg_available(Path::new("ffprobe"));
     if !ok {
-        // .ci/run sets this: in CI a missing tool is a failure, not a skip.
-        assert!(
-            std::env::var_os("HAVA_REQUIRE_TOOLS").is_none(),
-            "HAVA_REQUIRE_TOOLS is set but a required tool is missing (ffmpeg/ffprobe not found on PATH)"
-        );
-        eprintln!(
-            "SKIPPED {test}: ffmpeg/ffprobe not found on PATH (Debian: apt-get install ffmpeg)"
-        );
+        hava_testkit::skip(&format!(
+            "{test}: ffmpeg/ffprobe not found on PATH (Debian: apt-get install ffmpeg)"
+        ));
     }
     ok
 }

@@ -18,11 +18,7 @@ fn ffmpeg_available() -> bool {
         .output()
         .is_ok_and(|o| o.status.success());
     if !ok {
-        eprintln!("SKIPPED: ffmpeg is not installed");
-        assert!(
-            std::env::var_os("HAVA_REQUIRE_TOOLS").is_none(),
-            "HAVA_REQUIRE_TOOLS is set but ffmpeg is missing"
-        );
+        hava_testkit::skip("ffmpeg is not installed");
     }
     ok
 }

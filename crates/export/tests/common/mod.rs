@@ -5,8 +5,7 @@
 
 #![allow(dead_code)]
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::path::Path;
 
 use hava_export::{HeadPose, InMemoryFrames};
 use hava_mesh::{CornerAttribute, Mesh};
@@ -314,54 +313,8 @@ pub fn rotate(q: [f64; 4], v: [f64; 3]) -> [f64; 3] {
     [0, 1, 2].map(|i| v[i] + 2.0 * (w * uv[i] + uuv[i]))
 }
 
-/// The validator's package folder, or `None` (with the reason) when node or the package is
-/// missing.
-fn validator() -> Result<(), String> {
-    let base = std::env::var("HAVA_GLTF_VALIDATOR").unwrap_or_else(|_| "/opt/hava-tools".into());
-    let base = PathBuf::from(base);
-    let found = [base.clone(), base.join("node_modules/gltf-validator")]
-        .iter()
-        .any(|d| d.join("package.json").exists());
-    if !found {
-        return Err(format!(
-            "gltf-validator not found under {} (install: npm install --prefix /opt/hava-tools gltf-validator; or set HAVA_GLTF_VALIDATOR)",
-            base.display()
-        ));
-    }
-    match Command::new("node").arg("--version").output() {
-        Ok(o) if o.status.success() => Ok(()),
-        _ => Err("node is not installed".to_string()),
-    }
-}
-
-/// Runs the Khronos validator on `path` and requires 0 errors and 0 warnings; skips loudly
-/// when it is not installed.
+/// Runs the Khronos validator on `path` (0 errors, 0 warnings); skips loudly when it is not
+/// installed.
 pub fn validate_or_skip(path: &Path) {
-    if let Err(why) = validator() {
-        // `.ci/run` installs the validator and sets this, so CI cannot pass by skipping.
-        if std::env::var_os("HAVA_REQUIRE_TOOLS").is_some() {
-            panic!("HAVA_REQUIRE_TOOLS is set but the glTF validator is unavailable: {why}");
-        }
-        eprintln!(
-            "SKIPPED: Khronos glTF validation of {}: {why}",
-            path.display()
-        );
-        return;
-    }
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts/validate_gltf.mjs");
-    let output = Command::new("node")
-        .arg(&script)
-        .arg("--no-warnings")
-        .arg(path)
-        .output()
-        .unwrap();
-    let text = String::from_utf8_lossy(&output.stdout).into_owned()
-        + &String::from_utf8_lossy(&output.stderr);
-    eprintln!("{text}");
-    assert!(
-        output.status.success(),
-        "validator rejected {}: {text}",
-        path.display()
-    );
-    assert!(text.contains(" 0 errors, 0 warnings"), "{text}");
+    hava_testkit::validate_gltf(path);
 }

@@ -8,14 +8,10 @@ pub fn espeak_ok() -> bool {
     if espeak::is_available() {
         true
     } else {
-        assert!(
-            std::env::var_os("HAVA_REQUIRE_TOOLS").is_none(),
-            "HAVA_REQUIRE_TOOLS is set but a required tool is missing (espeak-ng not available)"
-        );
-        eprintln!(
-            "SKIPPED: espeak-ng not available ({}); install the Debian package espeak-ng",
+        hava_testkit::skip(&format!(
+            "espeak-ng not available ({}); install the Debian package espeak-ng",
             espeak::sample_rate().unwrap_err()
-        );
+        ));
         false
     }
 }

@@ -93,6 +93,18 @@ def head_landmarks(head_motion):
     return points.reshape(points.shape[0], -1)
 
 
+def corpus_lead_s(corpus):
+    """The viseme lead hava data synth made the corpus with (its synth.json; for a corpus
+    joined by hava data merge, its first part's), else 0."""
+    manifest = corpus / "synth.json"
+    if not manifest.exists() and (corpus / "dataset.json").exists():
+        parts = json.loads((corpus / "dataset.json").read_text()).get("merged_from", [])
+        manifest = pathlib.Path(parts[0]) / "synth.json" if parts else manifest
+    if not manifest.exists():
+        return 0.0
+    return json.loads(manifest.read_text())["options"].get("viseme_lead_s", 0.0)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--corpus", required=True)
@@ -102,15 +114,14 @@ def main():
     ap.add_argument("--heads", default="canonical",
                     help="comma-separated heads to show per model: ict, canonical")
     ap.add_argument("--lead-ms", type=float, default=None,
-                    help="the corpus's viseme lead (default: its synth.json's, else 0): each "
+                    help="the corpus's viseme lead (default: its synth.json's, a merged corpus's first part's, else 0): each "
                          "phoneme is looked for that much earlier")
     args = ap.parse_args()
     hava = os.environ.get("HAVA_BIN", "hava")
     corpus = pathlib.Path(args.corpus)
     info = json.loads((corpus / "phonemes" / f"{args.key}.json").read_text())
     fps = info["fps"]
-    lead_s = args.lead_ms / 1000.0 if args.lead_ms is not None else json.loads(
-        (corpus / "synth.json").read_text())["options"].get("viseme_lead_s", 0.0)
+    lead_s = args.lead_ms / 1000.0 if args.lead_ms is not None else corpus_lead_s(corpus)
     truth = np.load(corpus / "vertices_npy" / f"{args.key}.npy")
     truth = truth.reshape(truth.shape[0], -1)
     picks = pick_frames(info["phonemes"], truth, fps, lead_s)

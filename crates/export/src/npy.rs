@@ -14,9 +14,6 @@ use crate::atomic::AtomicFile;
 use crate::error::{ExportError, Result};
 use crate::{Animation, first_non_finite};
 
-/// Byte alignment of the data start, as numpy >= 1.14 writes it.
-const HEADER_ALIGN: usize = 64;
-
 /// A little-endian float32 C-order `.npy` file written frame by frame.
 pub struct NpyStreamWriter {
     file: AtomicFile,
@@ -110,35 +107,7 @@ impl NpyStreamWriter {
 
 /// The npy header for a little-endian float32 C-order array of `shape`.
 fn header(shape: &[usize]) -> Vec<u8> {
-    let dims = match shape {
-        [n] => format!("{n},"),
-        _ => shape
-            .iter()
-            .map(|d| d.to_string())
-            .collect::<Vec<_>>()
-            .join(", "),
-    };
-    let dict = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': ({dims}), }}");
-    // Magic (6) + version (2) + length (2 or 4) + dict + newline, padded with spaces.
-    let (version, prefix) = if dict.len() + 11 + HEADER_ALIGN <= u16::MAX as usize {
-        (1u8, 10)
-    } else {
-        (2u8, 12)
-    };
-    let total = (prefix + dict.len() + 1).div_ceil(HEADER_ALIGN) * HEADER_ALIGN;
-    let header_len = total - prefix;
-    let mut out = Vec::with_capacity(total);
-    out.extend_from_slice(b"\x93NUMPY");
-    out.extend_from_slice(&[version, 0]);
-    if version == 1 {
-        out.extend_from_slice(&(header_len as u16).to_le_bytes());
-    } else {
-        out.extend_from_slice(&(header_len as u32).to_le_bytes());
-    }
-    out.extend_from_slice(dict.as_bytes());
-    out.resize(total - 1, b' ');
-    out.push(b'\n');
-    out
+    hava_io::npy_header(hava_io::DType::Float32, false, shape)
 }
 
 /// Streams the animation's posed frames into `path` as a (T, N, 3) float32 array.
@@ -198,7 +167,7 @@ mod tests {
     fn header_is_aligned_and_names_the_shape() {
         for shape in [&[3usize][..], &[2, 5023, 3], &[36000, 23370, 3]] {
             let h = header(shape);
-            assert_eq!(h.len() % HEADER_ALIGN, 0);
+            assert_eq!(h.len() % 64, 0, "numpy aligns the data start to 64 bytes");
             assert_eq!(*h.last().unwrap(), b'\n');
             let text = String::from_utf8_lossy(&h[10..]);
             assert!(text.contains("'descr': '<f4'"), "{text}");

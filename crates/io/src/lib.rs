@@ -13,6 +13,6 @@ pub mod pickle;
 pub mod pickle_writer;
 
 pub use error::{Error, Result};
-pub use npy::{ArrayData, ByteOrder, DType, NpyArray, NpyMmap};
+pub use npy::{ArrayData, ByteOrder, DType, NpyArray, NpyMmap, npy_header};
 pub use npz::{NpzCompression, NpzReader};
 pub use pickle::PyValue;

@@ -679,7 +679,10 @@ fn shape_repr(shape: &[usize]) -> String {
 }
 
 /// Magic, version, length and padded header dict, as numpy writes them.
-fn npy_header(dtype: DType, fortran_order: bool, shape: &[usize]) -> Vec<u8> {
+/// The `.npy` header (magic, version, length, dict, padding) for an array of `dtype` and
+/// `shape`: format 1.0 unless the dict needs 2.0's longer length field, padded to 64 bytes
+/// as numpy pads it. For writers that stream the data after it.
+pub fn npy_header(dtype: DType, fortran_order: bool, shape: &[usize]) -> Vec<u8> {
     let dict = format!(
         "{{'descr': '{}', 'fortran_order': {}, 'shape': {}, }}",
         dtype.descr(),

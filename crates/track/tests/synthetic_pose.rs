@@ -106,7 +106,10 @@ fn head_rotations_of_a_rendered_face_are_recovered() {
     // The aim is 2 degrees; the texture-less mask gives the landmark model less to read
     // depth from than a face (the ICT head below meets it), so the bounds are the
     // measurement's (image mode 2.03 / 6.66, video mode 2.06 / 4.19).
-    assert!(median < 2.5 && max < 8.0, "image mode: median {median}, max {max}");
+    assert!(
+        median < 2.5 && max < 8.0,
+        "image mode: median {median}, max {max}"
+    );
     assert!(
         video_median < 2.5 && video_max < 6.0,
         "video mode: median {video_median}, max {video_max}"
@@ -122,7 +125,8 @@ fn head_rotations_of_the_rendered_ict_head_are_recovered() {
         .iter()
         .filter_map(|p| head.part(p))
         .collect();
-    mesh.faces.retain(|f| !lashes.iter().any(|r| r.contains(&f[0])));
+    mesh.faces
+        .retain(|f| !lashes.iter().any(|r| r.contains(&f[0])));
     let landmarks = head.landmarks(&mesh.vertices);
     let face = BoundingBox::of(&landmarks).unwrap();
     let options = RenderOptions {
@@ -140,7 +144,10 @@ fn head_rotations_of_the_rendered_ict_head_are_recovered() {
         "rendered ICT head, rotations up to 20 degrees: error median {median:.2}, max {max:.2} degrees (image mode); {video_median:.2}, {video_max:.2} (video mode)"
     );
     // The aim, 2 degrees, is met in both modes (measured 1.71 / 3.75 and 1.78 / 4.42).
-    assert!(median < 2.0 && max < 5.0, "image mode: median {median}, max {max}");
+    assert!(
+        median < 2.0 && max < 5.0,
+        "image mode: median {median}, max {max}"
+    );
     assert!(
         video_median < 2.0 && video_max < 5.0,
         "video mode: median {video_median}, max {video_max}"

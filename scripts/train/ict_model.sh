@@ -9,9 +9,10 @@
 # EPOCHS more from the best of those. Trained on 10 voices it fits them (held-out voices'
 # lip gap r 0.84, its training voices' 0.99), so 24 more training voices are made apart
 # (`--seed 2`, 16 sentences each, none with a held-out voice's accent), joined to the
-# corpus with `hava data merge`, and stage 1 trains EPOCHS more on all 34 voices. Its stage 2
-# (head pose) is kept. Writes assets/models/default.safetensors. About 2 hours on 2 cores
-# (features 25 + 15 min, stage 1 2 x 14 + 35 min, the evaluations 10 min). Then the gates
+# corpus with `hava data merge`, and stage 1 trains EPOCHS more on all 34 voices, twice (the
+# second from the best of the first). Its stage 2 (head pose) is kept. Writes
+# assets/models/default.safetensors. About 2.5 hours on 2 cores (features 25 + 15 min,
+# stage 1 2 x 14 + 2 x 30 min, the evaluations 10 min). Then the gates
 # on held-out voices, against the rig corpus's model, and against real people's lips when
 # the test-only video is at hand.
 #
@@ -65,7 +66,10 @@ warm_start stage1-ft "$work/stage1/best.safetensors" base
 synth extra 2 "$extra_sentences" "$extra"
 [ -f "$work/corpus/dataset.json" ] || "$hava" data merge "$work/base" "$work/extra" --out "$work/corpus"
 warm_start stage1-voices "$work/stage1-ft/best.safetensors" corpus
-"$hava" model pack --stage1 "$work/stage1-voices/best.safetensors" --stage2 "$rig" \
+# And once more from the best of those (held-out gap r 0.860 -> 0.861, cross-language
+# 0.871 -> 0.877, E_vl -1 to -4%).
+warm_start stage1-voices2 "$work/stage1-voices/best.safetensors" corpus
+"$hava" model pack --stage1 "$work/stage1-voices2/best.safetensors" --stage2 "$rig" \
   --out "$out" --f16
 
 for s in test_voices test_languages; do

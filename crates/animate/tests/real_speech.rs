@@ -323,20 +323,20 @@ fn real_speech_drives_the_default_face() {
                 f.correlation
             ),
         );
-        // The model trained through the ICT head opens less on real speech than the rig
-        // corpus's did (1.1-2.0 mm against 1.7-3.1; round 4's jaw-only model 1.1-1.6) and
-        // closes and rounds more (README "The default model").
+        // The model trained through the ICT head on 34 voices opens 1.35-2.35 mm (the rig
+        // corpus's 1.7-3.1; round 4's jaw-only model 1.1-1.6) and closes and rounds more
+        // (README "The default model").
         check(
-            f.speech_opening_mm >= 1.0,
+            f.speech_opening_mm >= 1.2,
             format!(
-                "mean lip opening while speaking {:.2} mm < 1.0 mm",
+                "mean lip opening while speaking {:.2} mm < 1.2 mm",
                 f.speech_opening_mm
             ),
         );
         check(
-            f.width_range_mm >= 5.0,
+            f.width_range_mm >= 7.0,
             format!(
-                "mouth width range while speaking {:.2} mm < 5 mm (no rounding or spreading)",
+                "mouth width range while speaking {:.2} mm < 7 mm (too little rounding or spreading)",
                 f.width_range_mm
             ),
         );
@@ -347,21 +347,23 @@ fn real_speech_drives_the_default_face() {
                 100.0 * f.closed_share
             ),
         );
-        // Only judged where the recording has pauses to judge.
+        // Only judged where the recording has pauses to judge. The TED recording's pauses
+        // hold breaths and room noise: the 34-voice model opens 56% there (1.0 mm), the
+        // other recordings 5-21%.
         if f.pause_frames >= 10 {
             check(
-                f.pause_ratio <= 0.5,
+                f.pause_ratio <= 0.6,
                 format!(
-                    "lips in pauses open {:.0}% of the speaking mean (> 50%)",
+                    "lips in pauses open {:.0}% of the speaking mean (> 60%)",
                     100.0 * f.pause_ratio
                 ),
             );
         }
-        // ICT's jaw moves the whole lower face: 0.47-0.56 mm/frame² (the rig's 0.29-0.45).
+        // ICT's jaw moves the whole lower face: 0.41-0.54 mm/frame² (the rig's 0.29-0.45).
         check(
-            f.accel_p95_mm <= 0.65,
+            f.accel_p95_mm <= 0.6,
             format!(
-                "p95 vertex acceleration {:.3} mm/frame² > 0.65",
+                "p95 vertex acceleration {:.3} mm/frame² > 0.6",
                 f.accel_p95_mm
             ),
         );

@@ -13,8 +13,6 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use hava_io::{ArrayData, NpyArray, PyValue};
-
 use crate::faceformer::{MANIFEST_FILES, TEMPLATES_FILE};
 use crate::{DataError, Dataset, Layout, Result, detect_layout};
 
@@ -195,12 +193,11 @@ fn write_templates(
     path: &Path,
     templates: &BTreeMap<String, (Vec<[f32; 3]>, &Path)>,
 ) -> Result<()> {
-    let mut items = Vec::with_capacity(templates.len());
-    for (subject, (points, _)) in templates {
-        let flat = points.iter().flatten().copied().collect();
-        let array = NpyArray::new(vec![points.len(), 3], ArrayData::Float32(flat), false)?;
-        items.push((subject.clone(), PyValue::Array(array)));
-    }
-    hava_io::pickle_writer::write(path, &hava_io::pickle_writer::str_dict(items))?;
+    let dict = hava_io::pickle_writer::points_dict(
+        templates
+            .iter()
+            .map(|(subject, (points, _))| (subject.clone(), points)),
+    )?;
+    hava_io::pickle_writer::write(path, &dict)?;
     Ok(())
 }

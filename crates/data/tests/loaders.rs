@@ -496,15 +496,9 @@ fn split_by_subject(root: &std::path::Path) -> Vec<std::path::PathBuf> {
                 }
             }
         }
-        let array = hava_io::NpyArray::new(
-            vec![template.len(), 3],
-            hava_io::ArrayData::Float32(flatten(template)),
-            false,
-        )
-        .unwrap();
         hava_io::pickle_writer::write(
             part.join("templates.pkl"),
-            &hava_io::pickle_writer::str_dict([(subject.clone(), hava_io::PyValue::Array(array))]),
+            &hava_io::pickle_writer::points_dict([(subject.clone(), template)]).unwrap(),
         )
         .unwrap();
         let features = part.join("features/whisper-base");

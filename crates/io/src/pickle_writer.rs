@@ -16,7 +16,7 @@ use std::path::Path;
 
 use crate::atomic::write_file;
 use crate::error::{Error, Result};
-use crate::npy::{DType, NpyArray};
+use crate::npy::{ArrayData, DType, NpyArray};
 use crate::pickle::PyValue;
 
 // Pickle opcodes used here (names as in CPython's pickle.py).
@@ -66,6 +66,23 @@ pub fn write(path: impl AsRef<Path>, value: &PyValue) -> Result<()> {
         message: e.to_string(),
     })?;
     write_file(path, |w| w.write_all(&bytes))
+}
+
+/// A dict of name -> `(N, 3)` float32 array, in the order given: what `templates.pkl`
+/// holds (subject -> rest template) in the VOCASET and FaceFormer layouts.
+pub fn points_dict<K: Into<String>, P: AsRef<[[f32; 3]]>>(
+    items: impl IntoIterator<Item = (K, P)>,
+) -> Result<PyValue> {
+    let mut entries = Vec::new();
+    for (key, points) in items {
+        let points = points.as_ref();
+        let data = ArrayData::Float32(points.as_flattened().to_vec());
+        entries.push((
+            key,
+            PyValue::Array(NpyArray::new(vec![points.len(), 3], data, false)?),
+        ));
+    }
+    Ok(str_dict(entries))
 }
 
 /// A dict with string keys (the common case: `templates.pkl`, region masks), in the order given.

@@ -702,12 +702,7 @@ pub fn generate_plan(
                 item: &id,
             });
         }
-        let array = hava_io::NpyArray::new(
-            vec![template.len(), 3],
-            hava_io::ArrayData::Float32(template.as_flattened().to_vec()),
-            false,
-        )?;
-        templates.push((name.clone(), hava_io::PyValue::Array(array)));
+        templates.push((name.clone(), template));
         subjects.push(SubjectInfo {
             name: name.clone(),
             voice: voice.clone(),
@@ -718,7 +713,7 @@ pub fn generate_plan(
     }
     hava_io::pickle_writer::write(
         out.join("templates.pkl"),
-        &hava_io::pickle_writer::str_dict(templates),
+        &hava_io::pickle_writer::points_dict(templates)?,
     )?;
     let elapsed = started.elapsed().as_secs_f64();
     let manifest = Manifest {

@@ -20,7 +20,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use hava_io::{ArrayData, NpyArray, PyValue};
+use hava_io::{ArrayData, NpyArray};
 use hava_pose::Similarity;
 
 use crate::error::{Result, TrackError};
@@ -255,25 +255,20 @@ pub fn from_videos(
     for (speaker, mut frames) in quiet {
         frames.sort_by(|a, b| a.0.total_cmp(&b.0));
         let keep = ((frames.len() as f64 * QUIET_SHARE).ceil() as usize).clamp(1, frames.len());
-        let mut template = vec![0f32; CANONICAL_VERTICES * 3];
+        let mut template = vec![[0f32; 3]; CANONICAL_VERTICES];
         let mut column = Vec::with_capacity(keep);
-        for (v, slot) in template.iter_mut().enumerate() {
+        for (v, slot) in template.as_flattened_mut().iter_mut().enumerate() {
             column.clear();
             column.extend(frames[..keep].iter().map(|f| f.1[v / 3][v % 3]));
             column.sort_by(f32::total_cmp);
             *slot = column[column.len() / 2];
         }
-        let array = NpyArray::new(
-            vec![CANONICAL_VERTICES, 3],
-            ArrayData::Float32(template),
-            false,
-        )?;
-        templates.push((speaker, PyValue::Array(array)));
+        templates.push((speaker, template));
     }
     let speakers: Vec<String> = templates.iter().map(|t| t.0.clone()).collect();
     hava_io::pickle_writer::write(
         out.join("templates.pkl"),
-        &hava_io::pickle_writer::str_dict(templates),
+        &hava_io::pickle_writer::points_dict(templates)?,
     )?;
     let fps = fps.expect("at least one video");
     let manifest = serde_json::json!({

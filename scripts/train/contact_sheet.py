@@ -6,16 +6,17 @@ sentence.
 For each model and head (`--heads`: ict, the ICT head driven by ARKit weights, and/or
 canonical, the bare default face), `hava animate` renders the sentence's preview video
 (still head); per kind the frame where the truth shows the shape most within that kind's
-phonemes (corpus's phonemes/KEY.json, shifted by the viseme lead) is cut out with ffmpeg, and matplotlib lays the frames out,
-one row per model and head, titled with the predicted and the true inner-lip gap (signed,
-vertices 13/14 of the default face) and mouth width (outer corners 61/291) of that frame,
+phonemes (the corpus's phonemes/KEY.json, shifted by the viseme lead) is cut out with
+ffmpeg, and matplotlib lays the frames out, one row per model and head, titled with the
+predicted and the true inner-lip gap (signed, vertices 13/14 of the default face) and mouth
+width (outer corners 61/291) of that frame,
 each as its change from the rest (the default face for the prediction, the subject's own
 template for the truth: the subjects of a corpus made with `--head ict` are other heads),
 and the ICT head's own, from its rest (the default face's rest expression on it).
 
-  python3 scripts/train/contact_sheet.py --corpus runs/default-model/corpus \\
-      --key Synth_11_en-029-m4_sentence03 --model before=OLD.safetensors \\
-      --model after=assets/models/default.safetensors --out docs/images/contact_sheet.png
+  python3 scripts/train/contact_sheet.py --corpus runs/ict-model/corpus --heads ict \\
+      --key Synth_11_en-029-m4_sentence04 --model before=OLD.safetensors \\
+      --model after=assets/models/default.safetensors --out docs/images/ict_contact_sheet.png
 
 Needs hava (HAVA_BIN or PATH), ffmpeg, numpy and matplotlib.
 """
@@ -24,6 +25,7 @@ import argparse
 import json
 import os
 import pathlib
+import pickle
 import subprocess
 import tempfile
 
@@ -114,8 +116,9 @@ def main():
     ap.add_argument("--heads", default="canonical",
                     help="comma-separated heads to show per model: ict, canonical")
     ap.add_argument("--lead-ms", type=float, default=None,
-                    help="the corpus's viseme lead (default: its synth.json's, a merged corpus's first part's, else 0): each "
-                         "phoneme is looked for that much earlier")
+                    help="the corpus's viseme lead (default: its synth.json's, a merged "
+                         "corpus's first part's, else 0): each phoneme is looked for that "
+                         "much earlier")
     args = ap.parse_args()
     hava = os.environ.get("HAVA_BIN", "hava")
     corpus = pathlib.Path(args.corpus)
@@ -125,12 +128,12 @@ def main():
     truth = np.load(corpus / "vertices_npy" / f"{args.key}.npy")
     truth = truth.reshape(truth.shape[0], -1)
     picks = pick_frames(info["phonemes"], truth, fps, lead_s)
-    import pickle
-
     subject = args.key.rsplit("_sentence", 1)[0]
     with open(corpus / "templates.pkl", "rb") as f:
         truth_rest = np.asarray(pickle.load(f)[subject], dtype=np.float64).reshape(1, -1)
     wav = corpus / "wav" / f"{args.key}.wav"
+    # The prediction's rest: the default face, what `hava animate` animates.
+    rest = np.asarray(load_obj_vertices(DEFAULT_FACE)).reshape(1, -1)
 
     import matplotlib
 
@@ -154,10 +157,8 @@ def main():
             predicted = np.load(motion if motion.exists() else out / "face_motion.npy")
             predicted = predicted.reshape(predicted.shape[0], -1)
             on_head = head_landmarks(np.load(out / "face_motion.npy")) if head == "ict" else None
-            # The rests: the default face (what `hava animate` animates), and on the ICT
-            # head its frame where the network's face is nearest the default face (the
-            # solver maps the template itself to the rest expression).
-            rest = np.asarray(load_obj_vertices(DEFAULT_FACE)).reshape(1, -1)
+            # The ICT head's rest: its frame where the network's face is nearest the
+            # default face (the solver maps the template itself to the rest expression).
             nearest = int(np.argmin(np.linalg.norm(predicted - rest, axis=1)))
             head_rest = on_head[nearest:nearest + 1] if on_head is not None else None
             for col, (what, frame) in enumerate(picks):

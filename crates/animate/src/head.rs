@@ -128,17 +128,9 @@ impl<'a> IctHead<'a> {
             front_faces: FrontFaces::CounterClockwise,
             ..options
         };
-        // The lashes are cards cut out by an alpha texture; drawn opaque they read as thick
-        // dark bands around the eyes, so the preview leaves them out.
-        let lashes: Vec<_> = ["eyelashes_left", "eyelashes_right"]
-            .iter()
-            .filter_map(|p| self.head.part(p))
-            .collect();
-        let mut drawn = self.mesh.clone();
-        drawn
-            .faces
-            .retain(|f| !lashes.iter().any(|r| r.contains(&f[0])));
-        Ok(Renderer::framed_on(&drawn, options, &bbox)?
-            .with_vertex_colours(head_colours(self.head, lips))?)
+        Ok(
+            Renderer::framed_on(&self.head.preview_mesh(), options, &bbox)?
+                .with_vertex_colours(head_colours(self.head, lips))?,
+        )
     }
 }

@@ -427,30 +427,15 @@ pub fn run(options: &AnimateOptions, progress: &mut dyn FnMut(Progress)) -> Resu
     let needs_frames = formats.contains(&Format::Obj)
         || formats.contains(&Format::Ply)
         || (formats.contains(&Format::Glb) && ict.is_none());
-    let mut face_writer = if needs_frames || formats.contains(&Format::Npy) {
-        Some(NpyStreamWriter::create(
-            staging.dir.join("face_motion.npy"),
-            &[frames, shown_n, 3],
-        )?)
-    } else {
-        None
+    let npy = formats.contains(&Format::Npy);
+    let stream_to = |wanted: bool, name: &str, vertices: usize| {
+        wanted
+            .then(|| NpyStreamWriter::create(staging.dir.join(name), &[frames, vertices, 3]))
+            .transpose()
     };
-    let mut vertices_writer = if formats.contains(&Format::Npy) {
-        Some(NpyStreamWriter::create(
-            staging.dir.join("vertices.npy"),
-            &[frames, shown_n, 3],
-        )?)
-    } else {
-        None
-    };
-    let mut landmarks_writer = if ict.is_some() && formats.contains(&Format::Npy) {
-        Some(NpyStreamWriter::create(
-            staging.dir.join("landmarks.npy"),
-            &[frames, n, 3],
-        )?)
-    } else {
-        None
-    };
+    let mut face_writer = stream_to(needs_frames || npy, "face_motion.npy", shown_n)?;
+    let mut vertices_writer = stream_to(npy, "vertices.npy", shown_n)?;
+    let mut landmarks_writer = stream_to(ict.is_some() && npy, "landmarks.npy", n)?;
     let video_path = staging.dir.join(format!("{stem}.mp4"));
     let mut video = if formats.contains(&Format::Mp4) {
         let render_options = RenderOptions {
@@ -618,7 +603,7 @@ pub fn run(options: &AnimateOptions, progress: &mut dyn FnMut(Progress)) -> Resu
         _ => None,
     };
     if let Some(track) = &track
-        && formats.contains(&Format::Npy)
+        && npy
     {
         let path = write_pose_npy(track, staging.dir.join("pose.npy"))?;
         outputs.push(Output::new(
@@ -736,7 +721,7 @@ pub fn run(options: &AnimateOptions, progress: &mut dyn FnMut(Progress)) -> Resu
             total: 1,
         });
     }
-    if let Some(face_path) = face_path.filter(|_| !formats.contains(&Format::Npy)) {
+    if let Some(face_path) = face_path.filter(|_| !npy) {
         drop(face_frames);
         std::fs::remove_file(&face_path)
             .map_err(|e| AnimateError::io(&face_path, "cannot remove temporary file", e))?;

@@ -498,12 +498,7 @@ impl Document {
         let moved: Vec<u32> = (0..values.len() as u32)
             .filter(|&i| values[i as usize] != [0.0; 3])
             .collect();
-        let entry = 12
-            + if values.len() <= usize::from(u16::MAX) {
-                2
-            } else {
-                4
-            };
+        let entry = 12 + if small_indices(values.len()) { 2 } else { 4 };
         if moved.len() * entry >= values.len() * 12 {
             return self.vec3_attribute(values, name);
         }
@@ -768,11 +763,15 @@ fn f32_bytes(values: &[f32]) -> Vec<u8> {
     values.iter().flat_map(|v| v.to_le_bytes()).collect()
 }
 
-/// Per-component min and max as JSON arrays (the exact f32 values, as the validator checks).
+/// Whether indices into `vertex_count` vertices are stored as u16 (else u32).
+fn small_indices(vertex_count: usize) -> bool {
+    vertex_count <= usize::from(u16::MAX)
+}
+
 /// Vertex indices as glTF stores them: u16 when every vertex of `vertex_count` fits, else
 /// u32 (little-endian).
 fn index_bytes(indices: &[u32], vertex_count: usize) -> (Vec<u8>, json::accessor::ComponentType) {
-    if vertex_count <= usize::from(u16::MAX) {
+    if small_indices(vertex_count) {
         let bytes = indices
             .iter()
             .flat_map(|&i| (i as u16).to_le_bytes())
@@ -784,6 +783,7 @@ fn index_bytes(indices: &[u32], vertex_count: usize) -> (Vec<u8>, json::accessor
     }
 }
 
+/// Per-component min and max as JSON arrays (the exact f32 values, as the validator checks).
 fn component_bounds<'a>(values: impl Iterator<Item = &'a [f32]>, width: usize) -> (Value, Value) {
     let mut min = vec![f32::INFINITY; width];
     let mut max = vec![f32::NEG_INFINITY; width];

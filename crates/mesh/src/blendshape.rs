@@ -435,6 +435,20 @@ impl BlendshapeHead {
         }
     }
 
+    /// [`BlendshapeHead::drawn_mesh`] without the eyelashes, as the preview draws it: the
+    /// lashes are cards cut out by an alpha texture, and drawn opaque they read as thick dark
+    /// bands around the eyes. Every vertex is kept.
+    pub fn preview_mesh(&self) -> Mesh {
+        let lashes: Vec<_> = ["eyelashes_left", "eyelashes_right"]
+            .iter()
+            .filter_map(|p| self.part(p))
+            .collect();
+        let mut mesh = self.drawn_mesh();
+        mesh.faces
+            .retain(|f| !lashes.iter().any(|r| r.contains(&f[0])));
+        mesh
+    }
+
     /// The vertex range of the part called `name`.
     pub fn part(&self, name: &str) -> Option<std::ops::RangeInclusive<u32>> {
         self.parts

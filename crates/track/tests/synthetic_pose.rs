@@ -89,6 +89,22 @@ fn recovered_errors(
     (errors[frames / 2], errors[frames - 1])
 }
 
+/// `[(median, max)]` in image mode, then video mode, printed under `label`.
+fn recovered_in_both_modes(
+    label: &str,
+    renderer: &Renderer,
+    vertices: &[[f32; 3]],
+    centre: [f32; 3],
+) -> [(f64, f64); 2] {
+    let modes =
+        [false, true].map(|tracking| recovered_errors(renderer, vertices, centre, tracking));
+    let [(median, max), (video_median, video_max)] = modes;
+    eprintln!(
+        "rendered {label}, rotations up to 20 degrees: error median {median:.2}, max {max:.2} degrees (image mode); {video_median:.2}, {video_max:.2} (video mode)"
+    );
+    modes
+}
+
 fn mean(points: &[[f32; 3]]) -> [f32; 3] {
     std::array::from_fn(|k| points.iter().map(|v| v[k]).sum::<f32>() / points.len() as f32)
 }
@@ -98,11 +114,8 @@ fn head_rotations_of_a_rendered_face_are_recovered() {
     let face = Mesh::load(repo().join("assets/face/canonical_face.obj")).unwrap();
     let renderer = Renderer::new(&face, options()).unwrap();
     let centre = mean(&face.vertices);
-    let (median, max) = recovered_errors(&renderer, &face.vertices, centre, false);
-    let (video_median, video_max) = recovered_errors(&renderer, &face.vertices, centre, true);
-    eprintln!(
-        "rendered mask, rotations up to 20 degrees: error median {median:.2}, max {max:.2} degrees (image mode); {video_median:.2}, {video_max:.2} (video mode)"
-    );
+    let [(median, max), (video_median, video_max)] =
+        recovered_in_both_modes("mask", &renderer, &face.vertices, centre);
     // The aim is 2 degrees; the texture-less mask gives the landmark model less to read
     // depth from than a face (the ICT head below meets it), so the bounds are the
     // measurement's (image mode 2.03 / 6.66, video mode 2.06 / 4.19).
@@ -119,14 +132,7 @@ fn head_rotations_of_a_rendered_face_are_recovered() {
 #[test]
 fn head_rotations_of_the_rendered_ict_head_are_recovered() {
     let head = BlendshapeHead::load(&repo().join("assets/ict/ict_head.npz")).unwrap();
-    let mut mesh = head.drawn_mesh();
-    // As the preview draws it: without the eyelash cards.
-    let lashes: Vec<_> = ["eyelashes_left", "eyelashes_right"]
-        .iter()
-        .filter_map(|p| head.part(p))
-        .collect();
-    mesh.faces
-        .retain(|f| !lashes.iter().any(|r| r.contains(&f[0])));
+    let mesh = head.preview_mesh();
     let landmarks = head.landmarks(&mesh.vertices);
     let face = BoundingBox::of(&landmarks).unwrap();
     let options = RenderOptions {
@@ -138,11 +144,8 @@ fn head_rotations_of_the_rendered_ict_head_are_recovered() {
         .with_vertex_colours(head_colours(&head, &[]))
         .unwrap();
     let centre = mean(&landmarks);
-    let (median, max) = recovered_errors(&renderer, &mesh.vertices, centre, false);
-    let (video_median, video_max) = recovered_errors(&renderer, &mesh.vertices, centre, true);
-    eprintln!(
-        "rendered ICT head, rotations up to 20 degrees: error median {median:.2}, max {max:.2} degrees (image mode); {video_median:.2}, {video_max:.2} (video mode)"
-    );
+    let [(median, max), (video_median, video_max)] =
+        recovered_in_both_modes("ICT head", &renderer, &mesh.vertices, centre);
     // The aim, 2 degrees, is met in both modes (measured 1.71 / 3.75 and 1.78 / 4.42).
     assert!(
         median < 2.0 && max < 5.0,

@@ -418,7 +418,12 @@ impl Stage1Engine {
             )));
         }
         let weights = NamedWeights::new(checkpoint.tensors.clone());
-        Self::new(&checkpoint.meta.config, offsets, indices, &weights)
+        Self::new(&checkpoint.meta.config, offsets, indices, &weights).map_err(|e| match e {
+            EngineError::Weights(m) => {
+                EngineError::Weights(format!("{}: {m}", checkpoint.path.display()))
+            }
+            other => other,
+        })
     }
 
     pub fn config(&self) -> &ModelConfig {

@@ -12,7 +12,7 @@ pub mod npz;
 pub mod pickle;
 pub mod pickle_writer;
 
-pub use error::{Error, Result};
+pub use error::{Error, Result, one_line};
 pub use npy::{ArrayData, ByteOrder, DType, NpyArray, NpyMmap, npy_header};
 pub use npz::{NpzCompression, NpzReader};
 pub use pickle::PyValue;

@@ -373,29 +373,7 @@ impl NpyArray {
     pub fn from_bytes(bytes: &[u8], origin: &Path) -> Result<Self> {
         let header = Header::parse(bytes, origin)?;
         let data_bytes = &bytes[header.data_offset..];
-        let expected = header.data_len(origin)?;
-        if data_bytes.len() < expected {
-            return Err(Error::npy(
-                origin,
-                format!(
-                    "header claims {expected} bytes of data (shape {:?}, {}) but the file holds only {} (truncated?)",
-                    header.shape,
-                    header.dtype,
-                    data_bytes.len()
-                ),
-            ));
-        }
-        if data_bytes.len() > expected {
-            return Err(Error::npy(
-                origin,
-                format!(
-                    "{} unexpected bytes after the {expected} bytes of data (shape {:?}, {})",
-                    data_bytes.len() - expected,
-                    header.shape,
-                    header.dtype
-                ),
-            ));
-        }
+        header.check_data(data_bytes.len(), origin)?;
         let data = ArrayData::from_raw(header.dtype, header.order, data_bytes);
         Ok(NpyArray {
             shape: header.shape,
@@ -805,6 +783,33 @@ impl Header {
             .checked_mul(self.dtype.item_size())
             .ok_or_else(|| Error::npy(path, format!("shape {:?} overflows", self.shape)))
     }
+
+    /// Checks that the `available` bytes after the header are exactly the data the header
+    /// claims (both readers, so they accept the same files).
+    pub fn check_data(&self, available: usize, path: &Path) -> Result<()> {
+        let expected = self.data_len(path)?;
+        if available < expected {
+            return Err(Error::npy(
+                path,
+                format!(
+                    "header claims {expected} bytes of data (shape {:?}, {}) but the file holds only {available} (truncated?)",
+                    self.shape, self.dtype
+                ),
+            ));
+        }
+        if available > expected {
+            return Err(Error::npy(
+                path,
+                format!(
+                    "{} unexpected bytes after the {expected} bytes of data (shape {:?}, {})",
+                    available - expected,
+                    self.shape,
+                    self.dtype
+                ),
+            ));
+        }
+        Ok(())
+    }
 }
 
 /// The three keys of a header dict.
@@ -1010,17 +1015,7 @@ impl NpyMmap {
         // read-only dataset files.
         let mmap = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| Error::io(path, e))?;
         let header = Header::parse(&mmap, path)?;
-        let expected = header.data_len(path)?;
-        let available = mmap.len() - header.data_offset;
-        if available < expected {
-            return Err(Error::npy(
-                path,
-                format!(
-                    "header claims {expected} bytes of data (shape {:?}, {}) but the file holds only {available} (truncated?)",
-                    header.shape, header.dtype
-                ),
-            ));
-        }
+        header.check_data(mmap.len() - header.data_offset, path)?;
         let row_len = header.shape.iter().skip(1).product();
         Ok(NpyMmap {
             path: path.to_path_buf(),

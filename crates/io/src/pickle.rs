@@ -21,6 +21,9 @@ use crate::npy::{ArrayData, ByteOrder, DType, NpyArray};
 /// Deepest nesting of containers accepted (guards the recursion that builds values).
 const MAX_DEPTH: usize = 512;
 
+/// Bytes of built values allowed per byte of the file (see [`from_bytes`]).
+const VALUE_BYTES_PER_FILE_BYTE: usize = 64;
+
 /// A decoded Python value.
 #[derive(Debug, Clone, PartialEq)]
 pub enum PyValue {
@@ -198,9 +201,14 @@ pub fn from_bytes(bytes: &[u8], origin: &Path) -> Result<PyValue> {
     };
     let root = machine.run()?;
     let refs = machine.reference_counts(root);
-    // Shared references (memo GETs) are copied when values are built; bound the total so
-    // that a pickle referencing one object many times cannot expand without limit.
-    let mut budget = bytes.len().saturating_mul(8).saturating_add(64 << 20);
+    // Shared references (memo GETs) are copied when values are built; bound the bytes the
+    // built values take so that a pickle referencing one object many times cannot expand
+    // without limit. Unshared values take at most a few dozen bytes per byte of the file (a
+    // 2-byte BININT1 becomes one PyValue), so honest files stay far inside this.
+    let mut budget = bytes
+        .len()
+        .saturating_mul(VALUE_BYTES_PER_FILE_BYTE)
+        .saturating_add(4 << 20);
     machine.value(root, 0, &mut budget, &refs)
 }
 
@@ -1239,17 +1247,17 @@ impl<'a> Machine<'a> {
                 message: format!("values nested deeper than {MAX_DEPTH} levels"),
             });
         }
-        let cost = match &self.objects[id] {
+        let payload = match &self.objects[id] {
             Obj::Str(s) => s.len(),
             Obj::Utf8(b) => b.len(),
             Obj::Py2Str(b) | Obj::Bytes(b) => b.len(),
             Obj::Array(a) => a.len() * a.dtype().item_size(),
-            Obj::List(v) | Obj::Tuple(v) | Obj::Set(v) => v.len() * 8,
-            Obj::Dict(d) => d.items.len() * 16,
+            Obj::List(v) | Obj::Tuple(v) | Obj::Set(v) => v.len() * size_of::<PyValue>(),
+            Obj::Dict(d) => d.items.len() * 2 * size_of::<PyValue>(),
             _ => 0,
         };
         *budget = budget
-            .checked_sub(cost.saturating_add(16))
+            .checked_sub(payload.saturating_add(size_of::<PyValue>()))
             .ok_or_else(|| Error::Pickle {
                 path: self.origin.to_path_buf(),
                 message: "shared references expand to far more data than the file holds"

@@ -69,6 +69,10 @@ pub struct TrainArgs {
     /// the step: the same update, less memory).
     #[arg(long)]
     pub micro_batch: Option<usize>,
+    /// Save the resume state every this many steps (and at every epoch end): what a
+    /// killed run loses at most (default 500).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    pub save_every: Option<u64>,
     /// Stage 1: compose GraphConv from candle ops (the reference) instead of the fused op.
     #[arg(long)]
     pub reference_graph_conv: bool,
@@ -99,6 +103,9 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     options.regions = args.regions.clone();
     options.cache_dir = args.cache_dir.clone();
     options.micro_batch = args.micro_batch;
+    if let Some(steps) = args.save_every {
+        options.save_every = steps;
+    }
     options.fused_graph_conv = !args.reference_graph_conv;
     options.command_line = std::env::args().collect();
     let summary = hava::train::run(&options, &Progress::terminal())?;

@@ -1,0 +1,498 @@
+//! The targets: each takes the fuzzer's bytes to one of hava's readers, the way a user's file
+//! reaches it (most by path, so the extension picks the parser as it does for users), and
+//! checks what comes back (see [`crate::properties`]).
+
+use std::path::Path;
+use std::sync::OnceLock;
+
+use arbitrary::Unstructured;
+use hava_augment::{ImportOptions, PoseFormat};
+use hava_io::{NpyArray, NpyMmap, NpzReader};
+use hava_mesh::Mesh;
+use hava_model::{Checkpoint, Device, Expected, ModelConfig};
+use hava_pose::EulerConvention;
+
+use crate::input::{as_file, selector};
+use crate::memory::MemoryBound;
+use crate::properties::{all_finite, all_finite_f64, checked, clean_error};
+use crate::{Target, structured};
+
+/// Parsers that keep what they read: a few copies of the input at most, plus the error text.
+const PARSED: MemoryBound = MemoryBound::new(16, 4);
+
+pub(crate) const ALL: &[Target] = &[
+    Target {
+        name: "audio",
+        about: "wav/flac/mp3/ogg through hava_audio::load_mono (decode, downmix, resample to 16 kHz)",
+        fuzz: audio,
+        // Compressed codecs expand: an Ogg Vorbis packet of silence a few bytes long
+        // decodes to 2,048 samples (8 KB as f32), so audio's bound is a ratio, not a copy.
+        memory: MemoryBound::new(4096, 16),
+        max_len: 256 << 10,
+    },
+    Target {
+        name: "wav_structured",
+        about: "RIFF/WAVE files built from fields (format tag, channels, rate, bits, chunk sizes that lie)",
+        fuzz: wav_structured,
+        memory: MemoryBound::new(64, 16),
+        max_len: 64 << 10,
+    },
+    Target {
+        name: "mesh",
+        about: "OBJ and PLY (ascii, binary both endians) through Mesh::load, then the neighbour graph",
+        fuzz: mesh,
+        memory: MemoryBound::new(64, 4),
+        max_len: 256 << 10,
+    },
+    Target {
+        name: "ply_structured",
+        about: "PLY files built from a header's elements and typed properties and a body in its encoding",
+        fuzz: ply_structured,
+        memory: MemoryBound::new(64, 4),
+        max_len: 64 << 10,
+    },
+    Target {
+        name: "npy",
+        about: "npy through NpyArray::from_bytes and the memory-mapped NpyMmap, which must agree",
+        fuzz: npy,
+        memory: PARSED,
+        max_len: 256 << 10,
+    },
+    Target {
+        name: "npy_structured",
+        about: "npy files built from a header dict's parts (descr, fortran_order, shape, padding, version)",
+        fuzz: npy_structured,
+        memory: PARSED,
+        max_len: 64 << 10,
+    },
+    Target {
+        name: "npz",
+        about: "npz (zip, stored or deflated) through NpzReader, every member read",
+        fuzz: npz,
+        // Deflate's largest expansion is 1032:1.
+        memory: MemoryBound::new(2100, 4),
+        max_len: 256 << 10,
+    },
+    Target {
+        name: "pickle",
+        about: "Python pickles (protocols 0-5) through hava_io::pickle::from_bytes",
+        fuzz: pickle,
+        memory: MemoryBound::new(256, 4),
+        max_len: 256 << 10,
+    },
+    Target {
+        name: "pickle_structured",
+        about: "pickles built from opcodes with typed arguments",
+        fuzz: pickle_structured,
+        memory: MemoryBound::new(256, 4),
+        max_len: 64 << 10,
+    },
+    Target {
+        name: "checkpoint",
+        about: "safetensors checkpoints: hava's metadata and config checks, then both engines built and run",
+        fuzz: checkpoint,
+        memory: MemoryBound::new(64, 32),
+        max_len: 256 << 10,
+    },
+    Target {
+        name: "checkpoint_structured",
+        about: "a valid tiny checkpoint edited: metadata values, config numbers, tensor dtypes, shapes, offsets",
+        fuzz: checkpoint_structured,
+        memory: MemoryBound::new(64, 32),
+        max_len: 4 << 10,
+    },
+    Target {
+        name: "ct2",
+        about: "CTranslate2 model.bin through Ct2Model::parse, every tensor looked up",
+        fuzz: ct2,
+        memory: PARSED,
+        max_len: 256 << 10,
+    },
+    Target {
+        name: "pose_file",
+        about: "hava animate --pose files: CSV/text and npy, rotation vectors or Euler degrees",
+        fuzz: pose_file,
+        memory: MemoryBound::new(64, 4),
+        max_len: 128 << 10,
+    },
+    Target {
+        name: "pose_import",
+        about: "hava augment-pose importers: DECA npy/npz, OpenFace CSV, MediaPipe matrices, plain tracks",
+        fuzz: pose_import,
+        memory: MemoryBound::new(128, 4),
+        max_len: 128 << 10,
+    },
+    Target {
+        name: "rig",
+        about: "rig TOML through Rig::load, resolved on the default face",
+        fuzz: rig,
+        memory: MemoryBound::new(64, 8),
+        max_len: 64 << 10,
+    },
+    Target {
+        name: "model_config",
+        about: "model config TOML through ModelConfig::load (parse and validate)",
+        fuzz: model_config,
+        memory: MemoryBound::new(64, 4),
+        max_len: 32 << 10,
+    },
+    Target {
+        name: "arkit_json",
+        about: "ARKit weight tracks (JSON) through ArkitTrack::read_json",
+        fuzz: arkit_json,
+        memory: MemoryBound::new(64, 4),
+        max_len: 128 << 10,
+    },
+    Target {
+        name: "feature_file",
+        about: "precomputed speech features (npy) through read_feature_file",
+        fuzz: feature_file,
+        memory: PARSED,
+        max_len: 128 << 10,
+    },
+    Target {
+        name: "regions",
+        about: "vertex region files (regions.json, FLAME_masks-style pickles) for the default face",
+        fuzz: regions,
+        memory: MemoryBound::new(256, 4),
+        max_len: 64 << 10,
+    },
+    Target {
+        name: "split",
+        about: "dataset split files (text patterns and JSON)",
+        fuzz: split,
+        memory: MemoryBound::new(64, 4),
+        max_len: 32 << 10,
+    },
+];
+
+fn audio(data: &[u8]) {
+    let Some((ext, bytes)) = selector(data, &["wav", "flac", "mp3", "ogg"]) else {
+        return;
+    };
+    decode_audio(&format!("input.{ext}"), bytes);
+}
+
+fn wav_structured(data: &[u8]) {
+    let Ok(bytes) = structured::wav(&mut Unstructured::new(data)) else {
+        return;
+    };
+    decode_audio("input.wav", &bytes);
+}
+
+fn decode_audio(name: &str, bytes: &[u8]) {
+    let path = as_file(name, bytes);
+    checked(hava_audio::load_mono(&path, Some(16_000)), &path, |a| {
+        assert_eq!(a.sample_rate, 16_000, "resampled to another rate");
+        assert_eq!(a.channels, 1, "not downmixed");
+        all_finite("decoded samples", &a.samples);
+    });
+}
+
+fn mesh(data: &[u8]) {
+    let Some((ext, bytes)) = selector(data, &["obj", "ply"]) else {
+        return;
+    };
+    load_mesh(&format!("input.{ext}"), bytes);
+}
+
+fn ply_structured(data: &[u8]) {
+    let Ok(bytes) = structured::ply(&mut Unstructured::new(data)) else {
+        return;
+    };
+    load_mesh("input.ply", &bytes);
+}
+
+fn load_mesh(name: &str, bytes: &[u8]) {
+    let path = as_file(name, bytes);
+    checked(Mesh::load(&path), &path, |mesh| {
+        let n = mesh.vertices.len();
+        all_finite("vertices", mesh.vertices.iter().flatten());
+        if let Some(f) = mesh.faces.iter().flatten().find(|&&i| i as usize >= n) {
+            panic!("face index {f} of {n} vertices loaded without an error");
+        }
+        checked(hava_mesh::Csr::from_faces(n, &mesh.faces), &path, |_| ());
+    });
+}
+
+fn npy(data: &[u8]) {
+    read_npy("input.npy", data);
+}
+
+fn npy_structured(data: &[u8]) {
+    let Ok(bytes) = structured::npy(&mut Unstructured::new(data)) else {
+        return;
+    };
+    read_npy("input.npy", &bytes);
+}
+
+/// Both npy readers: they must accept the same files, with the same shape and values.
+fn read_npy(name: &str, bytes: &[u8]) {
+    let origin = Path::new(name);
+    let whole = NpyArray::from_bytes(bytes, origin);
+    if let Err(e) = &whole {
+        clean_error(e, origin);
+    }
+    let path = as_file(name, bytes);
+    let mapped = NpyMmap::open(&path);
+    if let Err(e) = &mapped {
+        clean_error(e, &path);
+    }
+    match (&whole, &mapped) {
+        (Ok(array), Ok(map)) => {
+            assert_eq!(
+                array.shape(),
+                map.shape(),
+                "the two readers disagree on the shape"
+            );
+            assert_eq!(
+                array.shape().iter().product::<usize>(),
+                array.len(),
+                "shape and element count disagree"
+            );
+            let values = array.clone().into_c_order().to_f32_vec();
+            let rows = map.len().min(64);
+            let mut out = vec![0f32; map.row_len() * rows];
+            let read = map.read_rows_f32(0..rows, &mut out);
+            if let (Ok(values), Ok(())) = (&values, &read) {
+                let same = values[..out.len()]
+                    .iter()
+                    .zip(&out)
+                    .all(|(a, b)| a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()));
+                assert!(same, "the two readers disagree on the values");
+            }
+        }
+        (Ok(_), Err(e)) => panic!("NpyArray reads it, NpyMmap refuses: {e}"),
+        (Err(e), Ok(_)) => panic!("NpyMmap reads it, NpyArray refuses: {e}"),
+        (Err(_), Err(_)) => {}
+    }
+}
+
+fn npz(data: &[u8]) {
+    let path = as_file("input.npz", data);
+    checked(NpzReader::open(&path), &path, |mut reader| {
+        checked(reader.read_all(), &path, |_| ());
+    });
+}
+
+fn pickle(data: &[u8]) {
+    let origin = Path::new("input.pkl");
+    checked(hava_io::pickle::from_bytes(data, origin), origin, |_| ());
+}
+
+fn pickle_structured(data: &[u8]) {
+    let Ok(bytes) = structured::pickle(&mut Unstructured::new(data)) else {
+        return;
+    };
+    pickle(&bytes);
+}
+
+fn checkpoint(data: &[u8]) {
+    load_checkpoint(data);
+}
+
+fn checkpoint_structured(data: &[u8]) {
+    let Ok(bytes) = structured::checkpoint(&mut Unstructured::new(data), tiny_checkpoint()) else {
+        return;
+    };
+    load_checkpoint(&bytes);
+}
+
+/// Largest model the checkpoint targets build and run: one frame must stay cheap.
+const MAX_ENGINE_VERTICES: usize = 2048;
+const MAX_ENGINE_FEATURES: usize = 1 << 16;
+
+fn load_checkpoint(bytes: &[u8]) {
+    let origin = Path::new("model.safetensors");
+    let loaded = Checkpoint::from_bytes(origin, bytes, &Expected::default(), &Device::Cpu);
+    checked(loaded, origin, |ck| {
+        let n = ck.meta.vertex_count;
+        if (1..=MAX_ENGINE_VERTICES).contains(&n) {
+            let (offsets, indices) = ring_graph(n);
+            let engine = hava_engine::Stage1Engine::from_checkpoint(&ck, &offsets, &indices);
+            checked(engine, origin, |engine| {
+                let len = engine.feature_len();
+                if len <= MAX_ENGINE_FEATURES {
+                    let mut ws = hava_engine::Workspace::new(1);
+                    let out = engine.forward(&mut ws, &vec![0.0; len], None);
+                    checked(out, origin, |o| {
+                        assert_eq!(o.len(), n * 3, "one frame of offsets");
+                    });
+                }
+            });
+        }
+        if ck.has_psm() {
+            checked(
+                hava_engine::PsmEngine::from_checkpoint(&ck),
+                origin,
+                |psm| {
+                    let out = psm.forward(&vec![0.0; psm.mels() * 4]);
+                    checked(out, origin, |o| {
+                        assert_eq!(o.len(), 4 * 3, "four rotations")
+                    });
+                },
+            );
+        }
+    });
+}
+
+/// Each vertex joined to the next, around a ring (CSR offsets and indices).
+fn ring_graph(n: usize) -> (Vec<u32>, Vec<u32>) {
+    let mut offsets = vec![0u32];
+    let mut indices = Vec::new();
+    for i in 0..n {
+        if n > 1 {
+            indices.push(((i + n - 1) % n) as u32);
+            if n > 2 {
+                indices.push(((i + 1) % n) as u32);
+            }
+        }
+        offsets.push(indices.len() as u32);
+    }
+    (offsets, indices)
+}
+
+/// A small valid checkpoint for the structured target to edit (see [`crate::seeds`]).
+fn tiny_checkpoint() -> &'static [u8] {
+    static BYTES: OnceLock<Vec<u8>> = OnceLock::new();
+    BYTES.get_or_init(|| crate::seeds::tiny_checkpoint().expect("the tiny checkpoint builds"))
+}
+
+fn ct2(data: &[u8]) {
+    let origin = Path::new("model.bin");
+    checked(
+        hava_features::ct2::Ct2Model::parse(data.to_vec(), origin),
+        origin,
+        |model| {
+            let names: Vec<String> = model.names().map(str::to_owned).collect();
+            for name in names {
+                let (tensor, bytes) = model
+                    .get(&name)
+                    .unwrap_or_else(|| panic!("{name} is listed but cannot be looked up"));
+                let count: usize = tensor.shape.iter().product();
+                assert_eq!(
+                    bytes.len(),
+                    count * tensor.dtype.size(),
+                    "{name}: data length and shape disagree"
+                );
+            }
+        },
+    );
+}
+
+fn pose_file(data: &[u8]) {
+    let choices: [(&str, Option<&str>); 5] = [
+        ("csv", None),
+        ("csv", Some("xyz")),
+        ("npy", None),
+        ("npy", Some("ZYX")),
+        ("txt", None),
+    ];
+    let Some(((ext, euler), bytes)) = selector(data, &choices) else {
+        return;
+    };
+    let path = as_file(&format!("pose.{ext}"), bytes);
+    checked(
+        hava_animate::posefile::read_pose_file(&path, 30.0, euler),
+        &path,
+        |track| all_finite_f64("rotations", track.rotvecs().iter().flatten()),
+    );
+}
+
+fn pose_import(data: &[u8]) {
+    let choices = [
+        (PoseFormat::Deca, "npy"),
+        (PoseFormat::Deca, "npz"),
+        (PoseFormat::OpenFace, "csv"),
+        (PoseFormat::MediaPipe, "npy"),
+        (PoseFormat::MediaPipe, "csv"),
+        (PoseFormat::AxisAngle, "csv"),
+        (PoseFormat::AxisAngle, "npy"),
+        (PoseFormat::EulerDegrees, "csv"),
+        (PoseFormat::EulerDegrees, "npy"),
+    ];
+    let Some(((format, ext), bytes)) = selector(data, &choices) else {
+        return;
+    };
+    let path = as_file(&format!("track.{ext}"), bytes);
+    let mut options = ImportOptions::new(format);
+    // OpenFace's rate is estimated from its own columns; the others need it given.
+    options.fps = (format != PoseFormat::OpenFace).then_some(30.0);
+    options.euler = Some(EulerConvention::parse("xyz").expect("xyz is a convention"));
+    checked(hava_augment::read_track(&path, &options), &path, |t| {
+        all_finite_f64("rotations", t.track.rotvecs().iter().flatten());
+    });
+}
+
+fn rig(data: &[u8]) {
+    let path = as_file("rig.toml", data);
+    checked(hava_synth::rig::Rig::load(&path), &path, |rig| {
+        let template = &default_face().vertices;
+        checked(rig.resolve_with_regions(template, None), &path, |_| ());
+    });
+}
+
+fn default_face() -> &'static Mesh {
+    static FACE: OnceLock<Mesh> = OnceLock::new();
+    FACE.get_or_init(|| hava_eval::regions::default_face_mesh().expect("the default face loads"))
+}
+
+fn model_config(data: &[u8]) {
+    let path = as_file("model.toml", data);
+    checked(ModelConfig::load(&path), &path, |cfg| {
+        // What a loaded config promises its users: a conv stack that leaves frames.
+        let _ = cfg.alm_conv_out_len();
+    });
+}
+
+fn arkit_json(data: &[u8]) {
+    let path = as_file("arkit.json", data);
+    checked(hava_arkit::ArkitTrack::read_json(&path), &path, |track| {
+        all_finite("weights", track.weights.iter().flatten());
+        assert!(
+            track.fps.is_finite() && track.fps > 0.0,
+            "fps {}",
+            track.fps
+        );
+    });
+}
+
+fn feature_file(data: &[u8]) {
+    let Some((dim, bytes)) = selector(data, &[1usize, 4, 384, 512]) else {
+        return;
+    };
+    let path = as_file("features.npy", bytes);
+    checked(
+        hava_features::backends::read_feature_file(&path, dim),
+        &path,
+        |m| all_finite("features", m.as_slice()),
+    );
+}
+
+fn regions(data: &[u8]) {
+    let Some((ext, bytes)) = selector(data, &["json", "pkl"]) else {
+        return;
+    };
+    let path = as_file(&format!("regions.{ext}"), bytes);
+    checked(
+        hava_eval::regions::read_regions_file(&path, default_face().vertices.len()),
+        &path,
+        |_| (),
+    );
+}
+
+fn split(data: &[u8]) {
+    let Some((json, bytes)) = selector(data, &[false, true]) else {
+        return;
+    };
+    let Ok(text) = std::str::from_utf8(bytes) else {
+        return;
+    };
+    let origin = Path::new(if json { "split.json" } else { "split.txt" });
+    let parsed = if json {
+        hava_data::SplitSpec::parse_json(text, origin)
+    } else {
+        hava_data::SplitSpec::parse_text(text, origin)
+    };
+    checked(parsed, origin, |_| ());
+}

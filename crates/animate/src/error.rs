@@ -1,6 +1,7 @@
 //! The crate's error type: one variant per kind of failure, each a single line naming the
 //! file it concerns (the errors of the crates underneath already name theirs).
 
+use hava_io::one_line;
 use std::path::PathBuf;
 
 /// Result alias for this crate.
@@ -42,7 +43,7 @@ pub enum AnimateError {
     )]
     NoHead { tried: String },
     /// The template mesh cannot drive the model (no faces, no edges).
-    #[error("{}: template mesh: {message}", path.display())]
+    #[error("{}: template mesh: {}", path.display(), one_line(.message))]
     Template { path: PathBuf, message: String },
     /// The checkpoint was trained on another mesh topology than the template's.
     #[error(
@@ -63,10 +64,10 @@ pub enum AnimateError {
     )]
     NoPoseModel { path: PathBuf },
     /// A head-pose file is unreadable or malformed.
-    #[error("{}: pose file: {message}", path.display())]
+    #[error("{}: pose file: {}", path.display(), one_line(.message))]
     PoseFile { path: PathBuf, message: String },
     /// The speech-feature backend failed.
-    #[error("{}: speech features ({backend}): {message}", audio.display())]
+    #[error("{}: speech features ({backend}): {}", audio.display(), one_line(.message))]
     Features {
         audio: PathBuf,
         backend: String,

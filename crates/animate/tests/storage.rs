@@ -8,13 +8,13 @@
 
 mod common;
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
 use common::*;
 use hava_animate::{Format, run};
 use hava_mesh::Mesh;
+use hava_testkit::folder_contents;
 
 /// A tmpfs on a fresh folder, unmounted when dropped.
 struct Tmpfs {
@@ -57,24 +57,6 @@ impl Drop for Tmpfs {
     fn drop(&mut self) {
         let _ = Command::new("umount").arg(self.dir.path()).status();
     }
-}
-
-/// Every file under `dir` (hidden ones too) and its bytes.
-fn snapshot(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
-    let mut files = BTreeMap::new();
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for entry in std::fs::read_dir(&d).unwrap() {
-            let path = entry.unwrap().path();
-            if path.is_dir() {
-                stack.push(path);
-            } else {
-                let bytes = std::fs::read(&path).unwrap();
-                files.insert(path.strip_prefix(dir).unwrap().to_path_buf(), bytes);
-            }
-        }
-    }
-    files
 }
 
 fn quiet(_: hava_animate::Progress) {}
@@ -126,14 +108,14 @@ fn a_full_disk_fails_cleanly_and_keeps_the_earlier_outputs() {
     let mut options = quick_options(&inputs.short, &inputs.model, disk.path());
     options.formats = Format::parse_list("npy,obj").unwrap();
     run(&options, &mut quiet).unwrap();
-    let before = snapshot(disk.path());
+    let before = folder_contents(disk.path());
     assert!(before.keys().any(|p| p.starts_with("obj")), "{before:?}");
 
     options.speech = inputs.long.clone();
     let err = run(&options, &mut quiet).unwrap_err();
     assert_one_line_naming(&err, disk.path(), "No space left on device");
     assert_eq!(
-        snapshot(disk.path()),
+        folder_contents(disk.path()),
         before,
         "the failed run changed or left files in the output folder"
     );
@@ -147,12 +129,12 @@ fn a_read_only_output_folder_fails_cleanly_and_keeps_the_earlier_outputs() {
     let inputs = inputs();
     let options = quick_options(&inputs.short, &inputs.model, disk.path());
     run(&options, &mut quiet).unwrap();
-    let before = snapshot(disk.path());
+    let before = folder_contents(disk.path());
     assert!(!before.is_empty());
 
     disk.remount("ro");
     let err = run(&options, &mut quiet).unwrap_err();
     disk.remount("rw");
     assert_one_line_naming(&err, disk.path(), "Read-only file system");
-    assert_eq!(snapshot(disk.path()), before);
+    assert_eq!(folder_contents(disk.path()), before);
 }

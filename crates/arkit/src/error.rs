@@ -1,5 +1,6 @@
 //! The one error type of this crate; errors about a file name the file.
 
+use hava_io::one_line;
 use std::path::{Path, PathBuf};
 
 pub type Result<T, E = ArkitError> = std::result::Result<T, E>;
@@ -12,7 +13,7 @@ pub enum ArkitError {
         #[source]
         source: std::io::Error,
     },
-    #[error("{}: {message}", path.display())]
+    #[error("{}: {}", path.display(), one_line(.message))]
     Format { path: PathBuf, message: String },
     /// Inputs that do not fit together (vertex counts, non-finite values, a bad rate).
     #[error("{0}")]

@@ -1,6 +1,7 @@
 //! The crate's error type: every error about a file names the file and the problem in one
 //! line.
 
+use hava_io::one_line;
 use std::path::{Path, PathBuf};
 
 use hava_pose::PoseError;
@@ -9,7 +10,7 @@ use hava_pose::PoseError;
 #[derive(Debug, thiserror::Error)]
 pub enum AugmentError {
     /// A pose track file (or folder of per-frame files) cannot be used.
-    #[error("{}: {message}", path.display())]
+    #[error("{}: {}", path.display(), one_line(.message))]
     Track { path: PathBuf, message: String },
     /// The rotations of a track are invalid (non-finite, not a rotation, ...).
     #[error("{}: {source}", path.display())]

@@ -4,6 +4,8 @@
 //! must pass the Khronos validator and load in three.js, the mp4 must carry video and the
 //! speech.
 
+mod common;
+
 use std::path::PathBuf;
 use std::process::Command;
 
@@ -13,13 +15,7 @@ use hava_testkit::{repo, require, runs};
 fn readme_first_command_animates_real_speech_into_every_format() {
     // Committed with the repository (assets/speech/COPYING): no ../shared needed.
     let speech = repo().join("assets/speech/arctic_a0007.wav");
-    let cache = hava::features::setup::resolve_cache_dir(None).unwrap();
-    let whisper =
-        hava::features::setup::installed(&hava::features::setup::whisper_base_dir(&cache));
-    if !require(
-        whisper.is_some(),
-        "Whisper base weights not installed: run `hava setup`",
-    ) {
+    if !common::whisper_installed() {
         return;
     }
     let tmp = tempfile::tempdir().unwrap();

@@ -4,37 +4,15 @@
 //! staging folder or partial file, and the outputs of the run before it untouched.
 //! (crates/animate/tests/storage.rs fills a real tmpfs and makes one read-only.)
 
-use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+mod common;
+
 use std::process::Command;
 
-use hava_testkit::{repo, require};
-
-fn snapshot(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
-    let mut files = BTreeMap::new();
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for entry in std::fs::read_dir(&d).unwrap() {
-            let path = entry.unwrap().path();
-            if path.is_dir() {
-                stack.push(path);
-            } else {
-                files.insert(path.clone(), std::fs::read(&path).unwrap());
-            }
-        }
-    }
-    files
-}
+use hava_testkit::{folder_contents, repo};
 
 #[test]
 fn animate_that_runs_out_of_room_fails_in_one_line_and_keeps_earlier_outputs() {
-    let cache = hava::features::setup::resolve_cache_dir(None).unwrap();
-    let whisper =
-        hava::features::setup::installed(&hava::features::setup::whisper_base_dir(&cache));
-    if !require(
-        whisper.is_some(),
-        "Whisper base weights not installed: run `hava setup`",
-    ) {
+    if !common::whisper_installed() {
         return;
     }
     let speech = repo().join("assets/speech/arctic_a0007.wav");
@@ -49,7 +27,7 @@ fn animate_that_runs_out_of_room_fails_in_one_line_and_keeps_earlier_outputs() {
         .output()
         .unwrap();
     assert!(first.status.success(), "{first:?}");
-    let before = snapshot(&out);
+    let before = folder_contents(&out);
     assert!(!before.is_empty());
 
     // 512 KiB per file: the ARKit weights fit, one frame of the full head's OBJ does not.
@@ -79,7 +57,7 @@ fn animate_that_runs_out_of_room_fails_in_one_line_and_keeps_earlier_outputs() {
         "names the file: {stderr}"
     );
     assert_eq!(
-        snapshot(&out),
+        folder_contents(&out),
         before,
         "the failed run changed or left files in the output folder"
     );

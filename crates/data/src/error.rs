@@ -1,5 +1,6 @@
 //! The crate's error type: one line naming the file (where there is one) and the problem.
 
+use hava_io::one_line;
 use std::path::{Path, PathBuf};
 
 /// Result alias for this crate.
@@ -32,13 +33,13 @@ pub enum DataError {
         source: hava_pose::PoseError,
     },
     /// A file parsed but its content is not what the layout prescribes.
-    #[error("{}: {message}", path.display())]
+    #[error("{}: {}", path.display(), one_line(.message))]
     Format { path: PathBuf, message: String },
     /// The folder does not look like any supported dataset layout.
-    #[error("{}: not a recognised dataset: {reason}", path.display())]
+    #[error("{}: not a recognised dataset: {}", path.display(), one_line(.reason))]
     UnknownLayout { path: PathBuf, reason: String },
     /// A split file line is malformed.
-    #[error("{}:{line}: {message}", path.display())]
+    #[error("{}:{line}: {}", path.display(), one_line(.message))]
     SplitSyntax {
         path: PathBuf,
         line: usize,

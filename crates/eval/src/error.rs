@@ -1,5 +1,6 @@
 //! The crate's error type: one line naming the file (where there is one) and the problem.
 
+use hava_io::one_line;
 use std::path::{Path, PathBuf};
 
 /// Result alias for this crate.
@@ -30,7 +31,7 @@ pub enum EvalError {
     #[error(transparent)]
     Candle(#[from] candle_core::Error),
     /// The speech-feature backend failed.
-    #[error("features ({backend}): {message}")]
+    #[error("features ({backend}): {}", one_line(.message))]
     Features { backend: String, message: String },
     /// A pose track was unusable.
     #[error("{context}: {source}")]
@@ -48,7 +49,7 @@ pub enum EvalError {
         source: std::io::Error,
     },
     /// A file parsed but its content is not what this crate expects.
-    #[error("{}: {message}", path.display())]
+    #[error("{}: {}", path.display(), one_line(.message))]
     Format { path: PathBuf, message: String },
     /// Arrays handed to a metric disagree in size, or hold NaN / infinite values.
     #[error("{0}")]

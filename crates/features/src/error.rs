@@ -1,5 +1,6 @@
 //! Typed errors of the feature crate. Every error about a file names the file.
 
+use hava_io::one_line;
 use std::path::PathBuf;
 
 /// Result alias for this crate.
@@ -17,7 +18,7 @@ pub enum Error {
         source: std::io::Error,
     },
     /// A model file (CTranslate2 `model.bin`, converted safetensors) is truncated or corrupt.
-    #[error("{}: bad model file: {message}", path.display())]
+    #[error("{}: bad model file: {}", .path.display(), one_line(.message))]
     ModelFile { path: PathBuf, message: String },
     /// The Whisper weights have not been installed: says what to run.
     #[error(
@@ -29,7 +30,7 @@ pub enum Error {
     #[error("setup: {0}")]
     Setup(String),
     /// A precomputed feature file is missing, malformed or does not match the backend.
-    #[error("{}: {message}", path.display())]
+    #[error("{}: {}", .path.display(), one_line(.message))]
     FeatureFile { path: PathBuf, message: String },
     /// A feature configuration is wrong (unknown backend, bad setting, dim mismatch).
     #[error("feature config: {0}")]

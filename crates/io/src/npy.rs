@@ -771,10 +771,15 @@ impl Header {
 
     /// Number of elements the header claims.
     pub fn count(&self, path: &Path) -> Result<usize> {
+        // The dimensions other than zeros must multiply without overflow too, as numpy
+        // requires: a row of (0, 2^32, 2^32) would otherwise hold 2^64 elements.
+        let overflow = || Error::npy(path, format!("shape {:?} overflows", self.shape));
         self.shape
             .iter()
+            .filter(|&&d| d != 0)
             .try_fold(1usize, |acc, &d| acc.checked_mul(d))
-            .ok_or_else(|| Error::npy(path, format!("shape {:?} overflows", self.shape)))
+            .ok_or_else(overflow)?;
+        Ok(self.shape.iter().product())
     }
 
     /// Number of data bytes the header claims.

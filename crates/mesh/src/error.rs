@@ -1,6 +1,7 @@
 //! The one error type of this crate. Errors about a file name the file (and the line, for
 //! text formats) in a single line of text.
 
+use hava_io::one_line;
 use std::path::{Path, PathBuf};
 
 pub type Result<T, E = MeshError> = std::result::Result<T, E>;
@@ -15,7 +16,7 @@ pub enum MeshError {
         source: std::io::Error,
     },
     /// A text line (OBJ line, PLY header line) is malformed or refers to missing data.
-    #[error("{}:{line}: {message}", path.display())]
+    #[error("{}:{line}: {}", path.display(), one_line(.message))]
     Parse {
         path: PathBuf,
         line: usize,
@@ -23,18 +24,18 @@ pub enum MeshError {
     },
     /// The file is malformed somewhere that has no line number (binary PLY body, a file
     /// shorter than its header says, a mesh that fails validation after reading).
-    #[error("{}: {message}", path.display())]
+    #[error("{}: {}", path.display(), one_line(.message))]
     Format { path: PathBuf, message: String },
     #[error("{}: unsupported mesh file extension (expected .obj or .ply)", path.display())]
     UnsupportedExtension { path: PathBuf },
     /// A mesh in memory breaks an invariant (see `Mesh::validate`).
-    #[error("invalid mesh: {message}")]
+    #[error("invalid mesh: {}", one_line(.message))]
     Invalid { message: String },
     /// A numpy file or archive could not be read (the message names it).
     #[error(transparent)]
     Data(#[from] hava_io::Error),
     /// Two meshes were expected to share a topology and do not.
-    #[error("mesh of the wrong topology: {message}")]
+    #[error("mesh of the wrong topology: {}", one_line(.message))]
     TopologyMismatch { message: String },
 }
 

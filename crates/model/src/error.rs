@@ -1,5 +1,6 @@
 //! Typed errors of the model crate. Every error about a file names the file.
 
+use hava_io::one_line;
 use std::path::PathBuf;
 
 /// Everything that can go wrong while configuring, building, running or (de)serialising
@@ -8,7 +9,7 @@ use std::path::PathBuf;
 pub enum ModelError {
     /// A configuration is malformed (TOML syntax, unknown key) or holds nonsense values.
     /// `origin` is the file path, or `<string>` for in-memory text.
-    #[error("{origin}: invalid model config: {message}")]
+    #[error("{origin}: invalid model config: {}", one_line(.message))]
     Config { origin: String, message: String },
 
     /// Reading or writing a file failed at the OS level.
@@ -21,12 +22,12 @@ pub enum ModelError {
     },
 
     /// A checkpoint file is truncated, corrupt, or does not hold what the model needs.
-    #[error("{}: bad checkpoint: {message}", path.display())]
+    #[error("{}: bad checkpoint: {}", .path.display(), one_line(.message))]
     Checkpoint { path: PathBuf, message: String },
 
     /// A checkpoint is intact but was made for something else than what the caller expects
     /// (another mesh topology, another feature backend, ...).
-    #[error("{}: checkpoint does not match: {message}", path.display())]
+    #[error("{}: checkpoint does not match: {}", .path.display(), one_line(.message))]
     Mismatch { path: PathBuf, message: String },
 
     /// The neighbour structure given to the constructor is inconsistent.

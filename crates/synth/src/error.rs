@@ -1,5 +1,6 @@
 //! The crate's error type; errors about a file name the file.
 
+use hava_io::one_line;
 use std::path::PathBuf;
 
 use crate::espeak::DEBIAN_PACKAGES;
@@ -14,9 +15,9 @@ pub enum SynthError {
     #[error("espeak-ng: {0}")]
     EspeakFailed(String),
     /// A rig file is malformed or its rules cannot be resolved on the template.
-    #[error("{}: rig: {message}", path.display())]
+    #[error("{}: rig: {}", path.display(), one_line(.message))]
     Rig { path: PathBuf, message: String },
-    #[error("{}: corpus: {message}", path.display())]
+    #[error("{}: corpus: {}", path.display(), one_line(.message))]
     Corpus { path: PathBuf, message: String },
     #[error("{}: {source}", path.display())]
     Io {
@@ -24,7 +25,7 @@ pub enum SynthError {
         #[source]
         source: std::io::Error,
     },
-    #[error("{}: cannot write wav: {message}", path.display())]
+    #[error("{}: cannot write wav: {}", path.display(), one_line(.message))]
     Wav { path: PathBuf, message: String },
     #[error(transparent)]
     Mesh(#[from] hava_mesh::MeshError),

@@ -3,6 +3,7 @@
 //! (a failure instead under `HAVA_REQUIRE_TOOLS`, which `.ci/run` sets, so CI cannot pass
 //! by skipping), and the Khronos glTF validator every GLB test runs.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -93,4 +94,26 @@ pub fn validate_gltf(path: &Path) -> bool {
         path.display()
     );
     true
+}
+
+/// Every file under `dir` (hidden ones too), by its path relative to `dir`, with its bytes:
+/// what a test compares to show that a failed run left a folder as it was.
+pub fn folder_contents(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
+    let mut files = BTreeMap::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        let entries = std::fs::read_dir(&d).unwrap_or_else(|e| panic!("{}: {e}", d.display()));
+        for entry in entries {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                stack.push(path);
+            } else {
+                let bytes =
+                    std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+                let relative = path.strip_prefix(dir).expect("under dir").to_path_buf();
+                files.insert(relative, bytes);
+            }
+        }
+    }
+    files
 }

@@ -26,6 +26,9 @@ use symphonia::core::meta::MetadataOptions;
 
 use crate::{Error, Result};
 
+/// Sample rates a file may have: telephone speech to the fastest studio converters.
+const SAMPLE_RATES: std::ops::RangeInclusive<u32> = 4_000..=768_000;
+
 /// Decoded audio.
 ///
 /// `samples` are **interleaved**: frame `f`, channel `c` is `samples[f * channels + c]`
@@ -340,6 +343,18 @@ fn decode_file(path: &Path) -> Result<Audio> {
         return Err(Error::Corrupt {
             path: owned(),
             reason: "stream states neither channel count nor sample rate".to_owned(),
+        });
+    }
+    if !SAMPLE_RATES.contains(&sample_rate) {
+        // Found by fuzzing: a 1 Hz stream made the resampler to 16 kHz allocate hundreds
+        // of megabytes for a few samples.
+        return Err(Error::Corrupt {
+            path: owned(),
+            reason: format!(
+                "sample rate {sample_rate} Hz is outside {}-{} Hz",
+                SAMPLE_RATES.start(),
+                SAMPLE_RATES.end()
+            ),
         });
     }
     let frames = samples.len() / channels;

@@ -51,7 +51,8 @@ pub(crate) fn parse_number(field: &str) -> Option<f64> {
         return Some(f64::NAN);
     }
     let unsigned = f.trim_start_matches(['+', '-']);
-    if unsigned.len() >= 3 && unsigned[..3].eq_ignore_ascii_case("nan") {
+    // Bytes, not a str slice: the third byte may fall inside a multi-byte character.
+    if unsigned.len() >= 3 && unsigned.as_bytes()[..3].eq_ignore_ascii_case(b"nan") {
         return Some(f64::NAN);
     }
     f.parse::<f64>().ok()

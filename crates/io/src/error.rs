@@ -6,39 +6,39 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
     /// The operating system refused an operation on the file.
-    #[error("{}: {source}", path.display())]
+    #[error("{}: {source}", shown(.path))]
     Io {
         path: PathBuf,
         #[source]
         source: std::io::Error,
     },
     /// The file is not a valid `.npy` file (bad magic, header, length, ...).
-    #[error("{}: invalid npy file: {}", .path.display(), one_line(.message))]
+    #[error("{}: invalid npy file: {}", shown(.path), one_line(.message))]
     Npy { path: PathBuf, message: String },
     /// The file is not a valid `.npz` archive, or a member is missing.
-    #[error("{}: invalid npz archive: {}", .path.display(), one_line(.message))]
+    #[error("{}: invalid npz archive: {}", shown(.path), one_line(.message))]
     Npz { path: PathBuf, message: String },
     /// The file is not a pickle this reader understands, or is corrupt or truncated.
-    #[error("{}: invalid pickle: {}", .path.display(), one_line(.message))]
+    #[error("{}: invalid pickle: {}", shown(.path), one_line(.message))]
     Pickle { path: PathBuf, message: String },
     /// The pickle names a Python global outside the whitelist (it could run code).
-    #[error("{}: pickle refers to the Python global {}.{}, which is not allowed (only numpy arrays, numpy scalars and plain containers are decoded; nothing is executed)", .path.display(), one_line(.module), one_line(.name))]
+    #[error("{}: pickle refers to the Python global {}.{}, which is not allowed (only numpy arrays, numpy scalars and plain containers are decoded; nothing is executed)", shown(.path), one_line(.module), one_line(.name))]
     ForbiddenGlobal {
         path: PathBuf,
         module: String,
         name: String,
     },
     /// The array's element type is not one this crate decodes.
-    #[error("{}: unsupported numpy dtype {descr:?} (supported: bool, int8-64, uint8-64, float32, float64)", path.display())]
+    #[error("{}: unsupported numpy dtype {descr:?} (supported: bool, int8-64, uint8-64, float32, float64)", shown(.path))]
     UnsupportedDtype { path: PathBuf, descr: String },
     /// An array's values cannot be converted to the requested type.
-    #[error("{}: {}", .path.display(), one_line(.message))]
+    #[error("{}: {}", shown(.path), one_line(.message))]
     Conversion { path: PathBuf, message: String },
     /// An array was built from a shape and data that do not agree.
     #[error("invalid array: {}", one_line(.0))]
     InvalidArray(String),
     /// Data handed to a writer is inconsistent (e.g. shape does not match length).
-    #[error("{}: cannot write: {}", .path.display(), one_line(.message))]
+    #[error("{}: cannot write: {}", shown(.path), one_line(.message))]
     InvalidInput { path: PathBuf, message: String },
 }
 
@@ -57,6 +57,11 @@ pub fn one_line(text: &str) -> String {
             }
         })
         .collect()
+}
+
+/// A path in a message: one line even when it holds a member name read from an archive.
+fn shown(path: &Path) -> String {
+    one_line(&path.display().to_string())
 }
 
 /// Shorthand for results with this crate's [`Error`].

@@ -3,28 +3,31 @@
 # budget each and prints one table row per target: executions, their rate, coverage, the
 # corpus it grew, and whether it found anything. Exits non-zero when a target crashed.
 #
-#   scripts/fuzz/run.sh [--seconds N] [--seed S] [--report FILE] [target ...]
+#   scripts/fuzz/run.sh [--seconds N] [--runs R] [--seed S] [--report FILE] [target ...]
 #
 # Needs a nightly toolchain (libFuzzer's instrumentation) and cargo-fuzz (`cargo install
 # cargo-fuzz`). Limits per input: 10 s (a hang), 2 GiB RSS (libFuzzer), and the target's own
 # heap bound (hava_fuzz::MemoryBound, checked inside the target). Crashes are written to
 # fuzz/artifacts/<target>/; each one found becomes a file in fuzz/regressions/<target>/,
 # which `cargo test -p hava-fuzz` replays. New inputs go to a working corpus beside the
-# build, not to the committed fuzz/corpus/. --seed fixes libFuzzer's random seed (CI's
-# short run: the same mutations each time, so it cannot turn red by luck).
+# build, not to the committed fuzz/corpus/. --seed and --runs (executions per target, with
+# --seconds as the ceiling) make a run repeatable: the same inputs on any machine, which
+# is what CI runs, so it cannot turn red by luck or by a faster machine.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 
 seconds=60
 seed=0
+runs=-1
 report=""
 targets=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --seconds) seconds="$2"; shift 2 ;;
     --seed) seed="$2"; shift 2 ;;
+    --runs) runs="$2"; shift 2 ;;
     --report) report="$2"; shift 2 ;;
-    -h|--help) sed -n '2,16p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,17p' "$0"; exit 0 ;;
     *) targets+=("$1"); shift ;;
   esac
 done
@@ -54,6 +57,10 @@ done
 
 export CARGO_TARGET_DIR="${HAVA_FUZZ_TARGET_DIR:-$PWD/fuzz/target}"
 work="$CARGO_TARGET_DIR/hava-corpus"
+if [ "$runs" != -1 ]; then
+  # Repeatable runs start from the committed corpora alone, not what earlier runs found.
+  work=$(mktemp -d)
+fi
 echo "fuzz: building the targets ($toolchain, AddressSanitizer, debug assertions and overflow checks from fuzz/Cargo.toml)" >&2
 cargo "+$toolchain" fuzz build -O --fuzz-dir fuzz
 
@@ -69,7 +76,7 @@ for t in "${targets[@]}"; do
   set +e
   cargo "+$toolchain" fuzz run -O --fuzz-dir fuzz "$t" "${dirs[@]}" -- \
     -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 -max_len="${max_len[$t]}" \
-    -seed="$seed" -print_final_stats=1 -artifact_prefix="fuzz/artifacts/$t/" >"$log" 2>&1
+    -seed="$seed" -runs="$runs" -print_final_stats=1 -artifact_prefix="fuzz/artifacts/$t/" >"$log" 2>&1
   status=$?
   set -e
   execs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' | tail -1)

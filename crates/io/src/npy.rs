@@ -1127,6 +1127,11 @@ impl NpyMmap {
                 ),
             ));
         }
+        if rows.is_empty() {
+            // Found by fuzzing: with no rows, the trailing dimensions may multiply to 2^32
+            // with no data behind them; their positions are not needed.
+            return Ok(());
+        }
         if let Some(slice) = self.rows_f32_slice(rows.clone()) {
             out.copy_from_slice(slice);
             return Ok(());

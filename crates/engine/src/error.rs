@@ -1,6 +1,6 @@
 //! Typed errors of the engine. Errors about files name the file.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Everything that can go wrong while building or running the fast paths.
 #[derive(Debug, thiserror::Error)]
@@ -53,6 +53,16 @@ pub enum EngineError {
     /// Writing an export failed (benchmark).
     #[error(transparent)]
     Export(#[from] hava_export::ExportError),
+}
+
+impl EngineError {
+    /// A weights error with the checkpoint it came from in front; others unchanged.
+    pub(crate) fn in_checkpoint(self, path: &Path) -> Self {
+        match self {
+            EngineError::Weights(m) => EngineError::Weights(format!("{}: {m}", path.display())),
+            other => other,
+        }
+    }
 }
 
 /// Result with [`EngineError`].

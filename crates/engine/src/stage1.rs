@@ -418,12 +418,8 @@ impl Stage1Engine {
             )));
         }
         let weights = NamedWeights::new(checkpoint.tensors.clone());
-        Self::new(&checkpoint.meta.config, offsets, indices, &weights).map_err(|e| match e {
-            EngineError::Weights(m) => {
-                EngineError::Weights(format!("{}: {m}", checkpoint.path.display()))
-            }
-            other => other,
-        })
+        Self::new(&checkpoint.meta.config, offsets, indices, &weights)
+            .map_err(|e| e.in_checkpoint(&checkpoint.path))
     }
 
     pub fn config(&self) -> &ModelConfig {

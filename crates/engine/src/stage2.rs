@@ -152,12 +152,7 @@ impl PsmEngine {
     /// The engine for a loaded checkpoint's pose-module weights; errors name the file.
     pub fn from_checkpoint(checkpoint: &hava_model::Checkpoint) -> Result<Self> {
         let weights = NamedWeights::new(checkpoint.tensors.clone());
-        Self::new(&checkpoint.meta.config, &weights).map_err(|e| match e {
-            EngineError::Weights(m) => {
-                EngineError::Weights(format!("{}: {m}", checkpoint.path.display()))
-            }
-            other => other,
-        })
+        Self::new(&checkpoint.meta.config, &weights).map_err(|e| e.in_checkpoint(&checkpoint.path))
     }
 
     pub fn config(&self) -> &PsmConfig {

@@ -30,15 +30,15 @@ pub fn checked<T, E: Display>(result: Result<T, E>, origin: &Path, check: impl F
 }
 
 /// Every value finite.
-pub fn all_finite<'a>(what: &str, values: impl IntoIterator<Item = &'a f32>) {
-    if let Some((i, v)) = values.into_iter().enumerate().find(|(_, v)| !v.is_finite()) {
-        panic!("{what}: value {i} is {v}, loaded without an error");
-    }
-}
-
-/// Every value finite (f64).
-pub fn all_finite_f64<'a>(what: &str, values: impl IntoIterator<Item = &'a f64>) {
-    if let Some((i, v)) = values.into_iter().enumerate().find(|(_, v)| !v.is_finite()) {
+pub fn all_finite<'a, T>(what: &str, values: impl IntoIterator<Item = &'a T>)
+where
+    T: Copy + Into<f64> + std::fmt::Display + 'a,
+{
+    if let Some((i, v)) = values
+        .into_iter()
+        .enumerate()
+        .find(|(_, v)| !(**v).into().is_finite())
+    {
         panic!("{what}: value {i} is {v}, loaded without an error");
     }
 }

@@ -14,7 +14,7 @@ use hava_pose::EulerConvention;
 
 use crate::input::{as_file, selector};
 use crate::memory::MemoryBound;
-use crate::properties::{all_finite, all_finite_f64, checked, clean_error};
+use crate::properties::{all_finite, checked, clean_error};
 use crate::{Target, structured};
 
 /// Parsers that keep what they read: a few copies of the input at most, plus the error text.
@@ -395,7 +395,7 @@ fn pose_file(data: &[u8]) {
     checked(
         hava_animate::posefile::read_pose_file(&path, 30.0, euler),
         &path,
-        |track| all_finite_f64("rotations", track.rotvecs().iter().flatten()),
+        |track| all_finite("rotations", track.rotvecs().iter().flatten()),
     );
 }
 
@@ -420,7 +420,7 @@ fn pose_import(data: &[u8]) {
     options.fps = (format != PoseFormat::OpenFace).then_some(30.0);
     options.euler = Some(EulerConvention::parse("xyz").expect("xyz is a convention"));
     checked(hava_augment::read_track(&path, &options), &path, |t| {
-        all_finite_f64("rotations", t.track.rotvecs().iter().flatten());
+        all_finite("rotations", t.track.rotvecs().iter().flatten());
     });
 }
 

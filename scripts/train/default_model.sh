@@ -14,10 +14,13 @@ set -euo pipefail
 repo="$(cd "$(dirname "$0")/../.." && pwd)"
 work="${1:-$repo/runs/default-model}"
 hava="${HAVA_BIN:-hava}"
-config="$repo/assets/models/default.toml"
 split="$repo/assets/models/default_split.txt"
 face="$repo/assets/face"
 mkdir -p "$work"
+# These stages were trained on Whisper's padded 30 s windows: the shipped config less its
+# `fit_frames` (scripts/train/fitted_windows.sh moves the model to fitted windows).
+config="$work/padded.toml"
+grep -v '^fit_frames' "$repo/assets/models/default.toml" > "$config"
 
 # 17 voices, 40 sentences each, 60 fps: the 10 training voices of hava-synth's default set
 # (5 languages), then 3 English voices and 4 French/German/Japanese/Spanish voices that

@@ -26,20 +26,18 @@ epochs="${2:-8}"
 sentences="${3:-24}"
 extra_sentences="${4:-16}"
 hava="${HAVA_BIN:-hava}"
-config="$repo/assets/models/default.toml"
 split="$repo/assets/models/default_split.txt"
 face="$repo/assets/face"
 rig="${HAVA_BASE_MODEL:-$repo/assets/models/rig.safetensors}"
 out="$repo/assets/models/default.safetensors"
 mkdir -p "$work"
+# These stages were trained on Whisper's padded 30 s windows: the shipped config less its
+# `fit_frames` (scripts/train/fitted_windows.sh moves the model to fitted windows).
+config="$work/padded.toml"
+grep -v '^fit_frames' "$repo/assets/models/default.toml" > "$config"
 
-voices="en-us,en-us+f3,en-gb+m3,en-gb-x-rp+f2,en-us+m7,en-gb-scotland+f4,fr-fr+m1,de+f2,es+m2,ja+f1"
-voices="$voices,en-029+m4,en-us-nyc+f5,en-gb-x-gbclan+m2,fr-be+f4,de+m5,ja+m3,es-419+f3"
-# The extra training voices (the split file's last train lines).
-extra="en-us+m1,en-us+f2,en-us+klatt,en-us+Andy,en-us+m3,en-gb+f1,en-gb+m5,en-gb+klatt3"
-extra="$extra,en-gb+Annie,en-gb-x-rp+m2,en-gb-x-rp+klatt2,en-gb-x-rp+f5,en-gb-scotland+m6"
-extra="$extra,en-gb-scotland+klatt4,en-gb-x-gbcwmd+m4,en-gb-x-gbcwmd+f2,en-gb-x-gbcwmd+klatt"
-extra="$extra,fr-fr+f2,fr-fr+m3,de+m1,de+klatt,es+f1,es+m6,ja+m2"
+# shellcheck source=ict_voices.sh
+source "$repo/scripts/train/ict_voices.sh"
 
 # synth DIR SEED SENTENCES VOICES: a corpus through the ICT head, with its features.
 synth() {

@@ -753,6 +753,9 @@ impl SpeechFeatures for FastWhisperBase {
         // `from_engine` has no folder to describe; its stitching is its own.
         settings["window_frames"] = self.stitch.window_frames.into();
         settings["overlap_frames"] = self.stitch.overlap_frames.into();
+        if self.stitch.fit_frames > 0 {
+            settings["fit_frames"] = self.stitch.fit_frames.into();
+        }
         settings
     }
     fn extract(&self, samples_16k: &[f32]) -> hava_features::Result<FrameMatrix> {
@@ -771,18 +774,9 @@ pub fn open_from_config(
     if config.backend != "whisper-base" {
         return Ok(opened);
     }
-    // hava-features has validated every key and type above; only the values are read.
+    // hava-features has validated every key and type above.
     let s = &config.settings;
-    let int = |key: &str, default: usize| {
-        s.get(key)
-            .and_then(|v| v.as_integer())
-            .map_or(default, |v| v as usize)
-    };
-    let default = StitchConfig::default();
-    let stitch = StitchConfig {
-        window_frames: int("window_frames", default.window_frames),
-        overlap_frames: int("overlap_frames", default.overlap_frames),
-    };
+    let stitch = hava_features::backends::whisper_stitch(s)?;
     let model_dir = match s.get("model_dir").and_then(|v| v.as_str()) {
         Some(dir) => PathBuf::from(dir),
         None => hava_features::setup::whisper_base_dir(&hava_features::setup::resolve_cache_dir(

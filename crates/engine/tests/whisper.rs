@@ -235,15 +235,31 @@ fn stitched_audio_through_the_backend_matches_candle() {
     let stitch = StitchConfig {
         window_frames: 101,
         overlap_frames: 40,
+        fit_frames: 0,
     };
     // 7.3 s: five overlapping windows, the last one partial.
     let audio = speechy(116_807, 11);
+    // Fitted windows (the last one cut to the audio) agree between the engines too.
+    let fitted = StitchConfig {
+        fit_frames: 8,
+        ..stitch
+    };
+    let want_fitted = model.encode(&audio, &fitted).unwrap();
+    let fitted_backend = FastWhisperBase::from_engine(small_models(5).1, fitted).unwrap();
+    assert_eq!(fitted_backend.settings()["fit_frames"], 8);
+    let got_fitted = fitted_backend.extract(&audio).unwrap();
+    let diff = max_abs_diff(got_fitted.as_slice(), want_fitted.as_slice());
+    assert!(
+        diff <= TOL * spread(want_fitted.as_slice()),
+        "fitted: {diff:e}"
+    );
     let want = model.encode(&audio, &stitch).unwrap();
     let backend = FastWhisperBase::from_engine(engine, stitch).unwrap();
     assert_eq!(backend.backend(), "whisper-base");
     assert_eq!((backend.dim(), backend.fps()), (48, 50.0));
     assert_eq!(backend.settings()["window_frames"], 101);
     assert_eq!(backend.settings()["overlap_frames"], 40);
+    assert!(backend.settings().get("fit_frames").is_none());
     let got = backend.extract(&audio).unwrap();
     assert_eq!(got.shape(), want.shape());
     assert_eq!(got.frames(), 116_807usize.div_ceil(320));

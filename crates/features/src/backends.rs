@@ -320,11 +320,17 @@ impl SpeechFeatures for WhisperBase {
         whisper::ENCODER_FPS
     }
     fn settings(&self) -> serde_json::Value {
-        json!({
+        let mut settings = json!({
             "weights": format!("whisper-base ct2 sha256 {}", crate::setup::MODEL_BIN_SHA256),
             "window_frames": self.stitch.window_frames,
             "overlap_frames": self.stitch.overlap_frames,
-        })
+        });
+        // Only fitted windows say so: feature folders and checkpoints made before the
+        // setting existed keep matching the padded definition.
+        if self.stitch.fit_frames > 0 {
+            settings["fit_frames"] = self.stitch.fit_frames.into();
+        }
+        settings
     }
     fn extract(&self, samples_16k: &[f32]) -> Result<FrameMatrix> {
         self.model()?.encode(samples_16k, &self.stitch)
@@ -405,6 +411,21 @@ fn mel_config(s: &Settings) -> Result<MelConfig> {
     })
 }
 
+/// The `whisper-base` backend's windows from its settings (`window_frames`,
+/// `overlap_frames`, `fit_frames`; defaults: [`StitchConfig::default`]).
+pub fn whisper_stitch(settings: &toml::Table) -> Result<StitchConfig> {
+    let s = Settings {
+        backend: "whisper-base",
+        table: settings,
+    };
+    let default = StitchConfig::default();
+    Ok(StitchConfig {
+        window_frames: s.usize("window_frames", default.window_frames)?,
+        overlap_frames: s.usize("overlap_frames", default.overlap_frames)?,
+        fit_frames: s.usize("fit_frames", default.fit_frames)?,
+    })
+}
+
 /// Builds the backend `backend` with `settings` (the config's `[features.settings]`) and
 /// checks it produces `dim` values per frame. `cache_dir` overrides where `hava setup` put
 /// the Whisper weights (see [`crate::setup::resolve_cache_dir`]).
@@ -452,13 +473,10 @@ pub fn open_backend(
                 "model_dir",
                 "window_frames",
                 "overlap_frames",
+                "fit_frames",
                 "features_dir",
             ])?;
-            let default = StitchConfig::default();
-            let stitch = StitchConfig {
-                window_frames: s.usize("window_frames", default.window_frames)?,
-                overlap_frames: s.usize("overlap_frames", default.overlap_frames)?,
-            };
+            let stitch = whisper_stitch(settings)?;
             let model_dir = match s.str("model_dir")? {
                 Some(dir) => PathBuf::from(dir),
                 None => {

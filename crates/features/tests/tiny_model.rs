@@ -172,6 +172,7 @@ fn long_audio_is_stitched_from_overlapping_windows() {
     let stitch = StitchConfig {
         window_frames: 300,
         overlap_frames: 100,
+        fit_frames: 0,
     };
     // 17 s of a changing signal: 850 frames, windows start at 0, 200, 400, 600.
     let samples: Vec<f32> = (0..17 * 16000)
@@ -220,6 +221,21 @@ fn long_audio_is_stitched_from_overlapping_windows() {
     let full = model.encode_window(short, 1500).unwrap();
     assert_eq!(single.frames(), 250);
     assert_eq!(single.as_slice(), &full.as_slice()[..250 * 8]);
+    // Fitted: the window is the clip's 250 frames rounded up to 50, not 1,500.
+    let fitted = StitchConfig {
+        fit_frames: 50,
+        ..StitchConfig::default()
+    };
+    let cut = &samples[..(4 * 16000 + 123)];
+    let fitted_states = model.encode(cut, &fitted).unwrap();
+    let window = model.encode_window(cut, 250).unwrap();
+    assert_eq!(fitted_states.frames(), 201);
+    assert_eq!(fitted_states.as_slice(), &window.as_slice()[..201 * 8]);
+    assert_ne!(
+        fitted_states.as_slice(),
+        &model.encode_window(cut, 1500).unwrap().as_slice()[..201 * 8],
+        "a fitted window sees less padding, so its states differ"
+    );
     assert!(model.encode(&[], &stitch).is_err());
     assert!(model.encode(&[f32::NAN; 400], &stitch).is_err());
     assert!(
@@ -228,7 +244,8 @@ fn long_audio_is_stitched_from_overlapping_windows() {
                 &samples,
                 &StitchConfig {
                     window_frames: 2000,
-                    overlap_frames: 0
+                    overlap_frames: 0,
+                    fit_frames: 0,
                 }
             )
             .is_err()

@@ -2,12 +2,14 @@
 //! per-pixel interpolated normals (perspective-correct) lit by a key light, a fill light,
 //! ambient and a little Blinn-Phong specular, optional per-vertex scalars through a
 //! [`ColourScale`], back faces drawn dark (so mouth and eye openings read as holes, not
-//! stretched skin), and anti-aliasing by supersampling.
+//! stretched skin), and anti-aliasing by multisampling: coverage and depth are decided on
+//! a grid `supersample` times finer, and each triangle is shaded once per output pixel it
+//! touches.
 //!
 //! The camera is framed once from the template's bounding box ([`Camera::framing`]) and
-//! then stays put, so head motion shows as motion. Work is split into horizontal bands
-//! rendered in parallel; every pixel is decided by one band in triangle order, so the
-//! output is the same bytes whatever the thread count.
+//! then stays put, so head motion shows as motion. Work is split into horizontal bands of
+//! output rows rendered in parallel; every pixel is decided by one band in triangle order,
+//! so the output is the same bytes whatever the thread count.
 
 use hava_mesh::{BoundingBox, Mesh, geometry::vertex_normals};
 use rayon::prelude::*;
@@ -197,6 +199,23 @@ pub struct RenderOptions {
     pub inside_colour: [u8; 3],
     /// Which winding faces the viewer on the outside of the surface.
     pub front_faces: FrontFaces,
+    /// Where the light is computed.
+    pub lighting: Lighting,
+}
+
+/// Where the lighting is computed. Values shown through a colour scale (error maps) are
+/// always lit per pixel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Lighting {
+    /// Per vertex when the template's triangles average under
+    /// [`VERTEX_LIGHTING_MAX_AREA`] pixels on screen (a dense head, where per-pixel
+    /// lighting looks the same at several times the cost), per pixel otherwise.
+    #[default]
+    Auto,
+    /// Normals interpolated and lit at every pixel.
+    PerPixel,
+    /// Vertices lit, their colours interpolated.
+    PerVertex,
 }
 
 /// Which triangle winding is the outside of the surface.
@@ -222,6 +241,7 @@ impl Default for RenderOptions {
             surface_colour: [196, 190, 186],
             inside_colour: [56, 26, 28],
             front_faces: FrontFaces::Auto,
+            lighting: Lighting::Auto,
         }
     }
 }
@@ -238,7 +258,15 @@ pub struct Renderer {
     /// True when the template's faces wind clockwise seen from outside; normals and
     /// facing are then flipped so "front" means outside.
     flip_winding: bool,
+    /// Light the vertices and blend their colours rather than light every pixel
+    /// ([`Lighting`], decided once from the template).
+    vertex_lighting: bool,
 }
+
+/// Mean on-screen triangle area (output pixels) below which [`Lighting::Auto`] lights
+/// vertices instead of pixels. At 512 px: the ICT head's 48,836 drawn triangles average
+/// 13 pixels, the 852-triangle default face's 137.
+pub const VERTEX_LIGHTING_MAX_AREA: f64 = 16.0;
 
 /// Light set-up in camera coordinates (x right, y up, z towards the viewer).
 const AMBIENT: f32 = 0.16;
@@ -263,6 +291,10 @@ fn lights() -> Lights {
     }
 }
 
+/// Sub-sample positions per sample along each axis: vertices snap to 1/16 of a sample,
+/// so coverage is decided exactly in integers (no cracks or double cover on shared edges).
+const SUBPIXEL: i64 = 16;
+
 /// A triangle after projection, in supersampled pixel coordinates.
 struct ScreenTriangle {
     vertices: [u32; 3],
@@ -273,9 +305,19 @@ struct ScreenTriangle {
     back: bool,
     rows: (u32, u32),
     cols: (u32, u32),
+    /// Edge functions in sub-sample units: edge `k` (opposite vertex `k`) is
+    /// `a x + b y + c` at sub-sample position (x, y), oriented to be >= 0 inside and
+    /// biased by -1 on edges that do not own their boundary (top-left rule).
+    edges: [[i64; 3]; 3],
+    /// 1 / depth as a plane over sample positions: `[d/dx, d/dy, value at the sample
+    /// (cols.0, rows.0)]`.
+    inv_depth_plane: [f32; 3],
+    /// Small enough for the i32 coverage loop.
+    narrow: bool,
 }
 
-const BAND_ROWS: u32 = 32;
+/// Output rows per band of parallel work.
+const BAND_PIXEL_ROWS: u32 = 16;
 
 impl Renderer {
     /// A renderer for meshes with `template`'s topology; the camera is framed on the
@@ -307,7 +349,14 @@ impl Renderer {
             options.height.saturating_mul(options.supersample),
         )?;
         let camera = Camera::framing(bbox, &options.camera, options.width, options.height)?;
+        let vertex_lighting = match options.lighting {
+            Lighting::Auto => mean_screen_area(&camera, template)
+                .is_some_and(|area| area < VERTEX_LIGHTING_MAX_AREA),
+            Lighting::PerPixel => false,
+            Lighting::PerVertex => true,
+        };
         Ok(Self {
+            vertex_lighting,
             flip_winding: match options.front_faces {
                 FrontFaces::Auto => winds_clockwise(&template.vertices, &template.faces),
                 FrontFaces::CounterClockwise => false,
@@ -341,6 +390,12 @@ impl Renderer {
 
     pub fn options(&self) -> &RenderOptions {
         &self.options
+    }
+
+    /// Whether vertices are lit and their colours blended, rather than every pixel lit
+    /// (decided from the template's triangle size on screen).
+    pub fn lights_vertices(&self) -> bool {
+        self.vertex_lighting
     }
 
     pub fn num_vertices(&self) -> usize {
@@ -412,37 +467,50 @@ impl Renderer {
             .collect();
         let triangles = self.setup_triangles(&projected, width, height);
 
-        let band_count = height.div_ceil(BAND_ROWS) as usize;
+        // Bands of whole output rows, so each band resolves its own pixels.
+        let band_rows = BAND_PIXEL_ROWS * s;
+        let band_count = height.div_ceil(band_rows) as usize;
         let mut bins: Vec<Vec<u32>> = vec![Vec::new(); band_count];
         for (t, tri) in triangles.iter().enumerate() {
-            for band in (tri.rows.0 / BAND_ROWS)..=(tri.rows.1 / BAND_ROWS) {
+            for band in (tri.rows.0 / band_rows)..=(tri.rows.1 / band_rows) {
                 bins[band as usize].push(t as u32);
             }
         }
 
         let lights = lights();
-        let mut samples = vec![0u8; width as usize * height as usize * 4];
-        let band_bytes = (BAND_ROWS * width * 4) as usize;
-        samples
+        let lit = (self.vertex_lighting && scalars.is_none()).then(|| {
+            vertex_colours_lit(
+                &normals,
+                self.vertex_colours.as_deref(),
+                &self.options,
+                &lights,
+            )
+        });
+        let mut image = RgbaImage::new(self.options.width, self.options.height, [0; 4])?;
+        let band_bytes = (BAND_PIXEL_ROWS * self.options.width * 4) as usize;
+        image
+            .bytes_mut()
             .par_chunks_mut(band_bytes)
             .zip(bins.par_iter())
             .enumerate()
             .for_each(|(band, (pixels, bin))| {
-                let y0 = band as u32 * BAND_ROWS;
-                let rows = (pixels.len() / (width as usize * 4)) as u32;
                 let shading = Shading {
                     triangles: &triangles,
                     normals: &normals,
+                    lit: lit.as_deref(),
                     scalars,
                     colours: self.vertex_colours.as_deref(),
                     options: &self.options,
                     lights: &lights,
                 };
-                render_band(pixels, y0, rows, width, bin, &shading);
+                let band = Band {
+                    y0: band as u32 * band_rows,
+                    rows: (pixels.len() / (self.options.width as usize * 4)) as u32 * s,
+                    width,
+                    supersample: s,
+                };
+                render_band(pixels, &band, bin, &shading);
             });
-
-        let mut image = RgbaImage::new(self.options.width, self.options.height, [0; 4])?;
-        downsample(&samples, width, s, image.bytes_mut());
         Ok(image)
     }
 
@@ -452,211 +520,441 @@ impl Renderer {
         width: u32,
         height: u32,
     ) -> Vec<ScreenTriangle> {
-        let mut out = Vec::with_capacity(self.faces.len());
-        for &face in &self.faces {
+        // In parallel, in face order (rayon's collect keeps it): the same triangles
+        // whatever the thread count.
+        let setup = |&face: &[u32; 3]| -> Option<ScreenTriangle> {
             // Triangles reaching behind the near plane are dropped, not clipped: the
             // camera is framed around the head, so this only happens to geometry pushed
             // absurdly far towards the lens.
-            let Some(p) = face
-                .iter()
-                .map(|&v| projected[v as usize])
-                .collect::<Option<Vec<_>>>()
-            else {
-                continue;
+            let [Some(a), Some(b), Some(c)] = face.map(|v| projected[v as usize]) else {
+                return None;
             };
+            let p = [a, b, c];
             let x = [p[0].0[0], p[1].0[0], p[2].0[0]];
             let y = [p[0].0[1], p[1].0[1], p[2].0[1]];
             let area = (x[1] - x[0]) * (y[2] - y[0]) - (y[1] - y[0]) * (x[2] - x[0]);
             if area == 0.0 || !area.is_finite() {
-                continue;
+                return None;
             }
-            let min_x = x.iter().copied().fold(f32::INFINITY, f32::min);
-            let max_x = x.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-            let min_y = y.iter().copied().fold(f32::INFINITY, f32::min);
-            let max_y = y.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-            // Pixel centres at .5: pixel i is covered only if i + 0.5 lies in range.
-            let col0 = (min_x - 0.5).ceil().max(0.0);
-            let col1 = (max_x - 0.5).floor().min(width as f32 - 1.0);
-            let row0 = (min_y - 0.5).ceil().max(0.0);
-            let row1 = (max_y - 0.5).floor().min(height as f32 - 1.0);
+            // Geometry pushed absurdly far (beyond 2^24 samples) is dropped too, so the
+            // fixed-point edge functions below cannot overflow.
+            const FAR: f32 = (1 << 24) as f32;
+            if x.iter().chain(&y).any(|v| v.abs() > FAR) {
+                return None;
+            }
+            let Some((edges, fixed_area, fixed_box)) = fixed_edges(x, y) else {
+                return None;
+            };
+            // Sample centres at .5 (8 sub-samples): sample i is covered only if 16 i + 8 lies
+            // in the snapped range, which is what the integer test decides.
+            let first = |min: i64| (min - SUBPIXEL / 2 + SUBPIXEL - 1).div_euclid(SUBPIXEL);
+            let last = |max: i64| (max - SUBPIXEL / 2).div_euclid(SUBPIXEL);
+            let col0 = first(fixed_box[0]).max(0);
+            let col1 = last(fixed_box[1]).min(i64::from(width) - 1);
+            let row0 = first(fixed_box[2]).max(0);
+            let row1 = last(fixed_box[3]).min(i64::from(height) - 1);
             if col0 > col1 || row0 > row1 {
-                continue;
+                return None;
             }
             // With y pointing down, counter-clockwise (seen from outside) has negative area.
             let clockwise_on_screen = area > 0.0;
-            out.push(ScreenTriangle {
+            let inv_depth = [p[0].1, p[1].1, p[2].1];
+            Some(ScreenTriangle {
                 vertices: face,
                 x,
                 y,
-                inv_depth: [p[0].1, p[1].1, p[2].1],
+                inv_depth,
                 inv_area: 1.0 / area,
                 back: clockwise_on_screen != self.flip_winding,
                 rows: (row0 as u32, row1 as u32),
                 cols: (col0 as u32, col1 as u32),
-            });
-        }
-        out
+                inv_depth_plane: depth_plane(
+                    &edges,
+                    fixed_area,
+                    inv_depth,
+                    (col0 as u32, row0 as u32),
+                ),
+                // Edge functions stay within i32 inside the triangle's own bounding box
+                // when it spans under 1024 samples each way (|E| <= 2 * 256 * w * h).
+                narrow: fixed_box[1] - fixed_box[0] < 1024 * SUBPIXEL
+                    && fixed_box[3] - fixed_box[2] < 1024 * SUBPIXEL,
+                edges,
+            })
+        };
+        self.faces.par_iter().filter_map(setup).collect()
     }
+}
+
+/// The three edge functions of a triangle with vertices at sample coordinates `x`, `y`
+/// (see [`ScreenTriangle::edges`]), its doubled area in sub-sample units squared and its
+/// snapped bounding box `[min x, max x, min y, max y]`; `None` when it snaps to nothing.
+#[allow(clippy::type_complexity)]
+fn fixed_edges(x: [f32; 3], y: [f32; 3]) -> Option<([[i64; 3]; 3], i64, [i64; 4])> {
+    let fx = x.map(|v| (v * SUBPIXEL as f32).round() as i64);
+    let fy = y.map(|v| (v * SUBPIXEL as f32).round() as i64);
+    // Edge k runs from vertex k+1 to k+2: E_k(P) = (x2 - x1)(Py - y1) - (y2 - y1)(Px - x1).
+    let mut edges = [0, 1, 2].map(|k| {
+        let (i, j) = ((k + 1) % 3, (k + 2) % 3);
+        let a = -(fy[j] - fy[i]);
+        let b = fx[j] - fx[i];
+        [a, b, -(a * fx[i] + b * fy[i])]
+    });
+    let at = |e: &[i64; 3], px: i64, py: i64| e[0] * px + e[1] * py + e[2];
+    let mut area = at(&edges[0], fx[0], fy[0]);
+    if area == 0 {
+        return None;
+    }
+    if area < 0 {
+        area = -area;
+        for e in &mut edges {
+            *e = e.map(|v| -v);
+        }
+    }
+    for e in &mut edges {
+        // A sample exactly on an edge shared by two triangles belongs to one of them:
+        // the two see the edge with opposite (a, b), and only one passes this test.
+        if !(e[0] > 0 || (e[0] == 0 && e[1] > 0)) {
+            e[2] -= 1;
+        }
+    }
+    let bounds = |v: [i64; 3]| (v.into_iter().min(), v.into_iter().max());
+    let ((Some(x0), Some(x1)), (Some(y0), Some(y1))) = (bounds(fx), bounds(fy)) else {
+        return None;
+    };
+    Some((edges, area, [x0, x1, y0, y1]))
+}
+
+/// 1 / depth over sample positions, linear in screen space: the edge functions (without
+/// their bias, which is negligible) weight the vertices' 1 / depth. The value is taken at
+/// the sample `origin` (the triangle's first covered column and row): extrapolating a
+/// small steep triangle's plane from far away would cancel digits in f32.
+fn depth_plane(
+    edges: &[[i64; 3]; 3],
+    area: i64,
+    inv_depth: [f32; 3],
+    origin: (u32, u32),
+) -> [f32; 3] {
+    let scale = 1.0 / area as f64;
+    let px = f64::from(origin.0) * SUBPIXEL as f64 + SUBPIXEL as f64 / 2.0;
+    let py = f64::from(origin.1) * SUBPIXEL as f64 + SUBPIXEL as f64 / 2.0;
+    let mut plane = [0f64; 3];
+    for (e, &z) in edges.iter().zip(&inv_depth) {
+        let z = f64::from(z) * scale;
+        plane[0] += e[0] as f64 * SUBPIXEL as f64 * z;
+        plane[1] += e[1] as f64 * SUBPIXEL as f64 * z;
+        plane[2] += (e[0] as f64 * px + e[1] as f64 * py + e[2] as f64) * z;
+    }
+    plane.map(|v| v as f32)
 }
 
 struct Shading<'a> {
     triangles: &'a [ScreenTriangle],
     normals: &'a [[f32; 3]],
+    /// Colours lit per vertex (outside, inside), when the triangles are too small for
+    /// per-pixel lighting to show.
+    lit: Option<&'a [[[f32; 3]; 2]]>,
     scalars: Option<(&'a [f32], &'a ColourScale)>,
     colours: Option<&'a [[u8; 3]]>,
     options: &'a RenderOptions,
     lights: &'a Lights,
 }
 
-/// Rasterises the triangles of one band into a local z-buffer (nearest wins, ties go
-/// to the earlier triangle), then shades each covered pixel once.
-fn render_band(pixels: &mut [u8], y0: u32, rows: u32, width: u32, bin: &[u32], shading: &Shading) {
+/// One band of sample rows: `rows` rows from `y0` of a sample grid `width` wide, which is
+/// `supersample` times the output in each direction.
+struct Band {
+    y0: u32,
+    rows: u32,
+    width: u32,
+    supersample: u32,
+}
+
+/// Rasterises the triangles of one band into a local z-buffer at sample resolution
+/// (nearest wins, ties go to the earlier triangle), then resolves each output pixel:
+/// every triangle covering some of its samples is shaded once, at the mean of those
+/// samples' barycentric weights, and weighted by how many it covers (multisampling: edges
+/// are anti-aliased as by shading every sample, at a fraction of the shading).
+fn render_band(pixels: &mut [u8], band: &Band, bin: &[u32], shading: &Shading) {
+    let Band {
+        y0, rows, width, ..
+    } = *band;
     let n = (rows * width) as usize;
     let mut depth = vec![0f32; n];
     let mut owner = vec![u32::MAX; n];
-    let mut weights = vec![[0f32; 2]; n];
     for &t_id in bin {
         let tri = &shading.triangles[t_id as usize];
         let row0 = tri.rows.0.max(y0);
         let row1 = tri.rows.1.min(y0 + rows - 1);
-        let [x0, x1, x2] = tri.x;
-        let [ya, yb, yc] = tri.y;
-        // Barycentric derivatives along x: each l_i is linear in the pixel position.
-        let d0 = -(yc - yb) * tri.inv_area;
-        let d1 = -(ya - yc) * tri.inv_area;
-        let d2 = -d0 - d1;
+        let (col0, col1) = tri.cols;
+        let [e0, e1, e2] = tri.edges;
+        // Edge function steps of one sample to the right.
+        let steps = [e0[0], e1[0], e2[0]].map(|a| a * SUBPIXEL);
+        let [dz_dx, dz_dy, z_origin] = tri.inv_depth_plane;
         for row in row0..=row1 {
-            let py = row as f32 + 0.5;
-            let px0 = tri.cols.0 as f32 + 0.5;
-            let l0_start = ((x2 - x1) * (py - yb) - (yc - yb) * (px0 - x1)) * tri.inv_area;
-            let l1_start = ((x0 - x2) * (py - yc) - (ya - yc) * (px0 - x2)) * tri.inv_area;
-            let l2_start = 1.0 - l0_start - l1_start;
-            // Columns where all three are >= 0, widened by a pixel against rounding;
-            // the exact test below decides.
-            let (mut lo, mut hi) = (0f32, (tri.cols.1 - tri.cols.0) as f32);
-            for (l, d) in [(l0_start, d0), (l1_start, d1), (l2_start, d2)] {
-                if d > 0.0 {
-                    lo = lo.max(-l / d - 1.0);
-                } else if d < 0.0 {
-                    hi = hi.min(-l / d + 1.0);
-                } else if l < 0.0 {
-                    hi = -1.0;
-                }
-            }
-            if lo > hi {
-                continue;
-            }
-            let (first, last) = (lo.ceil().max(0.0) as u32, hi.floor() as u32);
+            // Sample centres: (col + 0.5, row + 0.5) in samples.
+            let py = i64::from(row) * SUBPIXEL + SUBPIXEL / 2;
+            let px = i64::from(col0) * SUBPIXEL + SUBPIXEL / 2;
+            let e = [e0, e1, e2].map(|e| e[0] * px + e[1] * py + e[2]);
+            let z = z_origin + dz_dy * (row - tri.rows.0) as f32;
             let row_base = ((row - y0) * width) as usize;
-            for step in first..=last {
-                let t = step as f32;
-                let l0 = l0_start + d0 * t;
-                let l1 = l1_start + d1 * t;
-                let l2 = 1.0 - l0 - l1;
-                if l0 < 0.0 || l1 < 0.0 || l2 < 0.0 {
-                    continue;
-                }
-                let w = [
-                    l0 * tri.inv_depth[0],
-                    l1 * tri.inv_depth[1],
-                    l2 * tri.inv_depth[2],
-                ];
-                let inv_depth = w[0] + w[1] + w[2];
-                let i = row_base + (tri.cols.0 + step) as usize;
-                if inv_depth > depth[i] {
-                    depth[i] = inv_depth;
-                    owner[i] = t_id;
-                    weights[i] = [w[0] / inv_depth, w[1] / inv_depth];
-                }
+            let span = row_base + col0 as usize..=row_base + col1 as usize;
+            let (depths, owners) = (&mut depth[span.clone()], &mut owner[span]);
+            if tri.narrow {
+                let e = e.map(|v| v as i32);
+                let steps = steps.map(|v| v as i32);
+                cover_span_narrow(depths, owners, e, steps, [z, dz_dx], t_id);
+            } else {
+                cover_span(depths, owners, e, steps, [z, dz_dx], t_id);
             }
         }
     }
-    for i in 0..n {
-        let rgba = if owner[i] == u32::MAX {
-            shading.options.background
-        } else {
-            shade(&shading.triangles[owner[i] as usize], weights[i], shading)
-        };
-        pixels[i * 4..i * 4 + 4].copy_from_slice(&rgba);
+    resolve(pixels, band, &owner, shading);
+}
+
+/// Depth-tests one row of a triangle's bounding box: sample `i` is covered when all
+/// three edge functions `e + i * steps` are >= 0, and drawn when its 1 / depth
+/// `z[0] + i * z[1]` is nearer than what is there.
+fn cover_span(
+    depths: &mut [f32],
+    owners: &mut [u32],
+    mut e: [i64; 3],
+    steps: [i64; 3],
+    [mut z, dz]: [f32; 2],
+    t_id: u32,
+) {
+    for (d, o) in depths.iter_mut().zip(owners.iter_mut()) {
+        if (e[0] | e[1] | e[2]) >= 0 && z > *d {
+            *d = z;
+            *o = t_id;
+        }
+        for k in 0..3 {
+            e[k] += steps[k];
+        }
+        z += dz;
+    }
+}
+
+/// [`cover_span`] in i32 and without branches, so the compiler vectorises it.
+#[inline(always)]
+fn cover_span_narrow(
+    depths: &mut [f32],
+    owners: &mut [u32],
+    e: [i32; 3],
+    steps: [i32; 3],
+    [z, dz]: [f32; 2],
+    t_id: u32,
+) {
+    for (i, (d, o)) in depths.iter_mut().zip(owners.iter_mut()).enumerate() {
+        let k = i as i32;
+        let inside = ((e[0] + k * steps[0]) | (e[1] + k * steps[1]) | (e[2] + k * steps[2])) >= 0;
+        let depth = z + dz * i as f32;
+        let hit = inside & (depth > *d);
+        *d = if hit { depth } else { *d };
+        *o = if hit { t_id } else { *o };
+    }
+}
+
+/// Output pixels of one band from its samples' owners (see [`render_band`]).
+fn resolve(pixels: &mut [u8], band: &Band, owner: &[u32], shading: &Shading) {
+    let s = band.supersample as usize;
+    let width = band.width as usize;
+    let out_width = width / s;
+    let count = (s * s) as u32;
+    // Distinct owners of one pixel's samples (at most s * s = 16), with their sample
+    // counts and summed sample offsets within the pixel.
+    let mut owners = [0u32; 16];
+    let mut counts = [0u32; 16];
+    let mut offsets = [[0u32; 2]; 16];
+    for (oy, row) in pixels.chunks_exact_mut(out_width * 4).enumerate() {
+        for (ox, out) in row.chunks_exact_mut(4).enumerate() {
+            let mut distinct = 0;
+            for dy in 0..s {
+                let base = (oy * s + dy) * width + ox * s;
+                for (dx, &o) in owner[base..base + s].iter().enumerate() {
+                    let k = match owners[..distinct].iter().position(|&known| known == o) {
+                        Some(k) => k,
+                        None => {
+                            owners[distinct] = o;
+                            counts[distinct] = 0;
+                            offsets[distinct] = [0, 0];
+                            distinct += 1;
+                            distinct - 1
+                        }
+                    };
+                    counts[k] += 1;
+                    offsets[k][0] += dx as u32;
+                    offsets[k][1] += dy as u32;
+                }
+            }
+            let colour = |k: usize| {
+                if owners[k] == u32::MAX {
+                    return shading.options.background;
+                }
+                // Shaded at the centroid of the samples it covers (inside the triangle:
+                // a mean of points inside it).
+                let n = counts[k] as f32;
+                let sx = (ox * s) as f32 + offsets[k][0] as f32 / n + 0.5;
+                let sy = (band.y0 as usize + oy * s) as f32 + offsets[k][1] as f32 / n + 0.5;
+                let tri = &shading.triangles[owners[k] as usize];
+                shade(tri, perspective_weights(tri, sx, sy), shading)
+            };
+            if distinct == 1 {
+                out.copy_from_slice(&colour(0));
+                continue;
+            }
+            let mut total = [0u32; 4];
+            for (k, &covered) in counts[..distinct].iter().enumerate() {
+                for (sum, value) in total.iter_mut().zip(colour(k)) {
+                    *sum += covered * u32::from(value);
+                }
+            }
+            for (out, sum) in out.iter_mut().zip(total) {
+                *out = ((sum + count / 2) / count) as u8;
+            }
+        }
+    }
+}
+
+/// Perspective-correct weights of the first two vertices at sample position (px, py).
+fn perspective_weights(tri: &ScreenTriangle, px: f32, py: f32) -> [f32; 2] {
+    let [x0, x1, x2] = tri.x;
+    let [ya, yb, yc] = tri.y;
+    let l0 = ((x2 - x1) * (py - yb) - (yc - yb) * (px - x1)) * tri.inv_area;
+    let l1 = ((x0 - x2) * (py - yc) - (ya - yc) * (px - x2)) * tri.inv_area;
+    // Snapping can put a covered sample a hair outside the float triangle.
+    let (l0, l1) = (l0.clamp(0.0, 1.0), l1.clamp(0.0, 1.0));
+    let l2 = (1.0 - l0 - l1).max(0.0);
+    let w = [
+        l0 * tri.inv_depth[0],
+        l1 * tri.inv_depth[1],
+        l2 * tri.inv_depth[2],
+    ];
+    let sum = w[0] + w[1] + w[2];
+    if sum > 0.0 {
+        [w[0] / sum, w[1] / sum]
+    } else {
+        [1.0 / 3.0; 2]
     }
 }
 
 fn shade(tri: &ScreenTriangle, [w0, w1]: [f32; 2], shading: &Shading) -> [u8; 4] {
     let w = [w0, w1, 1.0 - w0 - w1];
     let [a, b, c] = tri.vertices.map(|v| v as usize);
-    let mut n = [0, 1, 2].map(|k| {
-        w[0] * shading.normals[a][k] + w[1] * shading.normals[b][k] + w[2] * shading.normals[c][k]
-    });
-    if tri.back {
-        n = n.map(|v| -v);
-    }
+    let rgb = match shading.lit {
+        // Lit per vertex: the colours blend.
+        Some(lit) => {
+            let side = usize::from(tri.back);
+            let [ca, cb, cc] = [a, b, c].map(|v| lit[v][side]);
+            [0, 1, 2].map(|k| w[0] * ca[k] + w[1] * cb[k] + w[2] * cc[k])
+        }
+        None => {
+            let n = [0, 1, 2].map(|k| {
+                w[0] * shading.normals[a][k]
+                    + w[1] * shading.normals[b][k]
+                    + w[2] * shading.normals[c][k]
+            });
+            let base = if tri.back {
+                shading.options.inside_colour.map(f32::from)
+            } else {
+                match shading.scalars {
+                    Some((values, scale)) => {
+                        let value = w[0] * values[a] + w[1] * values[b] + w[2] * values[c];
+                        scale.rgb(value).map(f32::from)
+                    }
+                    None => match shading.colours {
+                        Some(colours) => {
+                            let [ca, cb, cc] = [a, b, c].map(|v| colours[v].map(f32::from));
+                            [0, 1, 2].map(|k| w[0] * ca[k] + w[1] * cb[k] + w[2] * cc[k])
+                        }
+                        None => shading.options.surface_colour.map(f32::from),
+                    },
+                }
+            };
+            let style = match (tri.back, shading.scalars.is_some()) {
+                (true, _) => Surface::Inside,
+                (false, true) => Surface::Map,
+                (false, false) => Surface::Outside,
+            };
+            lit_colour(n, base, style, shading.lights)
+        }
+    };
+    // `as u8` saturates, so adding 0.5 rounds without a libm call.
+    let rgb = rgb.map(|v| (v + 0.5) as u8);
+    [rgb[0], rgb[1], rgb[2], 255]
+}
+
+/// How a surface takes the light.
+#[derive(Clone, Copy)]
+enum Surface {
+    /// The outside of the mesh: lit, with a highlight.
+    Outside,
+    /// The outside coloured by values (error maps): lighting only modulates the colour.
+    Map,
+    /// Back faces (mouth and eye openings): dim, no highlight.
+    Inside,
+}
+
+/// The colour (0..=255 per channel, unclamped) of `base` on a surface facing `normal`
+/// (camera coordinates, any length): the lighting model in one place, for pixels and
+/// vertices alike.
+fn lit_colour(normal: [f32; 3], base: [f32; 3], surface: Surface, lights: &Lights) -> [f32; 3] {
+    let n = match surface {
+        Surface::Inside => normal.map(|v| -v),
+        _ => normal,
+    };
     let len = dot(n, n).sqrt();
     let n = if len > 1e-12 {
         n.map(|v| v / len)
     } else {
         [0.0, 0.0, 1.0]
     };
-    let lights = shading.lights;
     let diffuse =
         KEY_INTENSITY * dot(n, lights.key).max(0.0) + FILL_INTENSITY * dot(n, lights.fill).max(0.0);
-    let (base, light, specular) = if tri.back {
-        let inside = shading.options.inside_colour.map(f32::from);
-        (inside, 0.35 + 0.65 * diffuse, 0.0)
-    } else {
-        let base = match shading.scalars {
-            Some((values, scale)) => {
-                let value = w[0] * values[a] + w[1] * values[b] + w[2] * values[c];
-                scale.rgb(value).map(f32::from)
-            }
-            None => match shading.colours {
-                Some(colours) => {
-                    let [ca, cb, cc] = [a, b, c].map(|v| colours[v].map(f32::from));
-                    [0, 1, 2].map(|k| w[0] * ca[k] + w[1] * cb[k] + w[2] * cc[k])
-                }
-                None => shading.options.surface_colour.map(f32::from),
-            },
-        };
-        // Error maps keep more of their colour: lighting only modulates them.
-        let light = match shading.scalars {
-            Some(_) => 0.45 + 0.55 * (AMBIENT + diffuse),
-            None => AMBIENT + diffuse,
-        };
-        let specular = SPECULAR * dot(n, lights.half).max(0.0).powi(SHININESS) * 255.0;
-        (base, light, specular)
+    let highlight = || SPECULAR * dot(n, lights.half).max(0.0).powi(SHININESS) * 255.0;
+    let (light, specular) = match surface {
+        Surface::Inside => (0.35 + 0.65 * diffuse, 0.0),
+        Surface::Map => (0.45 + 0.55 * (AMBIENT + diffuse), highlight()),
+        Surface::Outside => (AMBIENT + diffuse, highlight()),
     };
-    // `as u8` saturates, so adding 0.5 rounds without a libm call.
-    let rgb = base.map(|v| (v * light + specular + 0.5) as u8);
-    [rgb[0], rgb[1], rgb[2], 255]
+    base.map(|v| v * light + specular)
 }
 
-/// Box filter of `factor` x `factor` samples per output pixel.
-fn downsample(samples: &[u8], sample_width: u32, factor: u32, out: &mut [u8]) {
-    if factor == 1 {
-        out.copy_from_slice(samples);
-        return;
-    }
-    let out_width = (sample_width / factor) as usize;
-    let f = factor as usize;
-    let sw = sample_width as usize;
-    let count = (f * f) as u32;
-    out.par_chunks_mut(out_width * 4)
+/// Each vertex's colour lit from outside and from inside (see [`Renderer::vertex_lighting`]).
+fn vertex_colours_lit(
+    normals: &[[f32; 3]],
+    colours: Option<&[[u8; 3]]>,
+    options: &RenderOptions,
+    lights: &Lights,
+) -> Vec<[[f32; 3]; 2]> {
+    let inside = options.inside_colour.map(f32::from);
+    normals
+        .par_iter()
         .enumerate()
-        .for_each(|(y, row)| {
-            for x in 0..out_width {
-                let mut sum = [0u32; 4];
-                for dy in 0..f {
-                    let base = ((y * f + dy) * sw + x * f) * 4;
-                    for dx in 0..f {
-                        for k in 0..4 {
-                            sum[k] += u32::from(samples[base + dx * 4 + k]);
-                        }
-                    }
-                }
-                for k in 0..4 {
-                    row[x * 4 + k] = ((sum[k] + count / 2) / count) as u8;
-                }
-            }
-        });
+        .map(|(v, &n)| {
+            let base = colours
+                .map_or(options.surface_colour, |c| c[v])
+                .map(f32::from);
+            [
+                lit_colour(n, base, Surface::Outside, lights),
+                lit_colour(n, inside, Surface::Inside, lights),
+            ]
+        })
+        .collect()
+}
+
+/// Mean area in pixels of `mesh`'s triangles as `camera` sees them (those in front of
+/// it); `None` when none is.
+fn mean_screen_area(camera: &Camera, mesh: &Mesh) -> Option<f64> {
+    let (mut total, mut count) = (0f64, 0usize);
+    for face in &mesh.faces {
+        let [Some(a), Some(b), Some(c)] = face.map(|v| camera.project(mesh.vertices[v as usize]))
+        else {
+            continue;
+        };
+        let area = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
+        total += 0.5 * f64::from(area.abs());
+        count += 1;
+    }
+    (count > 0).then(|| total / count as f64)
 }
 
 /// Whether the faces wind clockwise seen from outside, judged by the sign of the summed

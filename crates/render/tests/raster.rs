@@ -6,7 +6,7 @@ mod common;
 use common::{flame, sphere, uv_sphere};
 use hava_mesh::Mesh;
 use hava_render::{
-    CameraOptions, Colormap, ColourScale, FrontFaces, RenderOptions, Renderer, RgbaImage,
+    CameraOptions, Colormap, ColourScale, FrontFaces, Lighting, RenderOptions, Renderer, RgbaImage,
 };
 
 const BACKGROUND: [u8; 4] = [0, 0, 0, 255];
@@ -505,5 +505,99 @@ fn framing_on_a_part_fills_the_picture_with_it() {
     assert!(
         near > far * 2,
         "framed on the middle: {near} px vs {far} px"
+    );
+}
+
+/// A fan of thin triangles around a centre, all in one plane facing the camera: the
+/// integer coverage rule gives every sample on a shared edge to exactly one of them, so no
+/// background shows through the seams.
+#[test]
+fn shared_edges_leave_no_seams() {
+    let spokes = 37;
+    let mut vertices = vec![[0.0, 0.0, 0.0]];
+    for k in 0..spokes {
+        let a = 2.0 * std::f32::consts::PI * k as f32 / spokes as f32;
+        vertices.push([a.cos(), a.sin(), 0.0]);
+    }
+    let faces = (0..spokes)
+        .map(|k| [0, 1 + k, 1 + (k + 1) % spokes])
+        .collect::<Vec<_>>();
+    let mesh = with_frame(vertices, faces);
+    for supersample in [1, 2, 3] {
+        let renderer = Renderer::new(&mesh, options(211, 197, supersample)).unwrap();
+        let image = renderer.render(&mesh.vertices).unwrap();
+        let camera = renderer.camera();
+        let centre = camera.project([0.0, 0.0, 0.0]).unwrap();
+        let rim = camera.project([1.0, 0.0, 0.0]).unwrap();
+        // Pixels well inside the inscribed circle of the polygon.
+        let inner = 0.9 * (rim[0] - centre[0]) * (std::f32::consts::PI / spokes as f32).cos();
+        let mut inside = 0;
+        for y in 0..image.height() {
+            for x in 0..image.width() {
+                let (dx, dy) = (x as f32 + 0.5 - centre[0], y as f32 + 0.5 - centre[1]);
+                if (dx * dx + dy * dy).sqrt() < inner {
+                    inside += 1;
+                    assert_ne!(
+                        image.pixel(x, y),
+                        BACKGROUND,
+                        "seam at ({x}, {y}), supersample {supersample}"
+                    );
+                }
+            }
+        }
+        assert!(inside > 1000, "only {inside} pixels tested");
+    }
+}
+
+/// Dense meshes are lit per vertex (their triangles are a few pixels on screen), coarse
+/// ones per pixel; on the same dense sphere the two lightings look alike.
+#[test]
+fn lighting_per_vertex_on_dense_meshes_looks_like_lighting_per_pixel() {
+    let coarse = uv_sphere(1.0, [0.0; 3], 12, 24, |_| true);
+    let dense = uv_sphere(1.0, [0.0; 3], 120, 240, |_| true);
+    let renderer = |mesh: &Mesh, lighting: Lighting| {
+        let options = RenderOptions {
+            lighting,
+            ..options(160, 160, 2)
+        };
+        Renderer::new(mesh, options).unwrap()
+    };
+    assert!(
+        !renderer(&coarse, Lighting::Auto).lights_vertices(),
+        "576 triangles on 160 px are lit per pixel"
+    );
+    let auto = renderer(&dense, Lighting::Auto);
+    assert!(
+        auto.lights_vertices(),
+        "57,600 triangles on 160 px are lit per vertex"
+    );
+    assert!(!renderer(&dense, Lighting::PerPixel).lights_vertices());
+    let per_vertex = auto.render(&dense.vertices).unwrap();
+    let per_pixel = renderer(&dense, Lighting::PerPixel)
+        .render(&dense.vertices)
+        .unwrap();
+    let (mut total, mut count, mut worst) = (0.0, 0, 0f32);
+    for y in 0..160 {
+        for x in 0..160 {
+            let (a, b) = (per_pixel.pixel(x, y), per_vertex.pixel(x, y));
+            assert_eq!(
+                a == BACKGROUND,
+                b == BACKGROUND,
+                "coverage differs at ({x}, {y})"
+            );
+            if a == BACKGROUND {
+                continue;
+            }
+            let d = (luminance(a) - luminance(b)).abs();
+            total += d;
+            worst = worst.max(d);
+            count += 1;
+        }
+    }
+    let mean = total / count as f32;
+    assert!(count > 10_000, "{count} pixels compared");
+    assert!(
+        mean < 1.0 && worst < 8.0,
+        "mean luminance difference {mean:.2} (worst {worst:.1})"
     );
 }

@@ -1,13 +1,16 @@
 //! `hava bench`: the fast stage-1, stage-2 and Whisper-encoder engines beside the generic
 //! candle graphs, the machine's GEMM rate, (when PyTorch is installed) the PyTorch eager
 //! twin, and every other stage of `hava animate` per second of audio with the end-to-end
-//! sum, then one stage-1 training step with the fused FsM op, the composite candle layers
-//! and PyTorch, in one run.
+//! sum, then the main job as a user runs it (`hava animate` on the shipped sample with the
+//! default formats and with all of them, phase by phase), then one stage-1 training step
+//! with the fused FsM op, the composite candle layers and PyTorch, in one run.
 
 use std::path::PathBuf;
+use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 use clap::Args;
+use hava::animate::{AnimateOptions, Format, Timings};
 
 #[derive(Args)]
 pub struct BenchArgs {
@@ -28,6 +31,9 @@ pub struct BenchArgs {
     /// Only the training-step comparison.
     #[arg(long)]
     pub train_only: bool,
+    /// Skip the main job (`hava animate` of the shipped sample, default and all formats).
+    #[arg(long)]
+    pub no_main_job: bool,
 }
 
 pub fn run(args: &BenchArgs) -> Result<()> {
@@ -43,6 +49,10 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     if !args.train_only {
         let report = hava::engine::bench::run(&options).context("benchmark failed")?;
         println!("{report}");
+        if !args.no_main_job {
+            preview_render()?;
+            main_job(options.whisper_cache_dir.as_deref())?;
+        }
     }
     if !args.no_train {
         let mut train = hava::engine::train_bench::TrainStepOptions::standard()?;
@@ -50,6 +60,139 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         let report =
             hava::engine::train_bench::run(&train).context("training-step benchmark failed")?;
         println!("{report}");
+    }
+    Ok(())
+}
+
+/// `hava animate` of the shipped sample as a user runs it, once with the default formats
+/// and once with all of them, in a temporary folder: wall time against the audio's length
+/// and where it went.
+fn main_job(cache_dir: Option<&std::path::Path>) -> Result<()> {
+    println!("main job: hava animate as a user runs it (default face -> ICT head, 60 fps)");
+    let speech = match hava::animate::template::asset_path("speech/arctic_a0007.wav") {
+        Ok(path) => path,
+        Err(tried) => {
+            println!("  skipped: the sample speech is not installed (looked in {tried})");
+            return Ok(());
+        }
+    };
+    let scratch = std::env::temp_dir().join(format!("hava-bench-{}", std::process::id()));
+    let mut rows = Vec::new();
+    for (label, formats) in [
+        ("glb,mp4,arkit (default)", Format::DEFAULT.to_vec()),
+        ("all", Format::ALL.to_vec()),
+    ] {
+        let mut options = AnimateOptions::new(&speech);
+        options.out = scratch.join(label.split(' ').next().unwrap_or("run"));
+        options.formats = formats.into_iter().collect();
+        options.cache_dir = cache_dir.map(PathBuf::from);
+        let result = hava::animate::run(&options, &mut |_| {});
+        let _ = std::fs::remove_dir_all(&options.out);
+        match result {
+            Ok(report) => rows.push((label, report.audio_seconds, report.timings)),
+            Err(e) => {
+                println!("  {label}: skipped ({e})");
+            }
+        }
+    }
+    let _ = std::fs::remove_dir_all(&scratch);
+    if rows.is_empty() {
+        return Ok(());
+    }
+    println!(
+        "  {:<24} {:>8} {:>9} {:>9} {:>8} {:>6} {:>8} {:>8}",
+        "formats", "wall (s)", "x realtime", "features", "stage 1", "pose", "streamed", "exports"
+    );
+    let s = |d: Duration| format!("{:.2}", d.as_secs_f64());
+    for (label, audio_seconds, t) in &rows {
+        let Timings {
+            pose,
+            stage1,
+            features_and_windows,
+            streamed_writes,
+            exports,
+            total,
+            ..
+        } = t;
+        println!(
+            "  {:<24} {:>8} {:>9.3} {:>9} {:>8} {:>6} {:>8} {:>8}",
+            label,
+            s(*total),
+            total.as_secs_f64() / audio_seconds,
+            s(*features_and_windows),
+            s(*stage1),
+            s(*pose),
+            s(*streamed_writes),
+            s(*exports),
+        );
+    }
+    println!(
+        "  (streamed: the ICT head per frame, head pose, vertices.npy and the preview video \
+         rendered and encoded; exports: OBJ/PLY/GLB/pose files; the sample is {:.2} s)",
+        rows[0].1
+    );
+    Ok(())
+}
+
+/// The preview renderer per frame (512 px, 2 x 2 samples, as `hava animate` draws it) on
+/// the ICT head and the default face, with its automatic lighting beside per-pixel
+/// lighting in the same run.
+fn preview_render() -> Result<()> {
+    use hava::render::{FrontFaces, Lighting, RenderOptions, Renderer, head_colours};
+    println!("preview renderer: ms per 512 x 512 frame (2 x 2 samples), best of 3 x 10 frames");
+    let best_ms = |renderer: &Renderer, vertices: &[[f32; 3]]| -> Result<f64> {
+        renderer.render(vertices)?;
+        let mut best = f64::MAX;
+        for _ in 0..3 {
+            let t = Instant::now();
+            for _ in 0..10 {
+                std::hint::black_box(renderer.render(vertices)?);
+            }
+            best = best.min(t.elapsed().as_secs_f64() * 100.0);
+        }
+        Ok(best)
+    };
+    let mut meshes = Vec::new();
+    if let Ok(path) = hava::animate::template::default_head_path() {
+        let head = hava::mesh::blendshape::BlendshapeHead::load(&path)?;
+        let mesh = head.preview_mesh();
+        let bbox = hava::mesh::BoundingBox::of(&head.landmarks(&mesh.vertices))
+            .context("the ICT head has no landmarks")?;
+        let colours = head_colours(&head, &[]);
+        meshes.push(("ICT head", mesh, Some((bbox, colours))));
+    }
+    if let Ok(path) = hava::animate::template::default_template_path() {
+        meshes.push(("default face", hava::mesh::Mesh::load(&path)?, None));
+    }
+    for (name, mesh, framing) in &meshes {
+        let mut times = Vec::new();
+        let mut chosen = false;
+        for lighting in [Lighting::Auto, Lighting::PerPixel] {
+            let mut options = RenderOptions {
+                lighting,
+                ..RenderOptions::default()
+            };
+            let renderer = match framing {
+                Some((bbox, colours)) => {
+                    options.front_faces = FrontFaces::CounterClockwise;
+                    Renderer::framed_on(mesh, options, bbox)?
+                        .with_vertex_colours(colours.clone())?
+                }
+                None => Renderer::new(mesh, options)?,
+            };
+            if lighting == Lighting::Auto {
+                chosen = renderer.lights_vertices();
+            }
+            times.push(best_ms(&renderer, &mesh.vertices)?);
+        }
+        println!(
+            "  {name:<13} {:>6} triangles: {:.1} ms ({} lighting), per-pixel lighting {:.1} ms ({:.2}x)",
+            mesh.faces.len(),
+            times[0],
+            if chosen { "per-vertex" } else { "per-pixel" },
+            times[1],
+            times[1] / times[0],
+        );
     }
     Ok(())
 }

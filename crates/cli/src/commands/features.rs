@@ -13,9 +13,14 @@ use crate::progress;
 pub struct FeaturesArgs {
     /// The dataset folder (any layout `hava data check` accepts).
     pub dir: PathBuf,
-    /// Feature backend: whisper-base or log-mel.
-    #[arg(long, default_value = "whisper-base")]
+    /// Feature backend: whisper-base or log-mel, with its default settings.
+    #[arg(long, default_value = "whisper-base", conflicts_with = "config")]
     pub backend: String,
+    /// A model config (TOML) whose `[features]` section names the backend and its
+    /// settings (e.g. Whisper's `fit_frames`), so the features are the ones that model is
+    /// trained on.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
     /// Output folder (default: DIR/features/BACKEND, where training looks for them).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -27,18 +32,27 @@ pub struct FeaturesArgs {
 pub fn run(args: &FeaturesArgs) -> Result<()> {
     let dataset = hava::data::Dataset::open(&args.dir)?;
     let cache = hava::features::setup::resolve_cache_dir(args.cache_dir.as_deref())?;
-    let dim = hava::features::default_dim(&args.backend).with_context(|| {
-        format!(
-            "--backend {}: only computing backends (whisper-base, log-mel) can be precomputed",
-            args.backend
-        )
-    })?;
-    let features =
-        hava::features::open_backend(&args.backend, dim, &Default::default(), Some(&cache))?;
+    let feature_config = match &args.config {
+        Some(path) => hava::model::ModelConfig::load(path)?.features,
+        None => hava::model::config::FeatureConfig {
+            dim: hava::features::default_dim(&args.backend).with_context(|| {
+                format!(
+                    "--backend {}: only computing backends (whisper-base, log-mel) can be precomputed",
+                    args.backend
+                )
+            })?,
+            backend: args.backend.clone(),
+            settings: Default::default(),
+            ..Default::default()
+        },
+    };
+    // The fast encoder: the same features (within the engine's tested bound) and settings.
+    let features = hava::engine::whisper::open_from_config(&feature_config, Some(&cache))?;
+    let backend = features.backend().to_string();
     let out = args
         .out
         .clone()
-        .unwrap_or_else(|| hava::features::dataset_feature_dir(&args.dir, &args.backend));
+        .unwrap_or_else(|| hava::features::dataset_feature_dir(&args.dir, &backend));
     // One sequence at a time, so memory holds one clip's audio, not the dataset's.
     let bar = progress::bar(dataset.len() as u64, "features");
     let (mut computed, mut skipped, mut audio_seconds, mut compute_seconds) = (0, 0, 0.0, 0.0);
@@ -64,7 +78,7 @@ pub fn run(args: &FeaturesArgs) -> Result<()> {
     bar.finish_and_clear();
     println!(
         "{} features in {}: {} computed, {} already there, {:.1} s of audio in {:.1} s",
-        args.backend,
+        backend,
         out.display(),
         computed,
         skipped,

@@ -287,7 +287,7 @@ pub fn encode_stitched<E: WindowEncoder + ?Sized>(
         |start_frame, end_frame| {
             let start = start_frame * SAMPLES_PER_FRAME;
             let end = (end_frame * SAMPLES_PER_FRAME).min(samples_16k.len());
-            encoder.encode_window(&samples_16k[start..end], stitch.window_frames)
+            encoder.encode_window(&samples_16k[start..end], end_frame - start_frame)
         },
     )
 }

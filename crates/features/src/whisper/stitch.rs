@@ -3,6 +3,12 @@
 //! cross-faded linearly over its middle half, so a frame near a window's edge (where the
 //! encoder lacks context) gets no weight and the output has no step at the seam.
 //! Working memory is one window at a time; cost is linear in the audio length.
+//!
+//! With `fit_frames` set, a window that would reach past the audio's end is cut to the
+//! frames it covers, rounded up to a multiple of `fit_frames`: a 5 s clip is encoded as
+//! 250 frames rather than padded to Whisper's 1,500 (30 s), six times less work, at the
+//! price of features that are not those of the padded window (a different definition:
+//! features and models must agree on it, which the settings record).
 
 use hava_audio::FrameMatrix;
 
@@ -16,6 +22,10 @@ pub struct StitchConfig {
     pub window_frames: usize,
     /// Frames shared by consecutive windows, at most half a window.
     pub overlap_frames: usize,
+    /// 0: every window is `window_frames` long, zero-padded past the audio (Whisper's
+    /// own definition). N > 0: a window reaching past the audio is cut to the frames it
+    /// covers rounded up to a multiple of N (at most `window_frames`).
+    pub fit_frames: usize,
 }
 
 impl Default for StitchConfig {
@@ -24,6 +34,7 @@ impl Default for StitchConfig {
         Self {
             window_frames: 1500,
             overlap_frames: 400,
+            fit_frames: 0,
         }
     }
 }
@@ -45,6 +56,20 @@ impl StitchConfig {
             )));
         }
         Ok(())
+    }
+
+    /// Encoder frames of the window starting at `start` for audio of `frames` frames.
+    pub fn window_len(&self, start: usize, frames: usize) -> usize {
+        let covered = frames.saturating_sub(start);
+        if self.fit_frames == 0 || covered >= self.window_frames {
+            self.window_frames
+        } else {
+            covered
+                .max(1)
+                .div_ceil(self.fit_frames)
+                .saturating_mul(self.fit_frames)
+                .min(self.window_frames)
+        }
     }
 
     /// Frames between window starts.
@@ -92,7 +117,9 @@ pub fn frames_for_samples(samples: usize) -> usize {
 }
 
 /// Runs `encode(start_frame, end_frame)` for every window (it returns at least
-/// `end_frame - start_frame` rows of `dim` values) and blends the results.
+/// `min(end_frame, frames) - start_frame` rows of `dim` values, where `end_frame -
+/// start_frame` is the window's length, [`StitchConfig::window_len`]) and blends the
+/// results.
 pub fn stitch_windows(
     samples: usize,
     dim: usize,
@@ -103,13 +130,13 @@ pub fn stitch_windows(
     let starts = config.window_starts(frames);
     let mut out = FrameMatrix::zeros(frames, dim);
     for (k, &start) in starts.iter().enumerate() {
-        let end = start + config.window_frames;
+        let end = start + config.window_len(start, frames);
         let states = encode(start, end)?;
-        if states.dim() != dim || states.frames() < config.window_frames.min(frames - start) {
+        let needed = end.min(frames) - start;
+        if states.dim() != dim || states.frames() < needed {
             return Err(Error::Input(format!(
-                "window at frame {start} gave {:?}, expected at least {} x {dim}",
+                "window at frame {start} gave {:?}, expected at least {needed} x {dim}",
                 states.shape(),
-                config.window_frames.min(frames - start)
             )));
         }
         let (has_previous, has_next) = (k > 0, k + 1 < starts.len());
@@ -138,14 +165,17 @@ mod tests {
             StitchConfig {
                 window_frames: 10,
                 overlap_frames: 4,
+                fit_frames: 0,
             },
             StitchConfig {
                 window_frames: 9,
                 overlap_frames: 0,
+                fit_frames: 0,
             },
             StitchConfig {
                 window_frames: 8,
                 overlap_frames: 3,
+                fit_frames: 3,
             },
         ] {
             for frames in [
@@ -178,6 +208,7 @@ mod tests {
         let config = StitchConfig {
             window_frames: 100,
             overlap_frames: 40,
+            fit_frames: 0,
         };
         // Second window starts at 60; its first 10 frames (margin) get no weight.
         assert_eq!(config.weight(60, 60, true, false), 0.0);
@@ -192,6 +223,7 @@ mod tests {
         let config = StitchConfig {
             window_frames: 10,
             overlap_frames: 4,
+            fit_frames: 0,
         };
         let truth = |f: usize| (f as f32 * 0.3).sin();
         let out = stitch_windows(37 * SAMPLES_PER_FRAME, 1, &config, |s, e| {
@@ -201,6 +233,41 @@ mod tests {
         assert_eq!(out.frames(), 37);
         for f in 0..37 {
             assert!((out.get(f, 0) - truth(f)).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn fitted_windows_end_at_the_audio_rounded_up_and_still_blend_to_the_signal() {
+        let config = StitchConfig {
+            window_frames: 10,
+            overlap_frames: 4,
+            fit_frames: 4,
+        };
+        // Short audio: one window of the audio's frames rounded up to 4.
+        assert_eq!(config.window_len(0, 5), 8);
+        assert_eq!(config.window_len(0, 8), 8);
+        assert_eq!(config.window_len(0, 9), 10);
+        assert_eq!(config.window_len(0, 1), 4);
+        // Long audio: full windows, the last one cut (frames 18..23 need 5 -> 8).
+        assert_eq!(config.window_starts(23), vec![0, 6, 12, 18]);
+        assert_eq!(config.window_len(12, 23), 10);
+        assert_eq!(config.window_len(18, 23), 8);
+        let unfitted = StitchConfig {
+            fit_frames: 0,
+            ..config
+        };
+        assert_eq!(unfitted.window_len(18, 23), 10);
+
+        let truth = |f: usize| (f as f32 * 0.3).cos();
+        let mut lengths = Vec::new();
+        let out = stitch_windows(23 * SAMPLES_PER_FRAME, 1, &config, |s, e| {
+            lengths.push(e - s);
+            Ok(FrameMatrix::from_vec(e - s, 1, (s..e).map(truth).collect()).unwrap())
+        })
+        .unwrap();
+        assert_eq!(lengths, vec![10, 10, 10, 8]);
+        for f in 0..23 {
+            assert!((out.get(f, 0) - truth(f)).abs() < 1e-6, "frame {f}");
         }
     }
 }

@@ -542,9 +542,7 @@ impl Renderer {
             if x.iter().chain(&y).any(|v| v.abs() > FAR) {
                 return None;
             }
-            let Some((edges, fixed_area, fixed_box)) = fixed_edges(x, y) else {
-                return None;
-            };
+            let (edges, fixed_area, fixed_box) = fixed_edges(x, y)?;
             // Sample centres at .5 (8 sub-samples): sample i is covered only if 16 i + 8 lies
             // in the snapped range, which is what the integer test decides.
             let first = |min: i64| (min - SUBPIXEL / 2 + SUBPIXEL - 1).div_euclid(SUBPIXEL);

@@ -50,6 +50,16 @@ pub(crate) fn template_fits(
     }
 }
 
+/// The renderer `hava animate`'s preview draws `head` with (framing, palette, winding),
+/// for callers that draw it outside a run, such as `hava bench`.
+pub fn ict_preview_renderer(
+    head: &BlendshapeHead,
+    options: RenderOptions,
+    lips: &[usize],
+) -> Result<Renderer> {
+    IctHead::new(head).renderer(options, lips)
+}
+
 /// How much wider and taller than the default face's landmarks the preview frames.
 const FRAME_GROWTH: f32 = 1.3;
 

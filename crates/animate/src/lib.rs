@@ -42,6 +42,7 @@ pub mod stream;
 pub mod template;
 
 pub use error::{AnimateError, Result};
+pub use head::ict_preview_renderer;
 pub use options::{
     AnimateOptions, Format, HeadChoice, PoseFileOptions, PoseSource, PoseWeights, Stage1Path,
     VideoOptions,

@@ -751,11 +751,7 @@ impl SpeechFeatures for FastWhisperBase {
     fn settings(&self) -> serde_json::Value {
         let mut settings = self.reference.settings();
         // `from_engine` has no folder to describe; its stitching is its own.
-        settings["window_frames"] = self.stitch.window_frames.into();
-        settings["overlap_frames"] = self.stitch.overlap_frames.into();
-        if self.stitch.fit_frames > 0 {
-            settings["fit_frames"] = self.stitch.fit_frames.into();
-        }
+        self.stitch.write_settings(&mut settings);
         settings
     }
     fn extract(&self, samples_16k: &[f32]) -> hava_features::Result<FrameMatrix> {

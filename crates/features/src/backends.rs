@@ -322,14 +322,8 @@ impl SpeechFeatures for WhisperBase {
     fn settings(&self) -> serde_json::Value {
         let mut settings = json!({
             "weights": format!("whisper-base ct2 sha256 {}", crate::setup::MODEL_BIN_SHA256),
-            "window_frames": self.stitch.window_frames,
-            "overlap_frames": self.stitch.overlap_frames,
         });
-        // Only fitted windows say so: feature folders and checkpoints made before the
-        // setting existed keep matching the padded definition.
-        if self.stitch.fit_frames > 0 {
-            settings["fit_frames"] = self.stitch.fit_frames.into();
-        }
+        self.stitch.write_settings(&mut settings);
         settings
     }
     fn extract(&self, samples_16k: &[f32]) -> Result<FrameMatrix> {

@@ -312,8 +312,6 @@ struct ScreenTriangle {
     /// 1 / depth as a plane over sample positions: `[d/dx, d/dy, value at the sample
     /// (cols.0, rows.0)]`.
     inv_depth_plane: [f32; 3],
-    /// Small enough for the i32 coverage loop.
-    narrow: bool,
 }
 
 /// Output rows per band of parallel work.
@@ -572,10 +570,6 @@ impl Renderer {
                     inv_depth,
                     (col0 as u32, row0 as u32),
                 ),
-                // Edge functions stay within i32 inside the triangle's own bounding box
-                // when it spans under 1024 samples each way (|E| <= 2 * 256 * w * h).
-                narrow: fixed_box[1] - fixed_box[0] < 1024 * SUBPIXEL
-                    && fixed_box[3] - fixed_box[2] < 1024 * SUBPIXEL,
                 edges,
             })
         };
@@ -696,13 +690,7 @@ fn render_band(pixels: &mut [u8], band: &Band, bin: &[u32], shading: &Shading) {
             let row_base = ((row - y0) * width) as usize;
             let span = row_base + col0 as usize..=row_base + col1 as usize;
             let (depths, owners) = (&mut depth[span.clone()], &mut owner[span]);
-            if tri.narrow {
-                let e = e.map(|v| v as i32);
-                let steps = steps.map(|v| v as i32);
-                cover_span_narrow(depths, owners, e, steps, [z, dz_dx], t_id);
-            } else {
-                cover_span(depths, owners, e, steps, [z, dz_dx], t_id);
-            }
+            cover_span(depths, owners, e, steps, [z, dz_dx], t_id);
         }
     }
     resolve(pixels, band, &owner, shading);
@@ -728,26 +716,6 @@ fn cover_span(
             e[k] += steps[k];
         }
         z += dz;
-    }
-}
-
-/// [`cover_span`] in i32 and without branches, so the compiler vectorises it.
-#[inline(always)]
-fn cover_span_narrow(
-    depths: &mut [f32],
-    owners: &mut [u32],
-    e: [i32; 3],
-    steps: [i32; 3],
-    [z, dz]: [f32; 2],
-    t_id: u32,
-) {
-    for (i, (d, o)) in depths.iter_mut().zip(owners.iter_mut()).enumerate() {
-        let k = i as i32;
-        let inside = ((e[0] + k * steps[0]) | (e[1] + k * steps[1]) | (e[2] + k * steps[2])) >= 0;
-        let depth = z + dz * i as f32;
-        let hit = inside & (depth > *d);
-        *d = if hit { depth } else { *d };
-        *o = if hit { t_id } else { *o };
     }
 }
 

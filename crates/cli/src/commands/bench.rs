@@ -138,7 +138,7 @@ fn main_job(cache_dir: Option<&std::path::Path>) -> Result<()> {
 /// the ICT head and the default face, with its automatic lighting beside per-pixel
 /// lighting in the same run.
 fn preview_render() -> Result<()> {
-    use hava::render::{FrontFaces, Lighting, RenderOptions, Renderer, head_colours};
+    use hava::render::{Lighting, RenderOptions, Renderer};
     println!("preview renderer: ms per 512 x 512 frame (2 x 2 samples), best of 3 x 10 frames");
     let best_ms = |renderer: &Renderer, vertices: &[[f32; 3]]| -> Result<f64> {
         renderer.render(vertices)?;
@@ -155,29 +155,22 @@ fn preview_render() -> Result<()> {
     let mut meshes = Vec::new();
     if let Ok(path) = hava::animate::template::default_head_path() {
         let head = hava::mesh::blendshape::BlendshapeHead::load(&path)?;
-        let mesh = head.preview_mesh();
-        let bbox = hava::mesh::BoundingBox::of(&head.landmarks(&mesh.vertices))
-            .context("the ICT head has no landmarks")?;
-        let colours = head_colours(&head, &[]);
-        meshes.push(("ICT head", mesh, Some((bbox, colours))));
+        meshes.push(("ICT head", head.preview_mesh(), Some(head)));
     }
     if let Ok(path) = hava::animate::template::default_template_path() {
         meshes.push(("default face", hava::mesh::Mesh::load(&path)?, None));
     }
-    for (name, mesh, framing) in &meshes {
+    for (name, mesh, head) in &meshes {
         let mut times = Vec::new();
         let mut chosen = false;
         for lighting in [Lighting::Auto, Lighting::PerPixel] {
-            let mut options = RenderOptions {
+            let options = RenderOptions {
                 lighting,
                 ..RenderOptions::default()
             };
-            let renderer = match framing {
-                Some((bbox, colours)) => {
-                    options.front_faces = FrontFaces::CounterClockwise;
-                    Renderer::framed_on(mesh, options, bbox)?
-                        .with_vertex_colours(colours.clone())?
-                }
+            // The ICT head as `hava animate` frames and paints it (lip tint aside).
+            let renderer = match head {
+                Some(head) => hava::animate::ict_preview_renderer(head, options, &[])?,
                 None => Renderer::new(mesh, options)?,
             };
             if lighting == Lighting::Auto {

@@ -58,6 +58,17 @@ impl StitchConfig {
         Ok(())
     }
 
+    /// Writes the settings that define these windows into a backend's `settings`. Only
+    /// fitted windows say so: feature folders and checkpoints made before the setting
+    /// existed keep matching the padded definition.
+    pub fn write_settings(&self, settings: &mut serde_json::Value) {
+        settings["window_frames"] = self.window_frames.into();
+        settings["overlap_frames"] = self.overlap_frames.into();
+        if self.fit_frames > 0 {
+            settings["fit_frames"] = self.fit_frames.into();
+        }
+    }
+
     /// Encoder frames of the window starting at `start` for audio of `frames` frames.
     pub fn window_len(&self, start: usize, frames: usize) -> usize {
         let covered = frames.saturating_sub(start);

@@ -9,7 +9,8 @@
 //! [`engine`] is the fast CPU inference path; [`export`] and [`render`] write what
 //! people open; [`train`] fits the networks and [`eval`] measures them; [`augment`]
 //! attaches head pose tracks from 2D trackers to a dataset; [`experiment`] runs the
-//! paper's protocol end to end on a synthetic corpus.
+//! paper's protocol end to end on a synthetic corpus. [`progress`] is how all of them
+//! report long work (the CLI draws it) and [`rng`] the one seeded generator.
 //!
 //! Each module is its own crate so that it can be built, tested and read on its own.
 
@@ -27,7 +28,9 @@ pub use hava_io as io;
 pub use hava_mesh as mesh;
 pub use hava_model as model;
 pub use hava_pose as pose;
+pub use hava_progress as progress;
 pub use hava_render as render;
+pub use hava_rng as rng;
 pub use hava_synth as synth;
 pub use hava_track as track;
 pub use hava_train as train;

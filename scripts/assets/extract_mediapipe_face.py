@@ -821,7 +821,7 @@ def write_rig(path, num_vertices, points, groups, blink_deg, lip_motion, provena
         "[pose]",
         'pivot = "neck_pivot"',
         "",
-        "# What articulation metrics track (hava eval; DESIGN.md section 7): the inner-lip midline",
+        "# What articulation metrics track (hava eval; crates/eval/src/articulation.rs): the inner-lip midline",
         "# pair (lip gap), the outer lip corners (mouth width), the outer eye corners (the scale).",
         "# MediaPipe's tracked landmarks carry the same indices.",
         "[landmarks]",

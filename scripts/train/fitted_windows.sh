@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The default model moved to fitted Whisper windows (README "Short clips"): the speech
+# The default model moved to fitted Whisper windows (README "Fitted Whisper windows"): the speech
 # encoder runs on the audio there is (`fit_frames = 50` in assets/models/default.toml: a
 # clip's window is its length rounded up to 1 s, not Whisper's padded 30 s), six to nine
 # times less encoder work, but features that differ from the padded ones (relative

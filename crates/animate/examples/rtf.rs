@@ -48,7 +48,7 @@ fn main() {
                 o.formats = formats.clone();
                 o.stage1 = stage1;
                 o.pose = PoseSource::Auto;
-                let r = run(&o, &mut |_| {}).unwrap();
+                let r = run(&o, &()).unwrap();
                 let t = &r.timings;
                 println!(
                     "{name:12} ({} v) {width:13} {stage1:?}: RTF {:.3} (total {:.2} s: pose {:.2}, features {:.2}, stage 1 {:.2}, streamed writes {:.2}, exports {:.2}), peak chunk buffers {:.1} MB",

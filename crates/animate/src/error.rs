@@ -91,7 +91,7 @@ pub enum AnimateError {
     #[error("head pose: {0}")]
     Pose(#[from] hava_pose::PoseError),
     #[error(transparent)]
-    Rig(#[from] hava_synth::SynthError),
+    Rig(#[from] hava_rig::RigError),
     #[error(transparent)]
     Export(#[from] hava_export::ExportError),
     #[error("ARKit output: {0}")]

@@ -57,27 +57,23 @@ pub fn ict_preview_renderer(
     options: RenderOptions,
     lips: &[usize],
 ) -> Result<Renderer> {
-    IctHead::new(head).renderer(options, lips)
+    let mesh = head.drawn_mesh();
+    IctHead { head, mesh: &mesh }.renderer(options, lips)
 }
 
 /// How much wider and taller than the default face's landmarks the preview frames.
 const FRAME_GROWTH: f32 = 1.3;
 
 /// The ICT head as the outputs show it.
+#[derive(Clone, Copy)]
 pub(crate) struct IctHead<'a> {
     pub head: &'a BlendshapeHead,
-    /// The neutral head with the overlay triangles left out (every vertex kept).
-    pub mesh: Mesh,
+    /// The neutral head with the overlay triangles left out (every vertex kept): the
+    /// head's [`BlendshapeHead::drawn_mesh`].
+    pub mesh: &'a Mesh,
 }
 
-impl<'a> IctHead<'a> {
-    pub fn new(head: &'a BlendshapeHead) -> Self {
-        Self {
-            mesh: head.drawn_mesh(),
-            head,
-        }
-    }
-
+impl IctHead<'_> {
     /// Appends the head's vertices (metres, flattened) for one frame's ARKit weights.
     pub fn push_frame(&self, weights: &[f32; ARKIT_COUNT], out: &mut Vec<f32>) -> Result<()> {
         let mut frame = self.head.mesh.vertices.clone();

@@ -1,8 +1,10 @@
 //! `hava animate`: speech in, an animated talking head with head motion out, in every
 //! format people open.
 //!
-//! [`run`] takes [`AnimateOptions`] and a progress callback and returns an
-//! [`AnimateReport`] (whose `Display` is the summary to print):
+//! [`run`] takes [`AnimateOptions`] and a [`hava_progress::Progress`] and returns an
+//! [`AnimateReport`] (whose `Display` is the summary to print). It builds an [`Animator`]
+//! from the options, plays the clip's frames to the file outputs (each a [`FrameSink`];
+//! another consumer of frames, such as a live viewer, is one more sink) and commits them:
 //!
 //! 1. the template (default: the project's face, [`template`]) and the checkpoint, which
 //!    must match it (vertex count and topology hash; otherwise "mesh of the wrong
@@ -26,26 +28,31 @@
 //! ```no_run
 //! let mut options = hava_animate::AnimateOptions::new("speech.wav");
 //! options.formats = hava_animate::Format::parse_list("npy,glb")?;
-//! let report = hava_animate::run(&options, &mut |p| eprintln!("{} {}/{}", p.stage.label(), p.done, p.total))?;
+//! let report = hava_animate::run(&options, &())?;
 //! println!("{report}");
 //! # Ok::<(), hava_animate::AnimateError>(())
 //! ```
 
+mod animator;
 mod arkit;
 mod error;
 mod head;
 pub mod options;
+mod outputs;
 mod pipeline;
 pub mod posefile;
 mod report;
+pub mod sink;
 pub mod stream;
 pub mod template;
 
+pub use animator::{Animator, Played, Speech, Take};
 pub use error::{AnimateError, Result};
 pub use head::ict_preview_renderer;
 pub use options::{
     AnimateOptions, Format, HeadChoice, PoseFileOptions, PoseSource, PoseWeights, Stage1Path,
     VideoOptions,
 };
-pub use pipeline::{Progress, Stage, run};
+pub use pipeline::run;
 pub use report::{AnimateReport, Output, PoseSummary, Timings};
+pub use sink::{Clip, Finished, Frame, FrameSink};

@@ -17,12 +17,10 @@ use std::ops::Range;
 use std::path::Path;
 
 use hava_audio::FrameMatrix;
+use hava_audio::SPEECH_SAMPLE_RATE;
 use hava_features::SpeechFeatures;
 
 use crate::error::{AnimateError, Result};
-
-/// Sample rate of every feature backend's input.
-pub const SAMPLE_RATE: u32 = 16_000;
 
 enum Mode {
     /// All frames of the clip, computed (or read) at once.
@@ -78,7 +76,7 @@ impl<'a> FeatureStream<'a> {
     ) -> Result<Self> {
         let fps = backend.fps();
         let settings = backend.settings();
-        let hop_f = f64::from(SAMPLE_RATE) / fps;
+        let hop_f = f64::from(SPEECH_SAMPLE_RATE) / fps;
         let hop = hop_f.round() as usize;
         let computing = !matches!(backend.backend(), "precomputed" | "deepspeech");
         let on_sample_grid = hop > 0 && (hop as f64 - hop_f).abs() < 1e-9;
@@ -294,7 +292,8 @@ pub struct Timeline {
 impl Timeline {
     /// `floor(duration * fps)` frames, at least 1.
     pub fn new(samples: usize, fps: f64) -> Self {
-        let frames = ((samples as f64 * fps / f64::from(SAMPLE_RATE)).floor() as usize).max(1);
+        let frames =
+            ((samples as f64 * fps / f64::from(SPEECH_SAMPLE_RATE)).floor() as usize).max(1);
         Self { fps, frames }
     }
 }

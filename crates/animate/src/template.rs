@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use hava_mesh::Mesh;
 use hava_mesh::regions::Regions;
 use hava_pose::{HeightFalloff, PoseRig, default_pivot};
-use hava_synth::Rig;
+use hava_rig::Rig;
 
 use crate::error::{AnimateError, Result};
 use crate::options::PoseWeights;

@@ -30,8 +30,6 @@ fn fixture(seed: u64) -> Fixture {
     }
 }
 
-fn quiet(_: hava_animate::Progress) {}
-
 /// Frame `i` of a `(T, N, 3)` array.
 fn frame(values: &[f32], n: usize, i: usize) -> &[f32] {
     &values[i * n * 3..(i + 1) * n * 3]
@@ -61,7 +59,7 @@ fn chunked_run_equals_one_pass_for_both_stage1_paths() {
         o.chunk_frames = 7;
         o.feature_segment_s = 0.25;
         o.stage1 = path;
-        let report = run(&o, &mut quiet).unwrap();
+        let report = run(&o, &()).unwrap();
         assert_eq!(report.frames, 96);
         assert!(
             report.chunks > 10 && report.feature_segments > 3,
@@ -101,10 +99,10 @@ fn pose_none_keeps_the_face_motion_of_auto_and_a_still_head() {
     let speech = speech_file(fx.dir.path(), "s.wav", 1.0, 2);
     let auto_out = fx.dir.path().join("auto");
     let none_out = fx.dir.path().join("none");
-    let auto = run(&quick_options(&speech, &fx.model, &auto_out), &mut quiet).unwrap();
+    let auto = run(&quick_options(&speech, &fx.model, &auto_out), &()).unwrap();
     let mut o = quick_options(&speech, &fx.model, &none_out);
     o.pose = PoseSource::None;
-    let none = run(&o, &mut quiet).unwrap();
+    let none = run(&o, &()).unwrap();
     let (_, face_auto) = read_npy(&auto_out.join("face_motion.npy"));
     let (_, face_none) = read_npy(&none_out.join("face_motion.npy"));
     assert_eq!(
@@ -176,7 +174,7 @@ fn pose_files_override_in_any_rate_and_convention() {
         let mut o = quick_options(&speech, &fx.model, &out);
         o.pose = PoseSource::File(file.clone());
         o.pose_file = options.clone();
-        let report = run(&o, &mut quiet).unwrap();
+        let report = run(&o, &()).unwrap();
         let (shape, pose) = read_npy(&out.join("pose.npy"));
         assert_eq!(shape, [90, 3]);
         let last_file_time = if file == &csv {
@@ -237,7 +235,7 @@ fn scale_and_smoothing_apply_to_a_file_pose() {
         o.pose_file.fps = Some(60.0);
         o.pose_scale = scale;
         o.pose_smooth = smooth;
-        run(&o, &mut quiet).unwrap();
+        run(&o, &()).unwrap();
         read_npy(&out.join("pose.npy")).1
     };
     let plain = pose_with(1.0, None);
@@ -288,12 +286,21 @@ fn every_format_is_written_and_reads_back() {
     o.video.size = 128;
     o.video.supersample = 1;
     o.fps = 30.0;
-    let mut stages = Vec::new();
-    let report = run(&o, &mut |p| stages.push(p.stage)).unwrap();
+    let progress = hava_progress::Recorder::new();
+    let report = run(&o, &progress).unwrap();
     println!("{report}");
+    let phases = progress.phases();
     assert!(
-        stages.contains(&hava_animate::Stage::Animate)
-            && stages.contains(&hava_animate::Stage::Export(Format::Glb))
+        phases.iter().any(|p| p == "animating") && phases.iter().any(|p| p == "writing glb"),
+        "{phases:?}"
+    );
+    assert_eq!(
+        progress
+            .steps()
+            .last()
+            .map(|(done, total, _)| (*done, *total)),
+        Some((15, 15)),
+        "the last step is the last frame"
     );
     let n = fx.template.num_vertices();
     assert_eq!(report.frames, 15);
@@ -355,7 +362,7 @@ fn every_format_is_written_and_reads_back() {
     o.formats = Format::parse_list("mp4").unwrap();
     o.video.size = 64;
     o.video.force_png_frames = true;
-    let report = run(&o, &mut quiet).unwrap();
+    let report = run(&o, &()).unwrap();
     let dir = png_out.join("talk_frames");
     let pngs = std::fs::read_dir(&dir)
         .unwrap()
@@ -389,7 +396,7 @@ fn wrong_topology_is_refused_naming_both_files() {
     other.save(&other_path).unwrap();
     let mut o = quick_options(&speech, &fx.model, &fx.dir.path().join("o"));
     o.template = Some(other_path.clone());
-    let e = run(&o, &mut quiet).unwrap_err();
+    let e = run(&o, &()).unwrap_err();
     let text = e.to_string();
     assert!(matches!(e, AnimateError::WrongTopology { .. }), "{text}");
     assert!(
@@ -402,7 +409,7 @@ fn wrong_topology_is_refused_naming_both_files() {
     let flame = flame_sample();
     if flame.exists() {
         o.template = Some(flame);
-        let text = run(&o, &mut quiet).unwrap_err().to_string();
+        let text = run(&o, &()).unwrap_err().to_string();
         assert!(
             text.contains("wrong topology") && text.contains("5023") && text.contains("468"),
             "{text}"
@@ -432,7 +439,7 @@ fn bad_inputs_give_one_line_errors_naming_the_file_and_leave_nothing() {
     let speech = speech_file(dir, "ok.wav", 0.5, 7);
     let out = dir.join("out");
     let check = |o: &AnimateOptions, needle: &str| {
-        let text = run(o, &mut quiet).unwrap_err().to_string();
+        let text = run(o, &()).unwrap_err().to_string();
         assert!(
             text.contains(needle) && !text.contains('\n'),
             "{needle}: {text}"
@@ -502,7 +509,7 @@ fn bad_inputs_give_one_line_errors_naming_the_file_and_leave_nothing() {
     .unwrap();
     std::fs::set_permissions(&fake, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
     o.video.ffmpeg = fake;
-    assert!(run(&o, &mut quiet).is_err());
+    assert!(run(&o, &()).is_err());
     assert!(entries(&out).is_empty(), "{:?}", entries(&out));
 }
 
@@ -517,7 +524,7 @@ fn missing_default_model_says_how_to_get_one() {
         eprintln!("SKIPPED: the default checkpoint exists, its absence cannot be tested");
         return;
     }
-    let text = run(&o, &mut quiet).unwrap_err().to_string();
+    let text = run(&o, &()).unwrap_err().to_string();
     assert!(
         text.contains("--model")
             && text.contains("hava train")
@@ -619,19 +626,19 @@ fn arkit_needs_the_default_faces_topology() {
     let mut o = quick_options(&speech, &model, &out);
     o.template = Some(template);
     o.formats = Format::parse_list("npy,arkit").unwrap();
-    let err = run(&o, &mut quiet).unwrap_err().to_string();
+    let err = run(&o, &()).unwrap_err().to_string();
     assert!(err.contains("468 vertices") && err.contains("64"), "{err}");
     assert!(!out.join("vertices.npy").exists());
     o.formats = Format::parse_list("npy").unwrap();
     o.head = HeadChoice::Ict;
-    let err = run(&o, &mut quiet).unwrap_err().to_string();
+    let err = run(&o, &()).unwrap_err().to_string();
     assert!(err.contains("ICT head") && err.contains("64"), "{err}");
     o.head = HeadChoice::Auto;
     o.formats = Format::ALL.into_iter().collect();
     o.skip_unavailable = true;
     o.video.size = 64;
     o.video.supersample = 1;
-    let report = run(&o, &mut quiet).unwrap();
+    let report = run(&o, &()).unwrap();
     assert!(
         report
             .warnings
@@ -663,7 +670,7 @@ fn the_ict_head_is_the_default_character() {
     o.video.size = 128;
     o.video.supersample = 1;
     o.fps = 30.0;
-    let report = run(&o, &mut quiet).unwrap();
+    let report = run(&o, &()).unwrap();
     println!("{report}");
     let head = ict_head();
     let drawn = head.drawn_mesh();
@@ -721,7 +728,7 @@ fn the_ict_head_is_the_default_character() {
     let mut o = quick_options(&speech, &fx.model, &canonical);
     o.template = None;
     o.head = HeadChoice::Canonical;
-    let report = run(&o, &mut quiet).unwrap();
+    let report = run(&o, &()).unwrap();
     assert_eq!(report.vertices, fx.template.num_vertices());
     let (shape, _) = read_npy(&canonical.join("vertices.npy"));
     assert_eq!(shape, [30, fx.template.num_vertices(), 3]);

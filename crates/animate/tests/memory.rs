@@ -72,7 +72,7 @@ fn chunk_buffers_and_rss_do_not_grow_with_duration() {
         o.chunk_frames = 32;
         o.feature_segment_s = 1.0;
         let before = reset_peak_rss().then(|| status_bytes("VmRSS:")).flatten();
-        let report = run(&o, &mut |_| {}).unwrap();
+        let report = run(&o, &()).unwrap();
         let after = status_bytes("VmHWM:");
         assert_eq!(report.frames, (seconds * 60.0) as usize);
         peaks.push(report.peak_chunk_bytes);

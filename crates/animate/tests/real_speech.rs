@@ -135,7 +135,7 @@ fn measure(speech: &Path, out: &Path, template: &Mesh) -> Figures {
     options.template = Some(default_face());
     options.out = out.to_path_buf();
     options.formats = Format::parse_list("npy").unwrap();
-    let report = run(&options, &mut |_| {}).unwrap_or_else(|e| panic!("{}: {e}", speech.display()));
+    let report = run(&options, &()).unwrap_or_else(|e| panic!("{}: {e}", speech.display()));
     assert_eq!(report.fps, FPS);
     let n = template.num_vertices();
     let (shape, face) = read_npy(&out.join("face_motion.npy"));
@@ -314,8 +314,8 @@ fn real_speech_drives_the_default_face() {
             }
         };
         // Positive, not high: lips that articulate close on the consonants inside loud
-        // speech, so the opening follows the phonemes rather than the loudness (round 4's
-        // jaw-only model reached 0.40-0.62, round 5's articulating one 0.10-0.46).
+        // speech, so the opening follows the phonemes rather than the loudness (a jaw-only
+        // model reaches 0.40-0.62, the articulating ones 0.10-0.46).
         check(
             f.correlation >= 0.05,
             format!(
@@ -324,7 +324,7 @@ fn real_speech_drives_the_default_face() {
             ),
         );
         // The model trained through the ICT head on 34 voices opens 1.35-2.35 mm (the rig
-        // corpus's 1.7-3.1; round 4's jaw-only model 1.1-1.6) and closes and rounds more
+        // corpus's 1.7-3.1; a jaw-only model 1.1-1.6) and closes and rounds more
         // (README "The default model").
         check(
             f.speech_opening_mm >= 1.2,

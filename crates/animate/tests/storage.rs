@@ -59,8 +59,6 @@ impl Drop for Tmpfs {
     }
 }
 
-fn quiet(_: hava_animate::Progress) {}
-
 /// The tiny model and two clips (short, long) outside the tmpfs.
 struct Inputs {
     _dir: tempfile::TempDir,
@@ -107,12 +105,12 @@ fn a_full_disk_fails_cleanly_and_keeps_the_earlier_outputs() {
     let inputs = inputs();
     let mut options = quick_options(&inputs.short, &inputs.model, disk.path());
     options.formats = Format::parse_list("npy,obj").unwrap();
-    run(&options, &mut quiet).unwrap();
+    run(&options, &()).unwrap();
     let before = folder_contents(disk.path());
     assert!(before.keys().any(|p| p.starts_with("obj")), "{before:?}");
 
     options.speech = inputs.long.clone();
-    let err = run(&options, &mut quiet).unwrap_err();
+    let err = run(&options, &()).unwrap_err();
     assert_one_line_naming(&err, disk.path(), "No space left on device");
     assert_eq!(
         folder_contents(disk.path()),
@@ -128,12 +126,12 @@ fn a_read_only_output_folder_fails_cleanly_and_keeps_the_earlier_outputs() {
     };
     let inputs = inputs();
     let options = quick_options(&inputs.short, &inputs.model, disk.path());
-    run(&options, &mut quiet).unwrap();
+    run(&options, &()).unwrap();
     let before = folder_contents(disk.path());
     assert!(!before.is_empty());
 
     disk.remount("ro");
-    let err = run(&options, &mut quiet).unwrap_err();
+    let err = run(&options, &()).unwrap_err();
     disk.remount("rw");
     assert_one_line_naming(&err, disk.path(), "Read-only file system");
     assert_eq!(folder_contents(disk.path()), before);

@@ -23,5 +23,9 @@ pub mod noise;
 pub mod resample;
 
 pub use decode::{Audio, AudioInfo, load, load_mono};
+
+/// The rate, in Hz, that every speech model here reads (Whisper's encoder and stage 2's
+/// log-mel): speech is resampled to it once, on loading.
+pub const SPEECH_SAMPLE_RATE: u32 = 16_000;
 pub use error::{Error, Result};
 pub use matrix::FrameMatrix;

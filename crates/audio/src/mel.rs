@@ -52,7 +52,7 @@ pub struct MelConfig {
 impl Default for MelConfig {
     fn default() -> Self {
         Self {
-            sample_rate: 16000,
+            sample_rate: crate::SPEECH_SAMPLE_RATE,
             n_fft: 512,
             hop_length: 160,
             win_length: 400,
@@ -363,8 +363,6 @@ pub fn log_mel(samples: &[f32], config: &MelConfig) -> Result<FrameMatrix> {
     MelExtractor::new(config.clone())?.log_mel(samples)
 }
 
-/// Whisper's sample rate.
-pub const WHISPER_SAMPLE_RATE: u32 = 16000;
 /// Whisper's 30-second input window in samples (what `whisper.transcribe` pads with).
 pub const WHISPER_N_SAMPLES: usize = 480_000;
 
@@ -372,7 +370,7 @@ pub const WHISPER_N_SAMPLES: usize = 480_000;
 /// periodic Hann window of 400, reflect padding.
 pub fn whisper_config() -> MelConfig {
     MelConfig {
-        sample_rate: WHISPER_SAMPLE_RATE,
+        sample_rate: crate::SPEECH_SAMPLE_RATE,
         n_fft: 400,
         hop_length: 160,
         win_length: 400,

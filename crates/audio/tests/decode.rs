@@ -5,13 +5,14 @@ use std::path::{Path, PathBuf};
 
 use hava_audio::{Error, decode};
 use hava_io::npy::NpyArray;
+use hava_testkit::max_abs_diff_f64 as max_abs_diff;
 
 fn fixtures() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/audio_formats")
 }
 
 fn speech_assets() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/assets/speech")
+    hava_testkit::shared_asset("speech")
 }
 
 /// (frames, channels, interleaved values) of a reference array of shape (frames, channels).
@@ -20,13 +21,6 @@ fn reference(name: &str) -> (usize, usize, Vec<f64>) {
     let shape = array.shape().to_vec();
     assert_eq!(shape.len(), 2, "{name}: expected (frames, channels)");
     (shape[0], shape[1], array.to_f64_vec().unwrap())
-}
-
-fn max_abs_diff(a: &[f32], b: &[f64]) -> f64 {
-    a.iter()
-        .zip(b)
-        .map(|(&x, &y)| (f64::from(x) - y).abs())
-        .fold(0.0, f64::max)
 }
 
 fn check_lossless(file: &str, tolerance: f64, bits: u32) {

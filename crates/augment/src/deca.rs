@@ -23,7 +23,7 @@ use hava_io::{NpyArray, NpzReader};
 use hava_pose::Rotation;
 
 use crate::error::{AugmentError, Result};
-use crate::import::{FrameSample, RawTrack, check_grid_len, sample_from};
+use crate::sample::{FrameSample, RawTrack, check_grid_len, sample_from};
 
 const NPZ_NAMES: [&str; 3] = ["pose", "pose_params", "poses"];
 

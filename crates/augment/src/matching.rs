@@ -21,7 +21,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use crate::error::{AugmentError, Result};
-use crate::import::PoseFormat;
+use crate::format::PoseFormat;
 
 /// A track found in the pose folder.
 #[derive(Debug, Clone, PartialEq, Eq)]

@@ -18,7 +18,7 @@ use hava_io::NpyArray;
 use hava_pose::{Matrix4, Similarity};
 
 use crate::error::{AugmentError, Result};
-use crate::import::{FrameSample, RawTrack};
+use crate::sample::{FrameSample, RawTrack};
 use crate::text::{numeric_rows, read_text};
 
 pub(crate) fn read(path: &Path, fps: f64) -> Result<RawTrack> {

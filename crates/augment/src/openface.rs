@@ -4,7 +4,7 @@
 //! space (` timestamp`, ` pose_Rx`); names are trimmed here. Columns used:
 //! - `pose_Rx`, `pose_Ry`, `pose_Rz` (required): head rotation in radians, `R = Rx Ry Rz`
 //!   ([`hava_pose::EulerConvention::OPENFACE`]), in OpenFace's camera frame (x right, y
-//!   down, z forward); moved to the mesh frame by [`crate::import::CAMERA_TO_MESH`].
+//!   down, z forward); moved to the mesh frame by [`crate::CAMERA_TO_MESH`].
 //! - `frame` (1-based) and/or `timestamp` (seconds): at least one. The frame grid comes from
 //!   `frame` (frame 1, or 0 for 0-based files, is the video's first frame, so rows missing at
 //!   the start are gaps too); without it, from `round(timestamp * fps)`. Rows must be in
@@ -20,11 +20,13 @@
 
 use std::path::Path;
 
+use hava_pose::file::{parse_number, records};
 use hava_pose::{EulerConvention, Rotation};
 
 use crate::error::{AugmentError, Result};
-use crate::import::{FrameSample, ImportOptions, RawTrack, check_grid_len, snap_fps};
-use crate::text::{parse_number, read_text, records};
+use crate::format::ImportOptions;
+use crate::sample::{FrameSample, RawTrack, check_grid_len, snap_fps};
+use crate::text::read_text;
 
 struct Columns {
     rx: usize,

@@ -2,9 +2,10 @@
 //! Euler angles in degrees in a stated convention ([`hava_pose::EulerConvention`], scipy's
 //! notation), at a stated frame rate, taken in the mesh frame as given.
 //!
-//! Accepted per sequence: `<name>.npy` of shape `(T, 3)`, or a CSV/text file of 3 values
-//! per row (comma- or whitespace-separated, an optional header line, as `np.savetxt` or
-//! pandas write). Rows with NaN or empty values are gaps.
+//! Accepted per sequence: `<name>.npy` of shape `(T, 3)`, or a CSV/text file of pose rows by
+//! hava-pose's rules ([`hava_pose::file`]: comma-, semicolon- or whitespace-separated, header
+//! lines naming the columns or not, leading frame/time columns, as `np.savetxt` or pandas
+//! write). Rows with NaN or empty values are gaps.
 
 use std::path::Path;
 
@@ -12,8 +13,8 @@ use hava_io::NpyArray;
 use hava_pose::{EulerConvention, Rotation};
 
 use crate::error::{AugmentError, Result};
-use crate::import::{RawTrack, sample_from};
-use crate::text::{numeric_rows, read_text};
+use crate::sample::{RawTrack, sample_from};
+use crate::text::{read_text, rotation_rows};
 
 /// `euler`: `None` for rotation vectors, else the Euler convention (angles in degrees).
 pub(crate) fn read(path: &Path, fps: f64, euler: Option<EulerConvention>) -> Result<RawTrack> {
@@ -25,7 +26,7 @@ pub(crate) fn read(path: &Path, fps: f64, euler: Option<EulerConvention>) -> Res
     let is_npy = path
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("npy"));
-    let rows: Vec<Vec<f64>> = if is_npy {
+    let rows: Vec<[f64; 3]> = if is_npy {
         let array = NpyArray::read(path)?;
         if !matches!(array.shape(), [_, 3]) {
             return Err(AugmentError::track(
@@ -39,15 +40,14 @@ pub(crate) fn read(path: &Path, fps: f64, euler: Option<EulerConvention>) -> Res
         array
             .to_f64_vec()?
             .chunks_exact(3)
-            .map(<[f64]>::to_vec)
+            .map(|c| [c[0], c[1], c[2]])
             .collect()
     } else {
-        numeric_rows(path, &read_text(path)?, 3, what)?
+        rotation_rows(path, &read_text(path)?, what)?
     };
     let samples = rows
         .iter()
-        .map(|r| {
-            let v = [r[0], r[1], r[2]];
+        .map(|&v| {
             sample_from(&v, || match euler {
                 Some(convention) => Rotation::from_euler_degrees(convention, v),
                 None => Rotation::from_rotvec(v),

@@ -30,15 +30,17 @@ fn every_format_is_matched_reported_and_written() {
     let m = manifest();
     for (folder, format) in FORMATS {
         let out = tempfile::tempdir().unwrap();
-        let mut calls = 0;
+        let progress = hava_progress::Recorder::new();
         let report = run(
             &options(folder, format, &fixtures().join("dataset"), out.path()),
-            &mut |p| {
-                calls += 1;
-                assert_eq!(p.done, calls);
-            },
+            &progress,
         )
         .unwrap_or_else(|e| panic!("{folder}: {e}"));
+        let steps = progress.steps();
+        for (i, (done, _, _)) in steps.iter().enumerate() {
+            assert_eq!(*done, i as u64 + 1);
+        }
+        let calls = steps.len();
         let tracks = m[folder]["tracks"].as_array().unwrap();
         assert_eq!(calls, tracks.len(), "{folder}: progress per track");
         let written: BTreeSet<String> = report.written.iter().map(|w| w.key.clone()).collect();
@@ -108,7 +110,7 @@ fn tolerant_names_are_reported_as_such() {
             &fixtures().join("dataset"),
             out.path(),
         ),
-        &mut |_| {},
+        &(),
     )
     .unwrap();
     let kinds: Vec<(String, MatchKind)> = report
@@ -140,7 +142,7 @@ fn poses_written_in_place_are_read_by_hava_data() {
     copy_tree(&fixtures().join("dataset"), &data);
     let mut o = options("openface", PoseFormat::OpenFace, &data, &data);
     o.plots = PlotMode::PerSequence;
-    let report = run(&o, &mut |_| {}).unwrap();
+    let report = run(&o, &()).unwrap();
     assert_eq!(report.written.len(), 2);
 
     let dataset = Dataset::open(&data).unwrap();
@@ -187,7 +189,7 @@ fn contact_sheets_tile_every_sequence() {
         out.path(),
     );
     o.plots = PlotMode::ContactSheet;
-    let report = run(&o, &mut |_| {}).unwrap();
+    let report = run(&o, &()).unwrap();
     assert_eq!(
         report.plots,
         [out.path().join("pose_plots/contact_sheet_001.png")]
@@ -221,7 +223,7 @@ fn a_bad_track_fails_the_run_before_anything_is_written_unless_keep_going() {
     );
     o.plots = PlotMode::None;
 
-    let err = run(&o, &mut |_| {}).unwrap_err();
+    let err = run(&o, &()).unwrap_err();
     assert_eq!(err.path(), Some(bad.as_path()), "{err}");
     assert!(
         !out.join("poses_npy").exists(),
@@ -229,7 +231,7 @@ fn a_bad_track_fails_the_run_before_anything_is_written_unless_keep_going() {
     );
 
     o.keep_going = true;
-    let report = run(&o, &mut |_| {}).unwrap();
+    let report = run(&o, &()).unwrap();
     assert_eq!(report.written.len(), 1);
     assert_eq!(report.failed.len(), 1);
     assert_eq!(report.failed[0].key, "FaceTalk_170725_00137_TA_sentence01");
@@ -252,7 +254,7 @@ fn a_missing_pose_folder_is_an_error_naming_it() {
         PoseFormat::OpenFace,
         out.path(),
     );
-    let err = run(&o, &mut |_| {}).unwrap_err();
+    let err = run(&o, &()).unwrap_err();
     assert!(
         err.to_string().contains(&poses.display().to_string()),
         "{err}"
@@ -295,7 +297,7 @@ fn in_place_on_a_vocaset_layout_writes_beside_training_data_files() {
     let mut o = AugmentOptions::new(&data, &poses, PoseFormat::AxisAngle, &data);
     o.import.fps = Some(60.0);
     o.plots = PlotMode::None;
-    let report = run(&o, &mut |_| {}).unwrap();
+    let report = run(&o, &()).unwrap();
     assert_eq!(report.written.len(), 1);
     assert_eq!(
         report.poses_dir,

@@ -9,8 +9,10 @@ use std::path::Path;
 
 use serde::Serialize;
 
+use crate::dataset::Dataset;
+use crate::layout::Layout;
+use crate::options::OpenOptions;
 use crate::problem::{Problem, ProblemKind, Severity};
-use crate::{Dataset, Layout, OpenOptions};
 
 /// What `check` tolerates.
 #[derive(Debug, Clone, PartialEq)]

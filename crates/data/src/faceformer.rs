@@ -19,12 +19,12 @@ use std::path::Path;
 
 use hava_io::NpyMmap;
 
+use crate::arrays::{first_non_finite, template_points, vertex_count_of_shape};
 use crate::error::{DataError, Result};
+use crate::fsutil::{file_stem, has_extension, list_dir};
 use crate::problem::{Problem, ProblemKind};
-use crate::{
-    AudioStore, Entry, FrameStore, Scan, file_stem, first_non_finite, has_extension, list_dir,
-    template_points, vertex_count_of_shape, wav,
-};
+use crate::scan::{AudioStore, Entry, FrameStore, Scan};
+use crate::wav;
 
 pub const WAV_DIR: &str = "wav";
 pub const VERTICES_DIR: &str = "vertices_npy";

@@ -13,8 +13,10 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use crate::dataset::Dataset;
+use crate::error::{DataError, Result};
 use crate::faceformer::{MANIFEST_FILES, TEMPLATES_FILE};
-use crate::{DataError, Dataset, Layout, Result, detect_layout};
+use crate::layout::{Layout, detect_layout};
 
 /// What [`merge`] wrote.
 #[derive(Debug, Clone, PartialEq)]

@@ -27,12 +27,13 @@ use std::path::{Path, PathBuf};
 
 use hava_mesh::Mesh;
 
+use crate::arrays::first_non_finite;
 use crate::error::{DataError, Result};
+use crate::fsutil::{file_name, file_stem, has_extension, list_dir};
 use crate::problem::{Problem, ProblemKind};
-use crate::{
-    AudioStore, Entry, FrameStore, RegionMask, Scan, file_name, file_stem, first_non_finite,
-    has_extension, list_dir, sequence_key, wav,
-};
+use crate::scan::{AudioStore, Entry, FrameStore, Scan};
+use crate::sequence::{RegionMask, sequence_key};
+use crate::wav;
 
 const AUDIO_EXTENSIONS: &[&str] = &["wav", "flac", "ogg", "mp3"];
 const AUDIO_SUBDIRS: &[&str] = &["audio", "wav"];

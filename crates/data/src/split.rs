@@ -78,7 +78,10 @@ impl SplitPattern {
         match &self.sentences {
             None => {
                 glob_match(&self.glob, subject)
-                    || glob_match(&self.glob, &crate::sequence_key(subject, sentence))
+                    || glob_match(
+                        &self.glob,
+                        &crate::sequence::sequence_key(subject, sentence),
+                    )
             }
             Some(ranges) => {
                 glob_match(&self.glob, subject)
@@ -197,7 +200,7 @@ impl SplitSpec {
     pub fn from_file(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref();
         let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
-        if crate::has_extension(path, "json") {
+        if crate::fsutil::has_extension(path, "json") {
             Self::parse_json(&text, path)
         } else {
             Self::parse_text(&text, path)

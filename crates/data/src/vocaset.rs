@@ -17,9 +17,11 @@ use std::path::{Path, PathBuf};
 
 use hava_io::{NpyArray, NpyMmap, PyValue};
 
+use crate::arrays::{first_non_finite, template_points};
 use crate::error::{DataError, Result};
 use crate::problem::{Problem, ProblemKind};
-use crate::{AudioStore, Entry, FrameStore, Scan, first_non_finite, sequence_key, template_points};
+use crate::scan::{AudioStore, Entry, FrameStore, Scan};
+use crate::sequence::sequence_key;
 
 pub const VERTS_FILE: &str = "data_verts.npy";
 pub const AUDIO_FILE: &str = "raw_audio_fixed.pkl";

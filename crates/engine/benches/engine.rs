@@ -11,13 +11,13 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use hava_engine::fused::{self, GraphConvParams, Isa};
-use hava_engine::kernels::{Csr, MatRef, graph_conv_epilogue, matmul};
-use hava_engine::mesh::{self, Template};
-use hava_engine::stage1::DEFAULT_CHUNK_FRAMES;
-use hava_engine::testing::{
+use hava_bench::mesh::{self, Template};
+use hava_bench::reference::{
     pseudo_random, random_features, random_mels, reference_psm, reference_stage1,
 };
+use hava_engine::face_engine::DEFAULT_CHUNK_FRAMES;
+use hava_engine::graph_conv::{self, GraphConvParams, Isa};
+use hava_engine::kernels::{Graph, MatRef, graph_conv_epilogue, matmul};
 use hava_engine::{PsmEngine, Stage1Engine, Workspace};
 use hava_model::ModelConfig;
 
@@ -39,7 +39,7 @@ fn graph_conv_layer(c: &mut Criterion) {
         .sample_size(20)
         .measurement_time(Duration::from_secs(3));
     for (label, t) in meshes() {
-        let csr = Csr::new(&t.offsets, &t.indices).expect("valid graph");
+        let csr = Graph::new(&t.offsets, &t.indices).expect("valid graph");
         let n = csr.vertex_count();
         let stride = 2 * h;
         let w = pseudo_random(2 * h * h, 1);
@@ -80,7 +80,7 @@ fn graph_conv_layer(c: &mut Criterion) {
         for isa in Isa::available() {
             group.bench_function(format!("{label}/fused_{}", isa.name()), |bench| {
                 bench.iter(|| {
-                    fused::graph_conv_layer(isa, &csr, &params, &x, h, &mut y, h);
+                    graph_conv::graph_conv_layer(isa, &csr, &params, &x, h, &mut y, h);
                     black_box(&y);
                 })
             });

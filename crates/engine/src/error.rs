@@ -38,21 +38,13 @@ pub enum EngineError {
     #[error("tensor error: {0}")]
     Candle(#[from] candle_core::Error),
 
-    /// A mesh could not be read or its topology built.
+    /// Neighbour lists could not be taken into hava-mesh's CSR.
     #[error(transparent)]
     Mesh(#[from] hava_mesh::MeshError),
 
-    /// A speech-feature extractor failed (benchmark).
+    /// The Whisper encoder's weights or a speech-feature extractor failed.
     #[error(transparent)]
     Features(#[from] hava_features::Error),
-
-    /// Posing a mesh failed (benchmark).
-    #[error(transparent)]
-    Pose(#[from] hava_pose::PoseError),
-
-    /// Writing an export failed (benchmark).
-    #[error(transparent)]
-    Export(#[from] hava_export::ExportError),
 }
 
 impl EngineError {

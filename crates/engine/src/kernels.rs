@@ -4,6 +4,7 @@
 //! place). All work on caller-owned slices so buffers are reused across layers and chunks.
 
 use gemm::Parallelism;
+use hava_mesh::Csr;
 
 /// A row-major matrix view: element (r, c) at `data[r * row_stride + c]`.
 #[derive(Debug, Clone, Copy)]
@@ -206,53 +207,34 @@ pub fn leaky_rows(dst: &mut [f32], rows: usize, width: usize, stride: usize, slo
     }
 }
 
-/// Validated CSR neighbour lists (each undirected edge once per direction), with the
-/// vertex degrees as f32 for the epilogue.
+/// The mesh graph the kernels sum over: hava-mesh's CSR neighbour lists (each undirected
+/// edge once per direction), checked once, with the vertex degrees as f32 for the
+/// epilogue.
 #[derive(Debug, Clone)]
-pub struct Csr {
-    offsets: Vec<u32>,
-    indices: Vec<u32>,
+pub struct Graph {
+    csr: Csr,
     degrees: Vec<f32>,
 }
 
-impl Csr {
-    /// Checks the slices: `offsets` has N + 1 non-decreasing entries from 0 to
-    /// `indices.len()`, every index is below N.
+impl Graph {
+    /// Checks the slices ([`Csr::from_parts`]): `offsets` has N + 1 non-decreasing entries
+    /// from 0 to `indices.len()`, every index is below N.
     pub fn new(offsets: &[u32], indices: &[u32]) -> crate::Result<Self> {
-        use crate::EngineError::Graph;
-        let Some(&first) = offsets.first() else {
-            return Err(Graph(
-                "offsets is empty (needs vertex_count + 1 entries)".into(),
-            ));
-        };
-        let n = offsets.len() - 1;
-        if n == 0 {
-            return Err(Graph("the mesh has no vertices".into()));
-        }
-        if first != 0 {
-            return Err(Graph(format!("offsets[0] = {first}, must be 0")));
-        }
-        if let Some(i) = offsets.windows(2).position(|w| w[1] < w[0]) {
-            return Err(Graph(format!("offsets decrease at vertex {i}")));
-        }
-        if offsets[n] as usize != indices.len() {
-            return Err(Graph(format!(
-                "offsets end at {} but there are {} indices",
-                offsets[n],
-                indices.len()
-            )));
-        }
-        if let Some(bad) = indices.iter().find(|&&j| j as usize >= n) {
-            return Err(Graph(format!(
-                "neighbour index {bad} out of range for {n} vertices"
-            )));
-        }
-        let degrees = offsets.windows(2).map(|w| (w[1] - w[0]) as f32).collect();
-        Ok(Self {
-            offsets: offsets.to_vec(),
-            indices: indices.to_vec(),
-            degrees,
-        })
+        let csr = Csr::from_parts(offsets.to_vec(), indices.to_vec()).map_err(|e| match e {
+            hava_mesh::MeshError::Invalid { message } => crate::EngineError::Graph(message),
+            other => other.into(),
+        })?;
+        let degrees = csr
+            .offsets
+            .windows(2)
+            .map(|w| (w[1] - w[0]) as f32)
+            .collect();
+        Ok(Self { csr, degrees })
+    }
+
+    /// The neighbour lists.
+    pub fn csr(&self) -> &Csr {
+        &self.csr
     }
 
     pub fn vertex_count(&self) -> usize {
@@ -260,7 +242,7 @@ impl Csr {
     }
 
     pub fn directed_edges(&self) -> usize {
-        self.indices.len()
+        self.csr.num_directed_edges()
     }
 
     /// Degree of every vertex, as f32.
@@ -268,15 +250,15 @@ impl Csr {
         &self.degrees
     }
 
-    /// The neighbours of vertex `i` (each below [`Csr::vertex_count`]).
+    /// The neighbours of vertex `i` (each below [`Graph::vertex_count`]).
     #[inline]
     pub fn neighbours(&self, i: usize) -> &[u32] {
-        &self.indices[self.offsets[i] as usize..self.offsets[i + 1] as usize]
+        self.csr.neighbours(i)
     }
 
     /// `dst[i, dst_col..dst_col + width] = sum_{j in N(i)} src[j, src_col..src_col + width]`
     /// over vertex rows (`src` and `dst` may be the same buffer's two column halves: pass
-    /// the buffer once through [`Csr::neighbour_sum_in_place`]).
+    /// the buffer once through [`Graph::neighbour_sum_in_place`]).
     pub fn neighbour_sum(
         &self,
         src: &[f32],
@@ -288,8 +270,7 @@ impl Csr {
         for i in 0..self.vertex_count() {
             let out = &mut dst[i * dst_stride..i * dst_stride + width];
             out.fill(0.0);
-            let (a, b) = (self.offsets[i] as usize, self.offsets[i + 1] as usize);
-            for &j in &self.indices[a..b] {
+            for &j in self.csr.neighbours(i) {
                 let j = j as usize;
                 let row = &src[j * src_stride..j * src_stride + width];
                 for (o, v) in out.iter_mut().zip(row) {
@@ -309,8 +290,7 @@ impl Csr {
         let mut acc = vec![0f32; width];
         for i in 0..self.vertex_count() {
             acc.fill(0.0);
-            let (a, b) = (self.offsets[i] as usize, self.offsets[i + 1] as usize);
-            for &j in &self.indices[a..b] {
+            for &j in self.csr.neighbours(i) {
                 let j = j as usize;
                 let row = &buf[j * stride..j * stride + width];
                 for (o, v) in acc.iter_mut().zip(row) {

@@ -3,9 +3,9 @@
 //! generated mesh; and chunked streaming against one pass. Each check runs the fused
 //! GraphConv kernel for every instruction set this CPU has (AVX-512, AVX2, scalar).
 
-use hava_engine::fused::Isa;
-use hava_engine::mesh::{self, Template};
-use hava_engine::testing::{max_abs_diff, random_features, reference_forward, reference_stage1};
+use hava_bench::mesh::{self, Template};
+use hava_bench::reference::{max_abs_diff, random_features, reference_forward, reference_stage1};
+use hava_engine::graph_conv::Isa;
 use hava_engine::{Stage1Engine, Workspace};
 use hava_model::{ModelConfig, Variant};
 

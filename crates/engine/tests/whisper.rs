@@ -7,7 +7,7 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use candle_core::{DType, Device, Tensor};
-use hava_engine::testing::{max_abs_diff, pseudo_random};
+use hava_bench::reference::{max_abs_diff, pseudo_random};
 use hava_engine::whisper::{erf_f32, exp_f32, gelu_f32};
 use hava_engine::{FastWhisperBase, NamedWeights, WhisperEncoderEngine};
 use hava_features::SpeechFeatures;

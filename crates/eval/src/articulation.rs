@@ -1,11 +1,11 @@
-//! Articulation metrics (DESIGN §7): does the mouth do what the truth's does?
+//! Articulation metrics: does the mouth do what the truth's does?
 //!
 //! Two distances are followed over time on the predicted and the true meshes:
 //! - the inner-lip gap, `(v_upper_lip - v_lower_lip) . up` (the default face: vertices
 //!   13/14; `up` the rig's axis), signed: lips that press past each other read below 0;
 //! - the mouth width, `|v_left_corner - v_right_corner|` (outer lip corners 291/61).
 //!
-//! The gap is the vertical component rather than DESIGN §7's `|v13 - v14|` because closed
+//! The gap is the vertical component rather than the distance `|v13 - v14|` because closed
 //! lips interpenetrate in the synthetic corpus (a bilabial presses each lip past the seam,
 //! a labiodental tucks the lower lip under the upper): there `|v13 - v14|` never falls below
 //! ~1.6 mm on most heads (1 mm in 0.05% of frames), while the signed gap is below 1 mm in a
@@ -60,7 +60,7 @@ pub struct Landmarks {
 
 impl Landmarks {
     /// From a resolved rig's `[landmarks]`; the error names the missing ones.
-    pub fn from_rig(rig: &hava_synth::ResolvedRig, origin: &str) -> Result<Self> {
+    pub fn from_rig(rig: &hava_rig::ResolvedRig, origin: &str) -> Result<Self> {
         let missing: Vec<&str> = LANDMARK_NAMES
             .iter()
             .copied()

@@ -26,7 +26,7 @@ pub enum EvalError {
     Render(#[from] hava_render::RenderError),
     /// A rig (articulation landmarks) could not be read or resolved (the message names it).
     #[error(transparent)]
-    Rig(#[from] hava_synth::SynthError),
+    Rig(#[from] hava_rig::RigError),
     /// Tensor arithmetic failed.
     #[error(transparent)]
     Candle(#[from] candle_core::Error),

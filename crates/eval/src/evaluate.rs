@@ -17,234 +17,31 @@
 //! template) and the mean training offset (the template plus the mean over the training
 //! split's frames of `gt - template`).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use candle_core::{Device, Tensor};
 use hava_audio::FrameMatrix;
 use hava_audio::noise::{NoiseScaling, add_white_noise};
-use hava_data::{Dataset, OpenOptions, SplitSpec};
+use hava_data::{Dataset, SplitSpec};
 use hava_features::SpeechFeatures;
 use hava_features::backends::LogMel;
 use hava_mesh::Mesh;
 use hava_model::{Checkpoint, Expected, Psm, Stage1};
 use hava_pose::PoseTrack;
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
 
 use crate::articulation::{Articulation, ArticulationAccumulator, Landmarks};
 use crate::error::{EvalError, Result};
 use crate::metrics::{
-    MeshMetrics, MeshMetricsAccumulator, MetricRegions, PoseMetrics, PoseMetricsAccumulator,
-    SequenceMeshMetrics, SequencePoseMetrics,
+    MeshMetricsAccumulator, MetricRegions, PoseMetricsAccumulator, SequenceMeshMetrics,
 };
+use crate::options::{EvalOptions, ModelChoice};
 use crate::regions::{DEFAULT_FACE_VERTICES, default_face_mesh, metric_regions};
-
-/// Format tag of the result JSON.
-pub const REPORT_FORMAT: &str = "hava-eval/1";
-
-/// What produces the predicted meshes.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum ModelChoice {
-    /// A hava-model checkpoint (stage 1, and stage 2 if it holds PsM weights).
-    Checkpoint(PathBuf),
-    /// Baseline: every frame is the subject's neutral template.
-    StaticTemplate,
-    /// Baseline: the template plus the mean training offset.
-    MeanOffset,
-}
-
-impl ModelChoice {
-    /// `template` / `static-template` and `mean-offset` name the baselines; anything else is
-    /// a checkpoint path.
-    pub fn parse(text: &str) -> Self {
-        match text {
-            "template" | "static-template" => Self::StaticTemplate,
-            "mean-offset" | "mean-training-offset" => Self::MeanOffset,
-            path => Self::Checkpoint(PathBuf::from(path)),
-        }
-    }
-
-    /// Name in reports.
-    pub fn label(&self) -> String {
-        match self {
-            Self::Checkpoint(path) => path
-                .file_stem()
-                .map(|s| s.to_string_lossy().into_owned())
-                .unwrap_or_else(|| path.display().to_string()),
-            Self::StaticTemplate => "static template".into(),
-            Self::MeanOffset => "mean training offset".into(),
-        }
-    }
-
-    /// `checkpoint`, `static-template` or `mean-offset`.
-    pub fn kind(&self) -> &'static str {
-        match self {
-            Self::Checkpoint(_) => "checkpoint",
-            Self::StaticTemplate => "static-template",
-            Self::MeanOffset => "mean-offset",
-        }
-    }
-}
-
-/// Options of one evaluation run.
-#[derive(Debug, Clone)]
-pub struct EvalOptions {
-    /// Dataset folder (any layout hava-data opens).
-    pub data: PathBuf,
-    pub open: OpenOptions,
-    /// Models to evaluate, in report order.
-    pub models: Vec<ModelChoice>,
-    /// Split file (hava-data text or JSON); `None`: VOCASET's standard split.
-    pub split_file: Option<PathBuf>,
-    /// Split evaluated (`test`).
-    pub split: String,
-    /// Split the mean-offset baseline averages over (`train`).
-    pub train_split: String,
-    /// White Gaussian noise at this SNR (dB) is added to the audio before feature
-    /// extraction.
-    pub noise_snr_db: Option<f64>,
-    /// Seed of the noise; each sequence's generator is seeded with it and the sequence key.
-    pub noise_seed: u64,
-    /// Region file (`FLAME_masks.pkl`, `regions.json`); `None`: built-in for the default face.
-    pub regions: Option<PathBuf>,
-    /// Rig whose `[landmarks]` name the vertices of the articulation metrics; `None`: the
-    /// default face's rig for 468-vertex meshes, else articulation is not measured.
-    pub rig: Option<PathBuf>,
-    /// Mesh whose faces give the graph and the heatmaps; `None`: the dataset's faces, else
-    /// the default face's for 468-vertex meshes.
-    pub topology: Option<PathBuf>,
-    /// Where reports, heatmaps and pose curves go; `None`: nothing is written.
-    pub out: Option<PathBuf>,
-    /// Frames per stage-1 batch and per ground-truth read.
-    pub frame_chunk: usize,
-    /// Run stage 2 when the checkpoint has PsM weights.
-    pub pose: bool,
-    /// Render per-vertex error heatmaps (needs faces).
-    pub heatmaps: bool,
-    /// Pose-curve PNGs per model (the first sequences with a predicted track).
-    pub pose_plots: usize,
-    /// Where `hava setup` put feature-model weights (Whisper), if not the default.
-    pub feature_cache_dir: Option<PathBuf>,
-}
-
-impl EvalOptions {
-    /// Defaults: test split of VOCASET's standard split, no noise, chunks of 16 frames,
-    /// pose, heatmaps and 4 pose curves per model.
-    pub fn new(data: impl Into<PathBuf>, models: Vec<ModelChoice>) -> Self {
-        Self {
-            data: data.into(),
-            open: OpenOptions::default(),
-            models,
-            split_file: None,
-            split: "test".into(),
-            train_split: "train".into(),
-            noise_snr_db: None,
-            noise_seed: 0,
-            regions: None,
-            rig: None,
-            topology: None,
-            out: None,
-            frame_chunk: 16,
-            pose: true,
-            heatmaps: true,
-            pose_plots: 4,
-            feature_cache_dir: None,
-        }
-    }
-}
-
-/// Progress callbacks (all optional); `()` reports nothing.
-pub trait Progress {
-    fn model_started(&self, _model: &str, _sequences: usize) {}
-    fn sequence_done(&self, _model: &str, _key: &str) {}
-    fn model_finished(&self, _model: &str) {}
-}
-
-impl Progress for () {}
-
-/// The noise setting of a run.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct NoiseSetting {
-    pub snr_db: f64,
-    pub seed: u64,
-}
-
-/// The regions a run used.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct RegionSummary {
-    pub source: String,
-    pub lips: usize,
-    pub eyes: usize,
-    pub upper_face: usize,
-}
-
-/// One sequence's metrics under one model.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct SequenceResult {
-    pub mesh: SequenceMeshMetrics,
-    pub pose: Option<SequencePoseMetrics>,
-    /// Lip gap, mouth width and closures (when the topology has articulation landmarks).
-    #[serde(default)]
-    pub articulation: Option<Articulation>,
-}
-
-/// One model's results.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ModelResult {
-    pub model: String,
-    /// `checkpoint`, `static-template` or `mean-offset`.
-    pub kind: String,
-    pub checkpoint: Option<String>,
-    /// Ablation variant of a checkpoint (`lg-gcn`, `l-gcn`, `g-gcn`, `lg-mlp`).
-    pub variant: Option<String>,
-    pub feature_backend: Option<String>,
-    pub mesh: MeshMetrics,
-    /// Articulation over every sequence (when the topology has articulation landmarks).
-    #[serde(default)]
-    pub articulation: Option<Articulation>,
-    /// Stage 2's track (checkpoints with PsM weights).
-    pub pose: Option<PoseMetrics>,
-    /// The dataset's own tracks over the same sequences, for comparison.
-    pub ground_truth_pose: Option<PoseMetrics>,
-    pub sequences: Vec<SequenceResult>,
-    /// Files written for this model, relative to the output folder.
-    pub heatmap: Option<String>,
-    pub pose_plots: Vec<String>,
-    pub notes: Vec<String>,
-}
-
-/// Everything a run measured; written as `results.json`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct EvalReport {
-    pub format: String,
-    pub dataset: String,
-    pub layout: String,
-    pub split: String,
-    pub fps: f64,
-    pub mm_per_unit: f64,
-    pub vertices: usize,
-    pub sequences: Vec<String>,
-    pub frames: usize,
-    pub noise: Option<NoiseSetting>,
-    pub regions: RegionSummary,
-    /// The articulation landmarks used and where they came from; `None`: not measured.
-    #[serde(default)]
-    pub landmarks: Option<LandmarkSummary>,
-    pub results: Vec<ModelResult>,
-}
-
-/// The vertices the articulation metrics tracked.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct LandmarkSummary {
-    pub source: String,
-    pub vertices: Landmarks,
-}
-
-/// A model's per-vertex errors and pose tracks, kept for the pictures.
-pub(crate) struct Artefacts {
-    pub per_vertex_mm: Vec<f64>,
-    /// (sequence key, predicted track, ground-truth track) for the first sequences.
-    pub pose_tracks: Vec<(String, PoseTrack, Option<PoseTrack>)>,
-}
+use crate::results::{
+    Artefacts, EvalReport, LandmarkSummary, ModelResult, NoiseSetting, REPORT_FORMAT,
+    RegionSummary, SequenceResult,
+};
+use hava_progress::Progress;
 
 /// Evaluates every model of `options` on the split and, if `options.out` is set, writes
 /// `results.json`, `results.csv`, `results.md`, heatmaps and pose curves there.
@@ -393,7 +190,7 @@ fn articulation_landmarks(
     seqs: &[usize],
     vertices: usize,
 ) -> Result<Option<(Landmarks, String)>> {
-    let Some(rig) = hava_synth::Rig::load_or_default(options.rig.as_deref(), vertices)? else {
+    let Some(rig) = hava_rig::Rig::load_or_default(options.rig.as_deref(), vertices)? else {
         return Ok(None);
     };
     let info = dataset.info(seqs[0])?;
@@ -490,7 +287,7 @@ fn evaluate_model(
         notes.push("baseline: audio (and so the noise) is not used".into());
     }
 
-    progress.model_started(&label, seqs.len());
+    progress.phase(&label);
     let mut mesh_acc = MeshMetricsAccumulator::new(regions, vertices, dataset.mm_per_unit())?;
     let mut articulation_acc = landmarks
         .map(|l| ArticulationAccumulator::new(l, vertices, dataset.mm_per_unit()))
@@ -545,7 +342,7 @@ fn evaluate_model(
             pose,
             articulation,
         });
-        progress.sequence_done(&label, &key);
+        progress.step(sequences.len() as u64, seqs.len() as u64, &key);
     }
     if let Predictor::Network(net) = &predictor
         && net.psm.is_some()
@@ -555,7 +352,6 @@ fn evaluate_model(
             "the dataset has no pose tracks for these sequences: pose error not measured".into(),
         );
     }
-    progress.model_finished(&label);
     let result = ModelResult {
         model: label,
         kind: model.kind().into(),

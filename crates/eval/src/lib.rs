@@ -27,18 +27,21 @@ pub mod blendshapes;
 mod error;
 pub mod evaluate;
 pub mod metrics;
+pub mod options;
 pub mod regions;
 pub mod report;
+pub mod results;
 pub mod tables;
 pub mod tracked;
 
 pub use articulation::{Articulation, ArticulationAccumulator, Landmarks};
 pub use error::{EvalError, Result};
-pub use evaluate::{
-    EvalOptions, EvalReport, LandmarkSummary, ModelChoice, ModelResult, NoiseSetting, Progress,
-    RegionSummary, SequenceResult, run,
-};
+pub use evaluate::run;
 pub use metrics::{
     MeshMetrics, MeshMetricsAccumulator, MetricRegions, PoseMetrics, PoseMetricsAccumulator,
     SequenceMeshMetrics, SequencePoseMetrics,
+};
+pub use options::{EvalOptions, ModelChoice};
+pub use results::{
+    EvalReport, LandmarkSummary, ModelResult, NoiseSetting, RegionSummary, SequenceResult,
 };

@@ -1,4 +1,5 @@
-//! The metrics of DESIGN §4 as streaming accumulators: sequences arrive one after another,
+//! The paper's metrics (E_vl, E_ve, LVE, FDD, MVE; `scripts/fixtures/eval_metrics.py`
+//! defines them for the reference tests) as streaming accumulators: sequences arrive one after another,
 //! each in chunks of frames, so memory stays bounded by one chunk plus per-vertex state.
 //!
 //! Mesh metrics ([`MeshMetricsAccumulator`]), with `e = ||gt - pred||` per vertex:

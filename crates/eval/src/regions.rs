@@ -22,7 +22,7 @@ pub const DEFAULT_FACE_REGIONS_JSON: &str = include_str!("../../../assets/face/r
 /// the heatmaps of 468-vertex datasets.
 pub const DEFAULT_FACE_OBJ: &str = include_str!("../../../assets/face/canonical_face.obj");
 /// Vertices of the default face.
-pub const DEFAULT_FACE_VERTICES: usize = hava_synth::rig::DEFAULT_FACE_VERTICES;
+pub const DEFAULT_FACE_VERTICES: usize = hava_rig::DEFAULT_FACE_VERTICES;
 /// Vertices of FLAME (VOCASET).
 pub const FLAME_VERTICES: usize = 5023;
 

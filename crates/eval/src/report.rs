@@ -13,7 +13,8 @@ use hava_render::{Chart, Colormap, ColourScale, HeatmapOptions, Series, save_hea
 
 use crate::articulation::Articulation;
 use crate::error::{EvalError, Result};
-use crate::evaluate::{Artefacts, EvalOptions, EvalReport, REPORT_FORMAT};
+use crate::options::EvalOptions;
+use crate::results::{Artefacts, EvalReport, REPORT_FORMAT};
 
 pub const JSON_FILE: &str = "results.json";
 pub const CSV_FILE: &str = "results.csv";

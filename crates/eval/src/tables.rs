@@ -10,8 +10,8 @@
 use std::path::PathBuf;
 
 use crate::error::Result;
-use crate::evaluate::EvalReport;
 use crate::report::{markdown_table, read_report};
+use crate::results::{EvalReport, ModelResult};
 
 /// One of the paper's rows: method, E_vl (mm), E_ve (mm).
 pub type PaperRow = (&'static str, f64, f64);
@@ -106,7 +106,7 @@ fn source(run: &Run) -> String {
     )
 }
 
-fn our_row(name: String, run: &Run, r: &crate::evaluate::ModelResult) -> Vec<String> {
+fn our_row(name: String, run: &Run, r: &ModelResult) -> Vec<String> {
     vec![
         name,
         source(run),

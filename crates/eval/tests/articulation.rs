@@ -168,7 +168,7 @@ fn repo() -> PathBuf {
 }
 
 fn resolved(rig: &Path, template: &Path, regions: Option<&Path>) -> Landmarks {
-    let rig = hava_synth::Rig::load(rig).unwrap();
+    let rig = hava_rig::Rig::load(rig).unwrap();
     let mesh = hava_mesh::Mesh::load(template).unwrap();
     let resolved = rig.resolve_with_regions(&mesh.vertices, regions).unwrap();
     Landmarks::from_rig(&resolved, "test").unwrap()

@@ -15,7 +15,7 @@ use hava_model::{CheckpointMeta, Device, ModelConfig, Psm, Stage1};
 const TEST_SUBJECT: &str = "FaceTalk_170809_00138_TA";
 const TRAIN_SUBJECT: &str = "FaceTalk_170728_03272_TA";
 const FPS: f64 = 60.0;
-const SAMPLE_RATE: u32 = 16_000;
+const SAMPLE_RATE: u32 = hava_audio::SPEECH_SAMPLE_RATE;
 
 /// (subject, sentence, frames) of the dataset: two test sentences, two training ones.
 const SEQUENCES: [(&str, &str, usize); 4] = [
@@ -53,20 +53,15 @@ fn frames(subject: &str, sentence: &str, count: usize) -> Vec<f32> {
 
 fn write_wav(path: &Path, frames: usize, seed: f32) {
     let samples = (frames as f64 / FPS * f64::from(SAMPLE_RATE)) as usize;
-    let spec = hound::WavSpec {
-        channels: 1,
-        sample_rate: SAMPLE_RATE,
-        bits_per_sample: 16,
-        sample_format: hound::SampleFormat::Int,
-    };
-    let mut w = hound::WavWriter::create(path, spec).unwrap();
-    for i in 0..samples {
-        let t = i as f32 / SAMPLE_RATE as f32;
-        let s = 0.3 * (2.0 * std::f32::consts::PI * (180.0 + 40.0 * seed) * t).sin()
-            + 0.1 * (2.0 * std::f32::consts::PI * 1250.0 * t).sin() * (7.0 * t).cos();
-        w.write_sample((s * 20000.0) as i16).unwrap();
-    }
-    w.finalize().unwrap();
+    let pcm: Vec<i16> = (0..samples)
+        .map(|i| {
+            let t = i as f32 / SAMPLE_RATE as f32;
+            let s = 0.3 * (2.0 * std::f32::consts::PI * (180.0 + 40.0 * seed) * t).sin()
+                + 0.1 * (2.0 * std::f32::consts::PI * 1250.0 * t).sin() * (7.0 * t).cos();
+            (s * 20000.0) as i16
+        })
+        .collect();
+    hava_testkit::write_wav_i16(path, &pcm, SAMPLE_RATE);
 }
 
 fn write_dataset(dir: &Path, with_poses: bool) {

@@ -10,8 +10,9 @@ use hava_eval::tables::{Run, paper_tables};
 use hava_eval::{EvalReport, ModelResult};
 use serde_json::{Value, json};
 
+use crate::options::{VARIANTS, noise_slug};
+use crate::outcome::{EvaluationRecord, Outcome};
 use crate::plan::{Condition, CorpusPlan};
-use crate::{EvaluationRecord, Outcome, VARIANTS, noise_slug};
 
 /// Format tag of `report.json`.
 pub const REPORT_FORMAT: &str = "hava-experiment/1";

@@ -16,14 +16,14 @@ use hava_mesh::Mesh;
 use hava_pose::{HeightFalloff, PoseTrack, default_pivot};
 
 fn template() -> Mesh {
-    let asset = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../../shared/assets/flame/FLAME_sample.ply"
-    );
-    if let Ok(mesh) = Mesh::load(asset) {
+    let asset = hava_testkit::shared_asset("flame/FLAME_sample.ply");
+    if let Ok(mesh) = Mesh::load(&asset) {
         return mesh;
     }
-    eprintln!("FLAME template not found at {asset}; using a 5023-vertex grid");
+    eprintln!(
+        "FLAME template not found at {}; using a 5023-vertex grid",
+        asset.display()
+    );
     let (w, h) = (81usize, 62usize);
     let mut vertices: Vec<[f32; 3]> = (0..w * h)
         .map(|i| [(i % w) as f32 * 0.002, (i / w) as f32 * 0.002, 0.0])

@@ -46,10 +46,11 @@ use gltf_json as json;
 use json::validation::{Checked, USize64};
 use serde_json::{Value, json};
 
+use crate::animation::Animation;
 use crate::atomic::write_bytes_atomically;
 use crate::error::{ExportError, Result};
-use crate::pca::{self, PcaOptions};
-use crate::{Animation, first_non_finite};
+use crate::frames::check_finite;
+use crate::pca::{self, PcaBasis, PcaOptions};
 
 /// Settings of [`write_glb`].
 #[derive(Debug, Clone, PartialEq)]
@@ -122,86 +123,12 @@ pub fn write_glb(
     check_options(options, path)?;
     let scale = options.metres_per_unit;
     let template = animation.template();
-    let n = animation.vertex_count();
     let frames = animation.frame_count();
-    let dim = n * 3;
 
-    // PCA over the per-frame offsets from the template, in metres, in the head node's frame.
-    let read = |t: usize, out: &mut [f32]| -> Result<()> {
-        let mut vertices = vec![[0f32; 3]; n];
-        animation
-            .head_frame(t, &mut vertices)
-            .map_err(|e| e.in_file(path))?;
-        if let Some(v) = first_non_finite(&vertices) {
-            return Err(ExportError::output(
-                path,
-                format!("frame {t}: vertex {v} is not finite {:?}", vertices[v]),
-            ));
-        }
-        for ((o, p), rest) in out
-            .chunks_exact_mut(3)
-            .zip(&vertices)
-            .zip(&template.vertices)
-        {
-            for a in 0..3 {
-                o[a] = (f64::from(p[a] - rest[a]) * scale) as f32;
-            }
-        }
-        Ok(())
-    };
-    let pca_options = PcaOptions {
-        max_error: options.max_error_mm * 1e-3,
-        max_components: options.max_components,
-        oversampling: options.oversampling,
-        iterations: options.iterations,
-        max_fit_frames: options.max_fit_frames,
-        seed: options.seed,
-        threads: options.threads,
-    };
-    let basis = pca::fit(frames, dim, &read, &pca_options).map_err(|e| e.in_file(path))?;
+    let basis = fit_offsets(animation, path, options)?;
     let k = basis.count;
-
-    // Map each component's coefficient range (widened to include 0) onto weights in [0, 1].
-    let mut low = vec![0f64; k];
-    let mut range = vec![1f64; k];
-    for j in 0..k {
-        let (mut lo, mut hi) = (0f64, 0f64);
-        for t in 0..frames {
-            let c = f64::from(basis.coefficients[t * k + j]);
-            lo = lo.min(c);
-            hi = hi.max(c);
-        }
-        low[j] = lo;
-        if hi > lo {
-            range[j] = hi - lo;
-        }
-    }
+    let morphs = Morphs::new(template, &basis, frames, scale);
     let layout = VertexLayout::new(template);
-    let base: Vec<[f32; 3]> = (0..n)
-        .map(|v| {
-            [0, 1, 2].map(|a| {
-                let shift: f64 = (0..k)
-                    .map(|j| low[j] * f64::from(basis.components[j * dim + v * 3 + a]))
-                    .sum();
-                (f64::from(template.vertices[v][a]) * scale + shift) as f32
-            })
-        })
-        .collect();
-    let targets: Vec<Vec<[f32; 3]>> = (0..k)
-        .map(|j| {
-            let row = &basis.components[j * dim..(j + 1) * dim];
-            row.chunks_exact(3)
-                .map(|d| [0, 1, 2].map(|a| (f64::from(d[a]) * range[j]) as f32))
-                .collect()
-        })
-        .collect();
-    let weights: Vec<f32> = (0..frames * k)
-        .map(|i| {
-            let j = i % k;
-            ((f64::from(basis.coefficients[i]) - low[j]) / range[j]).clamp(0.0, 1.0) as f32
-        })
-        .collect();
-    let rest_weights: Vec<f32> = (0..k).map(|j| (-low[j] / range[j]) as f32).collect();
 
     let pose = animation.pose();
     let pivot = pose.map(|p| p.pivot.map(|c| (f64::from(c) * scale) as f32));
@@ -220,64 +147,15 @@ pub fn write_glb(
             options.max_error_mm
         )
     });
-    let extras = json!({
-        "generator": "hava",
-        "fps": animation.fps(),
-        "frames": frames,
-        "audio": animation.audio(),
-        "morph_targets": k,
-        "max_error_mm": max_error_mm,
-    });
-    let mut extras_map = extras.as_object().cloned().unwrap_or_default();
-    if animation.audio().is_none() {
-        extras_map.remove("audio");
-    }
-    let extras = Value::Object(extras_map);
+    let extras = scene_extras(animation, k, max_error_mm);
 
     let mut doc = Document::default();
-    let gltf_vertices: Vec<[f32; 3]> = layout.source.iter().map(|&s| base[s as usize]).collect();
-    let position = doc.vec3_attribute(&gltf_vertices, "positions");
-    let mut attributes = BTreeMap::new();
-    attributes.insert(Checked::Valid(json::mesh::Semantic::Positions), position);
-    if let Some(uvs) = &layout.uvs {
-        let texcoord = doc.vec2_attribute(uvs);
-        attributes.insert(Checked::Valid(json::mesh::Semantic::TexCoords(0)), texcoord);
-    }
-    let indices = doc.indices(&layout.indices, layout.source.len());
-    let morph_targets: Vec<json::mesh::MorphTarget> = targets
-        .iter()
-        .enumerate()
-        .map(|(j, deltas)| {
-            let expanded: Vec<[f32; 3]> =
-                layout.source.iter().map(|&s| deltas[s as usize]).collect();
-            json::mesh::MorphTarget {
-                positions: Some(doc.vec3_attribute(&expanded, &format!("pca_{j:02}"))),
-                normals: None,
-                tangents: None,
-            }
-        })
-        .collect();
-    let target_names: Vec<String> = (0..k).map(|j| format!("pca_{j:02}")).collect();
-    let mesh = doc.root.push(json::Mesh {
-        extensions: None,
-        extras: raw(&json!({ "targetNames": target_names }))?,
-        name: Some("head".to_string()),
-        primitives: vec![json::mesh::Primitive {
-            attributes,
-            extensions: None,
-            extras: None,
-            indices: Some(indices),
-            material: None,
-            mode: Checked::Valid(json::mesh::Mode::Triangles),
-            targets: (k > 0).then_some(morph_targets),
-        }],
-        weights: (k > 0).then_some(rest_weights),
-    });
+    let mesh = doc.morph_mesh(&layout, &morphs)?;
     doc.head_scene(
         mesh,
         pivot,
         &times,
-        (k > 0).then_some(weights.as_slice()),
+        (k > 0).then_some(morphs.weights.as_slice()),
         rotations.as_deref(),
         &extras,
     )?;
@@ -300,6 +178,123 @@ pub fn write_glb(
         pose_animated: pose.is_some(),
         warning,
     })
+}
+
+/// PCA over the per-frame offsets from the template, in metres, in the head node's frame.
+fn fit_offsets(animation: &Animation, path: &Path, options: &GlbOptions) -> Result<PcaBasis> {
+    let scale = options.metres_per_unit;
+    let template = animation.template();
+    let n = animation.vertex_count();
+    let read = |t: usize, out: &mut [f32]| -> Result<()> {
+        let mut vertices = vec![[0f32; 3]; n];
+        animation
+            .head_frame(t, &mut vertices)
+            .map_err(|e| e.in_file(path))?;
+        check_finite(&vertices, t, path)?;
+        for ((o, p), rest) in out
+            .chunks_exact_mut(3)
+            .zip(&vertices)
+            .zip(&template.vertices)
+        {
+            for a in 0..3 {
+                o[a] = (f64::from(p[a] - rest[a]) * scale) as f32;
+            }
+        }
+        Ok(())
+    };
+    let pca_options = PcaOptions {
+        max_error: options.max_error_mm * 1e-3,
+        max_components: options.max_components,
+        oversampling: options.oversampling,
+        iterations: options.iterations,
+        max_fit_frames: options.max_fit_frames,
+        seed: options.seed,
+        threads: options.threads,
+    };
+    pca::fit(animation.frame_count(), n * 3, &read, &pca_options).map_err(|e| e.in_file(path))
+}
+
+/// The PCA basis as glTF morph data: each component's coefficient range (widened to
+/// include 0) is mapped onto weights in `[0, 1]`, its low end folded into the base mesh.
+struct Morphs {
+    /// Base positions per template vertex, metres.
+    base: Vec<[f32; 3]>,
+    /// One displacement per template vertex for each morph target.
+    targets: Vec<Vec<[f32; 3]>>,
+    /// `frames x k` weights, frame after frame.
+    weights: Vec<f32>,
+    /// The weights that give the template back.
+    rest_weights: Vec<f32>,
+}
+
+impl Morphs {
+    fn new(template: &hava_mesh::Mesh, basis: &PcaBasis, frames: usize, scale: f64) -> Self {
+        let k = basis.count;
+        let n = template.num_vertices();
+        let dim = n * 3;
+        let mut low = vec![0f64; k];
+        let mut range = vec![1f64; k];
+        for j in 0..k {
+            let (mut lo, mut hi) = (0f64, 0f64);
+            for t in 0..frames {
+                let c = f64::from(basis.coefficients[t * k + j]);
+                lo = lo.min(c);
+                hi = hi.max(c);
+            }
+            low[j] = lo;
+            if hi > lo {
+                range[j] = hi - lo;
+            }
+        }
+        let base = (0..n)
+            .map(|v| {
+                [0, 1, 2].map(|a| {
+                    let shift: f64 = (0..k)
+                        .map(|j| low[j] * f64::from(basis.components[j * dim + v * 3 + a]))
+                        .sum();
+                    (f64::from(template.vertices[v][a]) * scale + shift) as f32
+                })
+            })
+            .collect();
+        let targets = (0..k)
+            .map(|j| {
+                let row = &basis.components[j * dim..(j + 1) * dim];
+                row.chunks_exact(3)
+                    .map(|d| [0, 1, 2].map(|a| (f64::from(d[a]) * range[j]) as f32))
+                    .collect()
+            })
+            .collect();
+        let weights = (0..frames * k)
+            .map(|i| {
+                let j = i % k;
+                ((f64::from(basis.coefficients[i]) - low[j]) / range[j]).clamp(0.0, 1.0) as f32
+            })
+            .collect();
+        let rest_weights = (0..k).map(|j| (-low[j] / range[j]) as f32).collect();
+        Self {
+            base,
+            targets,
+            weights,
+            rest_weights,
+        }
+    }
+}
+
+/// The scene's extras: generator, timing, audio (when named), morph count and error.
+fn scene_extras(animation: &Animation, morph_targets: usize, max_error_mm: f64) -> Value {
+    let extras = json!({
+        "generator": "hava",
+        "fps": animation.fps(),
+        "frames": animation.frame_count(),
+        "audio": animation.audio(),
+        "morph_targets": morph_targets,
+        "max_error_mm": max_error_mm,
+    });
+    let mut extras_map = extras.as_object().cloned().unwrap_or_default();
+    if animation.audio().is_none() {
+        extras_map.remove("audio");
+    }
+    Value::Object(extras_map)
 }
 
 fn check_options(options: &GlbOptions, path: &Path) -> Result<()> {
@@ -629,6 +624,59 @@ impl Document {
             None,
             name,
         )
+    }
+
+    /// The head mesh: base positions, UVs, indices and one morph target per component,
+    /// expanded to the glTF vertices of `layout`.
+    fn morph_mesh(
+        &mut self,
+        layout: &VertexLayout,
+        morphs: &Morphs,
+    ) -> Result<json::Index<json::Mesh>> {
+        let k = morphs.targets.len();
+        let gltf_vertices: Vec<[f32; 3]> = layout
+            .source
+            .iter()
+            .map(|&s| morphs.base[s as usize])
+            .collect();
+        let position = self.vec3_attribute(&gltf_vertices, "positions");
+        let mut attributes = BTreeMap::new();
+        attributes.insert(Checked::Valid(json::mesh::Semantic::Positions), position);
+        if let Some(uvs) = &layout.uvs {
+            let texcoord = self.vec2_attribute(uvs);
+            attributes.insert(Checked::Valid(json::mesh::Semantic::TexCoords(0)), texcoord);
+        }
+        let indices = self.indices(&layout.indices, layout.source.len());
+        let morph_targets: Vec<json::mesh::MorphTarget> = morphs
+            .targets
+            .iter()
+            .enumerate()
+            .map(|(j, deltas)| {
+                let expanded: Vec<[f32; 3]> =
+                    layout.source.iter().map(|&s| deltas[s as usize]).collect();
+                json::mesh::MorphTarget {
+                    positions: Some(self.vec3_attribute(&expanded, &format!("pca_{j:02}"))),
+                    normals: None,
+                    tangents: None,
+                }
+            })
+            .collect();
+        let target_names: Vec<String> = (0..k).map(|j| format!("pca_{j:02}")).collect();
+        Ok(self.root.push(json::Mesh {
+            extensions: None,
+            extras: raw(&json!({ "targetNames": target_names }))?,
+            name: Some("head".to_string()),
+            primitives: vec![json::mesh::Primitive {
+                attributes,
+                extensions: None,
+                extras: None,
+                indices: Some(indices),
+                material: None,
+                mode: Checked::Valid(json::mesh::Mode::Triangles),
+                targets: (k > 0).then_some(morph_targets),
+            }],
+            weights: (k > 0).then_some(morphs.rest_weights.clone()),
+        }))
     }
 
     /// The scene every hava GLB shares: node `head_pivot` (at the pose pivot, its rotation

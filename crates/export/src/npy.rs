@@ -10,9 +10,10 @@ use std::path::{Path, PathBuf};
 
 use hava_pose::PoseTrack;
 
+use crate::animation::Animation;
 use crate::atomic::AtomicFile;
 use crate::error::{ExportError, Result};
-use crate::{Animation, first_non_finite};
+use crate::frames::check_finite;
 
 /// A little-endian float32 C-order `.npy` file written frame by frame.
 pub struct NpyStreamWriter {
@@ -120,12 +121,7 @@ pub fn write_vertices_npy(animation: &Animation, path: impl AsRef<Path>) -> Resu
         animation
             .posed_frame(i, &mut vertices)
             .map_err(|e| e.in_file(path))?;
-        if let Some(v) = first_non_finite(&vertices) {
-            return Err(ExportError::output(
-                path,
-                format!("frame {i}: vertex {v} is not finite {:?}", vertices[v]),
-            ));
-        }
+        check_finite(&vertices, i, path)?;
         writer.write_frame(vertices.as_flattened())?;
     }
     writer.finish()

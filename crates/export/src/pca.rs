@@ -19,8 +19,10 @@
 //! smallest count meeting the target; the reported error is exact for the returned basis
 //! and coefficients (up to float32 rounding).
 
+use hava_rng::SplitMix64;
+
 use crate::error::{ExportError, Result};
-use crate::thread_count;
+use crate::threads::thread_count;
 
 /// Tuning of [`fit`]. `max_error` is in the data's units.
 #[derive(Debug, Clone, PartialEq)]
@@ -159,8 +161,8 @@ fn subspace_iteration(
     read: &ReadFrame,
     options: &PcaOptions,
 ) -> Result<Vec<f32>> {
-    let mut rng = SplitMix64(options.seed);
-    let mut v: Vec<f64> = (0..width * dim).map(|_| rng.symmetric()).collect();
+    let mut rng = SplitMix64::new(options.seed);
+    let mut v: Vec<f64> = (0..width * dim).map(|_| rng.range(-1.0, 1.0)).collect();
     orthonormalise_rows(&mut v, width, dim, &mut rng);
     let passes = options.iterations.max(1);
     for pass in 0..passes {
@@ -431,7 +433,7 @@ fn orthonormalise_rows(rows: &mut [f64], count: usize, dim: usize, rng: &mut Spl
                 row.iter_mut().for_each(|r| *r /= after);
                 break;
             }
-            row.iter_mut().for_each(|r| *r = rng.symmetric());
+            row.iter_mut().for_each(|r| *r = rng.range(-1.0, 1.0));
         }
     }
 }
@@ -484,25 +486,6 @@ fn symmetric_eigen(mut a: Vec<f64>, n: usize) -> (Vec<f64>, Vec<f64>) {
     ((0..n).map(|i| a[i * n + i]).collect(), v)
 }
 
-/// A small deterministic generator for the starting directions (quality is irrelevant
-/// beyond not being degenerate).
-struct SplitMix64(u64);
-
-impl SplitMix64 {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in [-1, 1).
-    fn symmetric(&mut self) -> f64 {
-        (self.next() >> 11) as f64 / (1u64 << 52) as f64 - 1.0
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -510,8 +493,8 @@ mod tests {
     #[test]
     fn jacobi_diagonalises_a_symmetric_matrix() {
         let n = 6;
-        let mut rng = SplitMix64(3);
-        let b: Vec<f64> = (0..n * n).map(|_| rng.symmetric()).collect();
+        let mut rng = SplitMix64::new(3);
+        let b: Vec<f64> = (0..n * n).map(|_| rng.range(-1.0, 1.0)).collect();
         // A = B B^T is symmetric positive semi-definite.
         let mut a = vec![0f64; n * n];
         for i in 0..n {
@@ -534,9 +517,9 @@ mod tests {
     #[test]
     fn low_rank_frames_need_exactly_their_rank() {
         let (frames, dim, rank) = (90, 60, 4);
-        let mut rng = SplitMix64(11);
-        let directions: Vec<f64> = (0..rank * dim).map(|_| rng.symmetric()).collect();
-        let weights: Vec<f64> = (0..frames * rank).map(|_| rng.symmetric()).collect();
+        let mut rng = SplitMix64::new(11);
+        let directions: Vec<f64> = (0..rank * dim).map(|_| rng.range(-1.0, 1.0)).collect();
+        let weights: Vec<f64> = (0..frames * rank).map(|_| rng.range(-1.0, 1.0)).collect();
         let data: Vec<f32> = (0..frames)
             .flat_map(|t| {
                 let (directions, weights) = (&directions, &weights);
@@ -587,8 +570,10 @@ mod tests {
     #[test]
     fn the_cap_is_reported_when_it_stops_the_target() {
         let (frames, dim) = (40, 30);
-        let mut rng = SplitMix64(5);
-        let data: Vec<f32> = (0..frames * dim).map(|_| rng.symmetric() as f32).collect();
+        let mut rng = SplitMix64::new(5);
+        let data: Vec<f32> = (0..frames * dim)
+            .map(|_| rng.range(-1.0, 1.0) as f32)
+            .collect();
         let read = |t: usize, out: &mut [f32]| {
             out.copy_from_slice(&data[t * dim..(t + 1) * dim]);
             Ok(())

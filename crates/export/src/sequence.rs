@@ -19,9 +19,11 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use crate::animation::Animation;
 use crate::atomic::write_bytes_atomically;
 use crate::error::{ExportError, Result};
-use crate::{Animation, first_non_finite, thread_count};
+use crate::frames::check_finite;
+use crate::threads::thread_count;
 
 /// How a sequence is written.
 #[derive(Debug, Clone, PartialEq, Eq, Default)]
@@ -180,15 +182,7 @@ fn write_sequence(
                             animation
                                 .posed_frame(i, &mut vertices)
                                 .map_err(|e| e.in_file(&path))?;
-                            if let Some(v) = first_non_finite(&vertices) {
-                                return Err(ExportError::output(
-                                    &path,
-                                    format!(
-                                        "frame {i}: vertex {v} is not finite {:?}",
-                                        vertices[v]
-                                    ),
-                                ));
-                            }
+                            check_finite(&vertices, i, &path)?;
                             bytes.clear();
                             encode(&vertices, &mut bytes);
                             write_bytes_atomically(&path, &bytes, options.sync_files)

@@ -427,12 +427,11 @@ fn the_khronos_validator_accepts_the_files_with_no_errors_or_warnings() {
 /// The real FLAME template (5023 vertices) with synthetic motion: the realistic size case.
 #[test]
 fn flame_template_animation_validates_and_meets_the_bound() {
-    let asset =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/assets/flame/FLAME_sample.ply");
-    if !asset.exists() {
-        eprintln!("SKIPPED: {} not found", asset.display());
+    let Some(asset) =
+        hava_testkit::shared_asset_or_skip("flame/FLAME_sample.ply", "FLAME template")
+    else {
         return;
-    }
+    };
     let template = hava_mesh::Mesh::load(&asset).unwrap();
     let frames = face_motion(&template, 120, 5e-5, 10);
     let pose = head_pose(&template, 120, FPS, true);

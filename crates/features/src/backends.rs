@@ -19,36 +19,9 @@ use hava_audio::mel::{MelConfig, MelExtractor, PadMode};
 use serde_json::json;
 
 use crate::error::{Error, Result};
-use crate::precompute::{FeatureManifest, MANIFEST_FILE};
+use crate::manifest::{FeatureManifest, MANIFEST_FILE};
+pub use crate::speech::{SAMPLE_RATE, SpeechFeatures};
 use crate::whisper::{self, StitchConfig, WhisperModel};
-
-/// Sample rate every backend's audio input is at.
-pub const SAMPLE_RATE: u32 = 16000;
-
-/// A speech-content feature extractor: audio in, `frames x dim` features at `fps` out.
-pub trait SpeechFeatures: Send + Sync {
-    /// Backend name, as in the config and checkpoints.
-    fn backend(&self) -> &str;
-    /// Values per feature frame.
-    fn dim(&self) -> usize;
-    /// Feature frames per second of audio.
-    fn fps(&self) -> f64;
-    /// The settings that determine the features (defaults filled in; no local paths), to
-    /// store beside a checkpoint or a feature folder.
-    fn settings(&self) -> serde_json::Value;
-    /// Features of mono 16 kHz samples.
-    fn extract(&self, samples_16k: &[f32]) -> Result<FrameMatrix>;
-    /// Features of the dataset sequence `name`; `audio` yields its 16 kHz samples when they
-    /// are needed (a precomputed backend never calls it).
-    fn sequence(
-        &self,
-        name: &str,
-        audio: &mut dyn FnMut() -> Result<Vec<f32>>,
-    ) -> Result<FrameMatrix> {
-        let _ = name;
-        self.extract(&audio()?)
-    }
-}
 
 /// Typed view of a settings table, reporting the key at fault.
 struct Settings<'a> {
@@ -509,7 +482,7 @@ pub fn default_dim(backend: &str) -> Option<usize> {
 
 /// [`open_backend`] for a model config's `[features]` section.
 pub fn open_from_config(
-    config: &hava_model::config::FeatureConfig,
+    config: &crate::config::FeatureConfig,
     cache_dir: Option<&Path>,
 ) -> Result<Box<dyn SpeechFeatures>> {
     open_backend(&config.backend, config.dim, &config.settings, cache_dir)
@@ -525,7 +498,7 @@ pub fn dataset_feature_dir(data: &Path, backend: &str) -> std::path::PathBuf {
 /// as a cache (computing backends). Training and evaluation open stage 1's features this
 /// way; the folder is not written into checkpoints (it belongs to this machine).
 pub fn open_for_dataset(
-    config: &hava_model::config::FeatureConfig,
+    config: &crate::config::FeatureConfig,
     data: &Path,
     cache_dir: Option<&Path>,
 ) -> Result<Box<dyn SpeechFeatures>> {

@@ -7,11 +7,14 @@
 //! weights real ([`transcribe`]), and dataset-wide precomputation ([`precompute`]).
 
 pub mod backends;
+mod config;
 pub mod ct2;
 mod error;
 mod fsutil;
+mod manifest;
 pub mod precompute;
 pub mod setup;
+mod speech;
 pub mod transcribe;
 pub mod whisper;
 pub mod windows;
@@ -20,5 +23,6 @@ pub use backends::{
     SpeechFeatures, dataset_feature_dir, default_dim, open_backend, open_for_dataset,
     open_from_config,
 };
+pub use config::FeatureConfig;
 pub use error::{Error, Result};
 pub use windows::{FeatureWindows, mesh_windows};

@@ -5,66 +5,11 @@
 
 use std::path::{Path, PathBuf};
 
-use serde::{Deserialize, Serialize};
+use hava_progress::Progress;
 
-use crate::backends::SpeechFeatures;
 use crate::error::{Error, Result};
-
-/// Name of the manifest in a feature folder.
-pub const MANIFEST_FILE: &str = "features.json";
-
-/// What produced the arrays of a feature folder.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct FeatureManifest {
-    pub backend: String,
-    pub dim: usize,
-    pub fps: f64,
-    pub settings: serde_json::Value,
-}
-
-impl FeatureManifest {
-    /// The manifest `features` would write.
-    pub fn of(features: &dyn SpeechFeatures) -> Self {
-        Self {
-            backend: features.backend().into(),
-            dim: features.dim(),
-            fps: features.fps(),
-            settings: features.settings(),
-        }
-    }
-
-    /// Reads a `features.json`.
-    pub fn read(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| Error::io(path, "cannot read feature manifest", e))?;
-        serde_json::from_str(&text).map_err(|e| Error::FeatureFile {
-            path: path.to_path_buf(),
-            message: format!("not a feature manifest: {e}"),
-        })
-    }
-
-    /// Errors unless the folder's features are what `features` computes.
-    pub fn check_matches(&self, features: &dyn SpeechFeatures, path: &Path) -> Result<()> {
-        let want = Self::of(features);
-        if *self != want {
-            return Err(Error::FeatureFile {
-                path: path.to_path_buf(),
-                message: format!(
-                    "features here were made by backend '{}' (dim {}, {} fps, settings {}), the config asks for '{}' (dim {}, {} fps, settings {}): re-run `hava features` into another folder",
-                    self.backend,
-                    self.dim,
-                    self.fps,
-                    self.settings,
-                    want.backend,
-                    want.dim,
-                    want.fps,
-                    want.settings
-                ),
-            });
-        }
-        Ok(())
-    }
-}
+pub use crate::manifest::{FeatureManifest, MANIFEST_FILE};
+use crate::speech::{SAMPLE_RATE, SpeechFeatures};
 
 /// Where one sequence's audio comes from.
 #[derive(Debug, Clone)]
@@ -79,16 +24,14 @@ impl AudioSource {
     /// Mono samples at 16 kHz.
     pub fn samples_16k(&self) -> Result<Vec<f32>> {
         match self {
-            AudioSource::File(path) => {
-                Ok(hava_audio::load_mono(path, Some(crate::backends::SAMPLE_RATE))?.samples)
-            }
+            AudioSource::File(path) => Ok(hava_audio::load_mono(path, Some(SAMPLE_RATE))?.samples),
             AudioSource::Samples {
                 samples,
                 sample_rate,
             } => Ok(hava_audio::resample::resample(
                 samples,
                 *sample_rate,
-                crate::backends::SAMPLE_RATE,
+                SAMPLE_RATE,
             )?),
         }
     }
@@ -102,18 +45,6 @@ pub struct FeatureJob {
     pub audio: AudioSource,
 }
 
-/// Progress report after each sequence.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Progress<'a> {
-    pub done: usize,
-    pub total: usize,
-    pub name: &'a str,
-    /// Whether this one was already there.
-    pub skipped: bool,
-    /// Seconds of audio this sequence had (0 when skipped).
-    pub audio_seconds: f64,
-}
-
 /// Totals of a run.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct PrecomputeSummary {
@@ -123,12 +54,13 @@ pub struct PrecomputeSummary {
     pub compute_seconds: f64,
 }
 
-/// Computes `features` for every job into `out`, calling `progress` after each.
+/// Computes `features` for every job into `out`, reporting a step after each (the item
+/// names the sequence and says whether it was already there or how much audio it had).
 pub fn precompute(
     features: &dyn SpeechFeatures,
     jobs: &[FeatureJob],
     out: &Path,
-    progress: &mut dyn FnMut(Progress),
+    progress: &dyn Progress,
 ) -> Result<PrecomputeSummary> {
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, "cannot create feature folder", e))?;
     let manifest_path = out.join(MANIFEST_FILE);
@@ -153,12 +85,12 @@ pub fn precompute(
     let start = std::time::Instant::now();
     for (i, job) in jobs.iter().enumerate() {
         let path = out.join(format!("{}.npy", job.name));
-        let (skipped, audio_seconds) = if path.is_file() {
+        let item = if path.is_file() {
             summary.skipped += 1;
-            (true, 0.0)
+            format!("{} (already there)", job.name)
         } else {
             let samples = job.audio.samples_16k()?;
-            let seconds = samples.len() as f64 / f64::from(crate::backends::SAMPLE_RATE);
+            let seconds = samples.len() as f64 / f64::from(SAMPLE_RATE);
             let values = features.extract(&samples).map_err(|e| match &job.audio {
                 AudioSource::File(p) => Error::Input(format!("{}: {e}", p.display())),
                 AudioSource::Samples { .. } => Error::Input(format!("sequence {}: {e}", job.name)),
@@ -166,15 +98,9 @@ pub fn precompute(
             hava_io::npy::write_f32(&path, &[values.frames(), values.dim()], values.as_slice())?;
             summary.computed += 1;
             summary.audio_seconds += seconds;
-            (false, seconds)
+            format!("{} ({seconds:.1} s of audio)", job.name)
         };
-        progress(Progress {
-            done: i + 1,
-            total: jobs.len(),
-            name: &job.name,
-            skipped,
-            audio_seconds,
-        });
+        progress.step(i as u64 + 1, jobs.len() as u64, &item);
     }
     summary.compute_seconds = start.elapsed().as_secs_f64();
     Ok(summary)

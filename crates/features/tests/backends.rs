@@ -61,7 +61,7 @@ fn config_errors_name_the_problem() {
     assert!(err("whisper-base", 29, "").contains("gives 512"));
     assert!(err("whisper-base", 512, "overlap_frames = 1000").contains("overlap_frames"));
     // The model crate's default section (DeepSpeech logits) needs the folder of logits.
-    let default = hava_model::config::FeatureConfig::default();
+    let default = hava_features::FeatureConfig::default();
     assert!(
         open_from_config(&default, None)
             .err()
@@ -164,11 +164,13 @@ fn precomputed_folder_is_written_resumed_and_consumed() {
             },
         },
     ];
-    let mut seen = Vec::new();
-    let summary = precompute(features.as_ref(), &jobs, out.path(), &mut |p| {
-        seen.push((p.done, p.skipped))
-    })
-    .unwrap();
+    let recorder = hava_progress::Recorder::new();
+    let summary = precompute(features.as_ref(), &jobs, out.path(), &recorder).unwrap();
+    let seen: Vec<(u64, bool)> = recorder
+        .steps()
+        .into_iter()
+        .map(|(done, _, item)| (done, item.ends_with("(already there)")))
+        .collect();
     assert_eq!((summary.computed, summary.skipped), (2, 0));
     assert_eq!(seen, [(1, false), (2, false)]);
     let a = hava_io::NpyArray::read(out.path().join("a.npy")).unwrap();
@@ -189,7 +191,7 @@ fn precomputed_folder_is_written_resumed_and_consumed() {
     assert!(out.path().join(MANIFEST_FILE).is_file());
 
     // Second run: nothing recomputed.
-    let summary = precompute(features.as_ref(), &jobs, out.path(), &mut |_| {}).unwrap();
+    let summary = precompute(features.as_ref(), &jobs, out.path(), &()).unwrap();
     assert_eq!((summary.computed, summary.skipped), (0, 2));
 
     // Training reads them through `features_dir` without touching the audio.
@@ -223,13 +225,13 @@ fn precomputed_folder_is_written_resumed_and_consumed() {
         "{err}"
     );
     let forty = open_backend("log-mel", 40, &table("n_mels = 40"), None).unwrap();
-    assert!(precompute(forty.as_ref(), &jobs, out.path(), &mut |_| {}).is_err());
+    assert!(precompute(forty.as_ref(), &jobs, out.path(), &()).is_err());
     // Names that would escape the folder or collide are refused before any work.
     let bad = vec![FeatureJob {
         name: "../x".into(),
         audio: jobs[0].audio.clone(),
     }];
-    assert!(precompute(features.as_ref(), &bad, out.path(), &mut |_| {}).is_err());
+    assert!(precompute(features.as_ref(), &bad, out.path(), &()).is_err());
 }
 
 #[test]
@@ -241,7 +243,7 @@ fn precompute_reports_unreadable_audio_with_its_path() {
         name: "x".into(),
         audio: AudioSource::File(missing),
     }];
-    let err = precompute(features.as_ref(), &jobs, out.path(), &mut |_| {})
+    let err = precompute(features.as_ref(), &jobs, out.path(), &())
         .unwrap_err()
         .to_string();
     assert!(err.contains("/nonexistent/speech.wav"), "{err}");

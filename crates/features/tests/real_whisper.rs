@@ -31,15 +31,7 @@ fn model() -> Option<&'static WhisperModel> {
 }
 
 fn asset(name: &str) -> Option<PathBuf> {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/assets/speech")
-        .join(name);
-    if path.is_file() {
-        Some(path)
-    } else {
-        eprintln!("SKIPPED: {} not found", path.display());
-        None
-    }
+    hava_testkit::shared_asset_or_skip(&format!("speech/{name}"), "speech asset")
 }
 
 fn load_16k(path: &Path) -> Vec<f32> {
@@ -208,7 +200,7 @@ fn whisper_features_precompute_into_npy() {
         name: "voca_test".into(),
         audio: hava_features::precompute::AudioSource::File(path.clone()),
     }];
-    hava_features::precompute::precompute(&backend, &jobs, out.path(), &mut |_| {}).unwrap();
+    hava_features::precompute::precompute(&backend, &jobs, out.path(), &()).unwrap();
     let array = hava_io::NpyArray::read(out.path().join("voca_test.npy")).unwrap();
     let samples = load_16k(&path);
     assert_eq!(array.shape(), [samples.len().div_ceil(320), 512]);

@@ -426,7 +426,7 @@ fn pose_import(data: &[u8]) {
 
 fn rig(data: &[u8]) {
     let path = as_file("rig.toml", data);
-    checked(hava_synth::rig::Rig::load(&path), &path, |rig| {
+    checked(hava_rig::Rig::load(&path), &path, |rig| {
         let template = &default_face().vertices;
         checked(rig.resolve_with_regions(template, None), &path, |_| ());
     });

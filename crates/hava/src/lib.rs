@@ -5,7 +5,8 @@
 //! (stage 1 face motion, stage 2 head pose) -> [`pose`] (applied to the mesh) -> export.
 //! [`mesh`] holds the face mesh and its topology; [`io`] reads and writes the Python data
 //! files (npy, npz, pickle) that datasets ship in; [`data`] opens whole datasets and
-//! [`synth`] makes synthetic ones; [`features`] turns speech into what stage 1 reads;
+//! [`synth`] makes synthetic ones through a [`rig`] (how a topology's mouth, eyes and
+//! brows move); [`features`] turns speech into what stage 1 reads;
 //! [`engine`] is the fast CPU inference path; [`export`] and [`render`] write what
 //! people open; [`train`] fits the networks and [`eval`] measures them; [`augment`]
 //! attaches head pose tracks from 2D trackers to a dataset; [`experiment`] runs the
@@ -30,6 +31,7 @@ pub use hava_model as model;
 pub use hava_pose as pose;
 pub use hava_progress as progress;
 pub use hava_render as render;
+pub use hava_rig as rig;
 pub use hava_rng as rng;
 pub use hava_synth as synth;
 pub use hava_track as track;

@@ -10,6 +10,7 @@ mod error;
 pub mod npy;
 pub mod npz;
 pub mod pickle;
+mod pickle_opcodes;
 pub mod pickle_writer;
 
 pub use error::{Error, Result, one_line};

@@ -17,6 +17,7 @@ use std::sync::Arc;
 
 use crate::error::{Error, Result};
 use crate::npy::{ArrayData, ByteOrder, DType, NpyArray};
+use crate::pickle_opcodes::*;
 
 /// Deepest nesting of containers accepted (guards the recursion that builds values).
 const MAX_DEPTH: usize = 512;
@@ -437,295 +438,339 @@ impl<'a> Machine<'a> {
             let op = self
                 .take(1)
                 .map_err(|_| self.error("pickle ends without STOP (truncated?)"))?[0];
-            match op {
-                // Protocol framing and control.
-                0x80 => {
-                    let version = self.u8()?;
-                    if version > 5 {
-                        return Err(self.error(format!("unsupported pickle protocol {version}")));
-                    }
-                }
-                0x95 => {
-                    // FRAME: only a read-ahead hint; the ops inside follow inline.
-                    self.u64()?;
-                }
-                b'.' => {
-                    let root = self.pop()?;
-                    return Ok(root);
-                }
-                b'(' => self.marks.push(self.stack.len()),
-                b'0' => {
-                    if self.marks.last() == Some(&self.stack.len()) {
-                        self.marks.pop();
-                    } else {
-                        self.pop()?;
-                    }
-                }
-                b'1' => {
-                    self.pop_mark()?;
-                }
-                b'2' => {
-                    let id = self.top()?;
-                    self.stack.push(id);
-                }
-                // Memo.
-                b'p' => {
-                    let index = self.text_index()?;
-                    self.memo_put(index)?;
-                }
-                b'q' => {
-                    let index = self.u8()? as u64;
-                    self.memo_put(index)?;
-                }
-                b'r' => {
-                    let index = self.u32()? as u64;
-                    self.memo_put(index)?;
-                }
-                0x94 => {
-                    let index = self.memo.len() as u64;
-                    self.memo_put(index)?;
-                }
-                b'g' => {
-                    let index = self.text_index()?;
-                    self.memo_get(index)?;
-                }
-                b'h' => {
-                    let index = self.u8()? as u64;
-                    self.memo_get(index)?;
-                }
-                b'j' => {
-                    let index = self.u32()? as u64;
-                    self.memo_get(index)?;
-                }
-                // Constants and numbers.
-                b'N' => self.push(Obj::None),
-                0x88 => self.push(Obj::Bool(true)),
-                0x89 => self.push(Obj::Bool(false)),
-                b'I' => {
-                    let line = self.line_str()?;
-                    let obj = match line {
-                        "00" => Obj::Bool(false),
-                        "01" => Obj::Bool(true),
-                        _ => Obj::Int(self.parse_int_text(line)?),
-                    };
-                    self.push(obj);
-                }
-                b'L' => {
-                    let line = self.line_str()?;
-                    let value = self.parse_int_text(line.strip_suffix('L').unwrap_or(line))?;
-                    self.push(Obj::Int(value));
-                }
-                b'J' => {
-                    let v = i32::from_le_bytes(self.take(4)?.try_into().unwrap());
-                    self.push(Obj::Int(v as i64));
-                }
-                b'K' => {
-                    let v = self.u8()?;
-                    self.push(Obj::Int(v as i64));
-                }
-                b'M' => {
-                    let v = self.u16()?;
-                    self.push(Obj::Int(v as i64));
-                }
-                0x8a => {
-                    let n = self.u8()? as usize;
-                    let bytes = self.take(n)?;
-                    let value = self.long_bytes(bytes)?;
-                    self.push(Obj::Int(value));
-                }
-                0x8b => {
-                    let n = i32::from_le_bytes(self.take(4)?.try_into().unwrap());
-                    let n = usize::try_from(n)
-                        .map_err(|_| self.error("LONG4 with a negative length"))?;
-                    let bytes = self.take(n)?;
-                    let value = self.long_bytes(bytes)?;
-                    self.push(Obj::Int(value));
-                }
-                b'F' => {
-                    let line = self.line_str()?;
-                    let value: f64 = line
-                        .trim()
-                        .parse()
-                        .map_err(|_| self.error(format!("bad float {line:?}")))?;
-                    self.push(Obj::Float(value));
-                }
-                b'G' => {
-                    let v = f64::from_be_bytes(self.take(8)?.try_into().unwrap());
-                    self.push(Obj::Float(v));
-                }
-                // Strings and bytes.
-                b'S' => {
-                    let line = self.line()?;
-                    let bytes = self.python2_string_literal(line)?;
-                    self.push(Obj::Py2Str(bytes));
-                }
-                b'T' => {
-                    let n = self.u32()? as usize;
-                    let bytes = self.take(n)?.to_vec();
-                    self.push(Obj::Py2Str(bytes));
-                }
-                b'U' => {
-                    let n = self.u8()? as usize;
-                    let bytes = self.take(n)?.to_vec();
-                    self.push(Obj::Py2Str(bytes));
-                }
-                b'V' => {
-                    let line = self.line()?;
-                    let text = self.raw_unicode_escape(line)?;
-                    self.push(Obj::Str(text));
-                }
-                b'X' => {
-                    let n = self.u32()? as usize;
-                    self.push_utf8(n)?;
-                }
-                0x8c => {
-                    let n = self.u8()? as usize;
-                    self.push_utf8(n)?;
-                }
-                0x8d => {
-                    let n = self.len_u64()?;
-                    self.push_utf8(n)?;
-                }
-                b'C' => {
-                    let n = self.u8()? as usize;
-                    let bytes = self.take(n)?.to_vec();
-                    self.push(Obj::Bytes(bytes));
-                }
-                b'B' => {
-                    let n = self.u32()? as usize;
-                    let bytes = self.take(n)?.to_vec();
-                    self.push(Obj::Bytes(bytes));
-                }
-                0x8e | 0x96 => {
-                    // BINBYTES8, BYTEARRAY8 (protocol 5 in-band buffers).
-                    let n = self.len_u64()?;
-                    let bytes = self.take(n)?.to_vec();
-                    self.push(Obj::Bytes(bytes));
-                }
-                0x97 | 0x98 => {
-                    return Err(self.error(
-                        "out-of-band buffers (NEXT_BUFFER/READONLY_BUFFER) are not supported",
-                    ));
-                }
-                // Containers.
-                b']' => self.push(Obj::List(Vec::new())),
-                b'}' => self.push(Obj::Dict(DictObj::default())),
-                b')' => self.push(Obj::Tuple(Vec::new())),
-                0x8f => self.push(Obj::Set(Vec::new())),
-                b'l' => {
-                    let items = self.pop_mark()?;
-                    self.push(Obj::List(items));
-                }
-                b't' => {
-                    let items = self.pop_mark()?;
-                    self.push(Obj::Tuple(items));
-                }
-                0x85..=0x87 => {
-                    let n = (op - 0x84) as usize;
-                    let mut items = Vec::with_capacity(n);
-                    for _ in 0..n {
-                        items.push(self.pop()?);
-                    }
-                    items.reverse();
-                    self.push(Obj::Tuple(items));
-                }
-                0x91 => {
-                    let items = self.pop_mark()?;
-                    self.push(Obj::Set(items));
-                }
-                b'd' => {
-                    let items = self.pop_mark()?;
-                    let dict = self.alloc(Obj::Dict(DictObj::default()));
-                    self.set_items(dict, &items)?;
-                    self.stack.push(dict);
-                }
-                b'a' => {
-                    let item = self.pop()?;
-                    let list = self.top()?;
-                    self.append(list, &[item])?;
-                }
-                b'e' => {
-                    let items = self.pop_mark()?;
-                    let list = self.top()?;
-                    self.append(list, &items)?;
-                }
-                0x90 => {
-                    let items = self.pop_mark()?;
-                    let set = self.top()?;
-                    match &mut self.objects[set] {
-                        Obj::Set(v) => v.extend(items),
-                        _ => return Err(self.error("ADDITEMS on something that is not a set")),
-                    }
-                }
-                b's' => {
-                    let value = self.pop()?;
-                    let key = self.pop()?;
-                    let dict = self.top()?;
-                    self.set_items(dict, &[key, value])?;
-                }
-                b'u' => {
-                    let items = self.pop_mark()?;
-                    let dict = self.top()?;
-                    self.set_items(dict, &items)?;
-                }
-                // Globals and calls: only the whitelist, rebuilt here, never executed.
-                b'c' => {
-                    let module = self.line_str()?;
-                    let name = self.line_str()?;
-                    let callable = self.global(module, name)?;
-                    self.push(Obj::Callable(callable));
-                }
-                0x93 => {
-                    let name = self.pop()?;
-                    let module = self.pop()?;
-                    let (Some(module), Some(name)) = (self.text(module), self.text(name)) else {
-                        return Err(self.error("STACK_GLOBAL needs two strings"));
-                    };
-                    let callable = self.global(&module, &name)?;
-                    self.push(Obj::Callable(callable));
-                }
-                b'R' => {
-                    let args = self.pop()?;
-                    let callable = self.pop()?;
-                    let result = self.call(callable, args)?;
-                    self.push(result);
-                }
-                0x81 => {
-                    let args = self.pop()?;
-                    let class = self.pop()?;
-                    let result = self.call(class, args)?;
-                    self.push(result);
-                }
-                0x92 => {
-                    let kwargs = self.pop()?;
-                    let args = self.pop()?;
-                    let class = self.pop()?;
-                    if !matches!(&self.objects[kwargs], Obj::Dict(d) if d.items.is_empty()) {
-                        return Err(self.error("NEWOBJ_EX with keyword arguments is not supported"));
-                    }
-                    let result = self.call(class, args)?;
-                    self.push(result);
-                }
-                b'b' => {
-                    let state = self.pop()?;
-                    let target = self.top()?;
-                    self.build(target, state)?;
-                }
-                b'i' | b'o' => {
-                    return Err(
-                        self.error("INST/OBJ (instantiating arbitrary classes) is not allowed")
-                    );
-                }
-                b'P' | b'Q' => {
-                    return Err(self.error("persistent ids are not supported"));
-                }
-                0x82..=0x84 => {
-                    return Err(self.error("extension registry codes (EXT1/2/4) are not supported"));
-                }
-                other => {
-                    return Err(self.error(format!("unknown opcode 0x{other:02x}")));
+            if op == STOP {
+                return self.pop();
+            }
+            // Each group handles its own opcodes and says whether `op` was one of them.
+            let handled = self.control_op(op)?
+                || self.memo_op(op)?
+                || self.number_op(op)?
+                || self.string_op(op)?
+                || self.container_op(op)?
+                || self.call_op(op)?;
+            if !handled {
+                return Err(self.refusal(op));
+            }
+        }
+    }
+
+    /// Protocol framing and stack control (STOP is handled by [`Machine::run`]).
+    fn control_op(&mut self, op: u8) -> Result<bool> {
+        match op {
+            PROTO => {
+                let version = self.u8()?;
+                if version > 5 {
+                    return Err(self.error(format!("unsupported pickle protocol {version}")));
                 }
             }
+            FRAME => {
+                // Only a read-ahead hint; the ops inside follow inline.
+                self.u64()?;
+            }
+            MARK => self.marks.push(self.stack.len()),
+            POP => {
+                if self.marks.last() == Some(&self.stack.len()) {
+                    self.marks.pop();
+                } else {
+                    self.pop()?;
+                }
+            }
+            POP_MARK => {
+                self.pop_mark()?;
+            }
+            DUP => {
+                let id = self.top()?;
+                self.stack.push(id);
+            }
+            _ => return Ok(false),
+        }
+        Ok(true)
+    }
+
+    fn memo_op(&mut self, op: u8) -> Result<bool> {
+        match op {
+            PUT => {
+                let index = self.text_index()?;
+                self.memo_put(index)?;
+            }
+            BINPUT => {
+                let index = self.u8()? as u64;
+                self.memo_put(index)?;
+            }
+            LONG_BINPUT => {
+                let index = self.u32()? as u64;
+                self.memo_put(index)?;
+            }
+            MEMOIZE => {
+                let index = self.memo.len() as u64;
+                self.memo_put(index)?;
+            }
+            GET => {
+                let index = self.text_index()?;
+                self.memo_get(index)?;
+            }
+            BINGET => {
+                let index = self.u8()? as u64;
+                self.memo_get(index)?;
+            }
+            LONG_BINGET => {
+                let index = self.u32()? as u64;
+                self.memo_get(index)?;
+            }
+            _ => return Ok(false),
+        }
+        Ok(true)
+    }
+
+    /// None, booleans, integers and floats.
+    fn number_op(&mut self, op: u8) -> Result<bool> {
+        match op {
+            NONE => self.push(Obj::None),
+            NEWTRUE => self.push(Obj::Bool(true)),
+            NEWFALSE => self.push(Obj::Bool(false)),
+            INT => {
+                let line = self.line_str()?;
+                let obj = match line {
+                    "00" => Obj::Bool(false),
+                    "01" => Obj::Bool(true),
+                    _ => Obj::Int(self.parse_int_text(line)?),
+                };
+                self.push(obj);
+            }
+            LONG => {
+                let line = self.line_str()?;
+                let value = self.parse_int_text(line.strip_suffix('L').unwrap_or(line))?;
+                self.push(Obj::Int(value));
+            }
+            BININT => {
+                let v = i32::from_le_bytes(self.take(4)?.try_into().unwrap());
+                self.push(Obj::Int(v as i64));
+            }
+            BININT1 => {
+                let v = self.u8()?;
+                self.push(Obj::Int(v as i64));
+            }
+            BININT2 => {
+                let v = self.u16()?;
+                self.push(Obj::Int(v as i64));
+            }
+            LONG1 => {
+                let n = self.u8()? as usize;
+                let bytes = self.take(n)?;
+                let value = self.long_bytes(bytes)?;
+                self.push(Obj::Int(value));
+            }
+            LONG4 => {
+                let n = i32::from_le_bytes(self.take(4)?.try_into().unwrap());
+                let n =
+                    usize::try_from(n).map_err(|_| self.error("LONG4 with a negative length"))?;
+                let bytes = self.take(n)?;
+                let value = self.long_bytes(bytes)?;
+                self.push(Obj::Int(value));
+            }
+            FLOAT => {
+                let line = self.line_str()?;
+                let value: f64 = line
+                    .trim()
+                    .parse()
+                    .map_err(|_| self.error(format!("bad float {line:?}")))?;
+                self.push(Obj::Float(value));
+            }
+            BINFLOAT => {
+                let v = f64::from_be_bytes(self.take(8)?.try_into().unwrap());
+                self.push(Obj::Float(v));
+            }
+            _ => return Ok(false),
+        }
+        Ok(true)
+    }
+
+    /// Python 2 strings, unicode strings and bytes.
+    fn string_op(&mut self, op: u8) -> Result<bool> {
+        match op {
+            STRING => {
+                let line = self.line()?;
+                let bytes = self.python2_string_literal(line)?;
+                self.push(Obj::Py2Str(bytes));
+            }
+            BINSTRING => {
+                let n = self.u32()? as usize;
+                let bytes = self.take(n)?.to_vec();
+                self.push(Obj::Py2Str(bytes));
+            }
+            SHORT_BINSTRING => {
+                let n = self.u8()? as usize;
+                let bytes = self.take(n)?.to_vec();
+                self.push(Obj::Py2Str(bytes));
+            }
+            UNICODE => {
+                let line = self.line()?;
+                let text = self.raw_unicode_escape(line)?;
+                self.push(Obj::Str(text));
+            }
+            BINUNICODE => {
+                let n = self.u32()? as usize;
+                self.push_utf8(n)?;
+            }
+            SHORT_BINUNICODE => {
+                let n = self.u8()? as usize;
+                self.push_utf8(n)?;
+            }
+            BINUNICODE8 => {
+                let n = self.len_u64()?;
+                self.push_utf8(n)?;
+            }
+            SHORT_BINBYTES => {
+                let n = self.u8()? as usize;
+                let bytes = self.take(n)?.to_vec();
+                self.push(Obj::Bytes(bytes));
+            }
+            BINBYTES => {
+                let n = self.u32()? as usize;
+                let bytes = self.take(n)?.to_vec();
+                self.push(Obj::Bytes(bytes));
+            }
+            // Protocol 5 in-band buffers.
+            BINBYTES8 | BYTEARRAY8 => {
+                let n = self.len_u64()?;
+                let bytes = self.take(n)?.to_vec();
+                self.push(Obj::Bytes(bytes));
+            }
+            _ => return Ok(false),
+        }
+        Ok(true)
+    }
+
+    /// Building lists, tuples, sets and dicts.
+    fn container_op(&mut self, op: u8) -> Result<bool> {
+        match op {
+            EMPTY_LIST => self.push(Obj::List(Vec::new())),
+            EMPTY_DICT => self.push(Obj::Dict(DictObj::default())),
+            EMPTY_TUPLE => self.push(Obj::Tuple(Vec::new())),
+            EMPTY_SET => self.push(Obj::Set(Vec::new())),
+            LIST => {
+                let items = self.pop_mark()?;
+                self.push(Obj::List(items));
+            }
+            TUPLE => {
+                let items = self.pop_mark()?;
+                self.push(Obj::Tuple(items));
+            }
+            TUPLE1..=TUPLE3 => {
+                let n = (op - TUPLE1 + 1) as usize;
+                let mut items = Vec::with_capacity(n);
+                for _ in 0..n {
+                    items.push(self.pop()?);
+                }
+                items.reverse();
+                self.push(Obj::Tuple(items));
+            }
+            FROZENSET => {
+                let items = self.pop_mark()?;
+                self.push(Obj::Set(items));
+            }
+            DICT => {
+                let items = self.pop_mark()?;
+                let dict = self.alloc(Obj::Dict(DictObj::default()));
+                self.set_items(dict, &items)?;
+                self.stack.push(dict);
+            }
+            APPEND => {
+                let item = self.pop()?;
+                let list = self.top()?;
+                self.append(list, &[item])?;
+            }
+            APPENDS => {
+                let items = self.pop_mark()?;
+                let list = self.top()?;
+                self.append(list, &items)?;
+            }
+            ADDITEMS => {
+                let items = self.pop_mark()?;
+                let set = self.top()?;
+                match &mut self.objects[set] {
+                    Obj::Set(v) => v.extend(items),
+                    _ => return Err(self.error("ADDITEMS on something that is not a set")),
+                }
+            }
+            SETITEM => {
+                let value = self.pop()?;
+                let key = self.pop()?;
+                let dict = self.top()?;
+                self.set_items(dict, &[key, value])?;
+            }
+            SETITEMS => {
+                let items = self.pop_mark()?;
+                let dict = self.top()?;
+                self.set_items(dict, &items)?;
+            }
+            _ => return Ok(false),
+        }
+        Ok(true)
+    }
+
+    /// Globals and calls: only the whitelist, rebuilt here, never executed.
+    fn call_op(&mut self, op: u8) -> Result<bool> {
+        match op {
+            GLOBAL => {
+                let module = self.line_str()?;
+                let name = self.line_str()?;
+                let callable = self.global(module, name)?;
+                self.push(Obj::Callable(callable));
+            }
+            STACK_GLOBAL => {
+                let name = self.pop()?;
+                let module = self.pop()?;
+                let (Some(module), Some(name)) = (self.text(module), self.text(name)) else {
+                    return Err(self.error("STACK_GLOBAL needs two strings"));
+                };
+                let callable = self.global(&module, &name)?;
+                self.push(Obj::Callable(callable));
+            }
+            REDUCE => {
+                let args = self.pop()?;
+                let callable = self.pop()?;
+                let result = self.call(callable, args)?;
+                self.push(result);
+            }
+            NEWOBJ => {
+                let args = self.pop()?;
+                let class = self.pop()?;
+                let result = self.call(class, args)?;
+                self.push(result);
+            }
+            NEWOBJ_EX => {
+                let kwargs = self.pop()?;
+                let args = self.pop()?;
+                let class = self.pop()?;
+                if !matches!(&self.objects[kwargs], Obj::Dict(d) if d.items.is_empty()) {
+                    return Err(self.error("NEWOBJ_EX with keyword arguments is not supported"));
+                }
+                let result = self.call(class, args)?;
+                self.push(result);
+            }
+            BUILD => {
+                let state = self.pop()?;
+                let target = self.top()?;
+                self.build(target, state)?;
+            }
+            _ => return Ok(false),
+        }
+        Ok(true)
+    }
+
+    /// Why an opcode no group handles is refused.
+    fn refusal(&self, op: u8) -> Error {
+        match op {
+            NEXT_BUFFER | READONLY_BUFFER => {
+                self.error("out-of-band buffers (NEXT_BUFFER/READONLY_BUFFER) are not supported")
+            }
+            INST | OBJ => self.error("INST/OBJ (instantiating arbitrary classes) is not allowed"),
+            PERSID | BINPERSID => self.error("persistent ids are not supported"),
+            EXT1 | EXT2 | EXT4 => {
+                self.error("extension registry codes (EXT1/2/4) are not supported")
+            }
+            other => self.error(format!("unknown opcode 0x{other:02x}")),
         }
     }
 

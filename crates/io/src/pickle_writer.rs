@@ -18,32 +18,11 @@ use crate::atomic::write_file;
 use crate::error::{Error, Result};
 use crate::npy::{ArrayData, DType, NpyArray};
 use crate::pickle::PyValue;
-
-// Pickle opcodes used here (names as in CPython's pickle.py).
-const PROTO: u8 = 0x80;
-const STOP: u8 = b'.';
-const NONE: u8 = b'N';
-const NEWTRUE: u8 = 0x88;
-const NEWFALSE: u8 = 0x89;
-const BININT: u8 = b'J';
-const BININT1: u8 = b'K';
-const BININT2: u8 = b'M';
-const LONG1: u8 = 0x8a;
-const BINFLOAT: u8 = b'G';
-const BINUNICODE: u8 = b'X';
-const EMPTY_DICT: u8 = b'}';
-const EMPTY_LIST: u8 = b']';
-const EMPTY_TUPLE: u8 = b')';
-const MARK: u8 = b'(';
-const SETITEMS: u8 = b'u';
-const APPENDS: u8 = b'e';
-const TUPLE: u8 = b't';
-const TUPLE1: u8 = 0x85;
-const TUPLE2: u8 = 0x86;
-const TUPLE3: u8 = 0x87;
-const GLOBAL: u8 = b'c';
-const REDUCE: u8 = b'R';
-const BUILD: u8 = b'b';
+use crate::pickle_opcodes::{
+    APPENDS, BINFLOAT, BININT, BININT1, BININT2, BINUNICODE, BUILD, EMPTY_DICT, EMPTY_LIST,
+    EMPTY_TUPLE, GLOBAL, LONG1, MARK, NEWFALSE, NEWTRUE, NONE, PROTO, REDUCE, SETITEMS, STOP,
+    TUPLE, TUPLE1, TUPLE2, TUPLE3,
+};
 
 /// Python batches SETITEMS / APPENDS in groups of this many; readers don't care, but the
 /// stack stays small.

@@ -206,12 +206,10 @@ fn every_truncation_of_a_valid_pickle_is_an_error_not_a_panic() {
 /// FLAME's real region masks (a Python 2 protocol-0 pickle), if the asset is present.
 #[test]
 fn reads_real_flame_masks() {
-    let path =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/assets/flame/FLAME_masks.pkl");
-    if !path.exists() {
-        eprintln!("SKIPPED: {} not found", path.display());
+    let Some(path) = hava_testkit::shared_asset_or_skip("flame/FLAME_masks.pkl", "FLAME masks")
+    else {
         return;
-    }
+    };
     let masks = pickle::read(&path).unwrap();
     // Sizes as listed in shared/assets/README.md.
     let expected = [

@@ -5,9 +5,11 @@
 use crate::error::{MeshError, Result};
 
 /// Neighbour lists in compressed sparse row form: the neighbours of vertex `v` are
-/// `indices[offsets[v]..offsets[v + 1]]`, sorted ascending, without duplicates or `v`
-/// itself. Each undirected edge appears once in each direction, so the structure is
-/// symmetric and `indices.len() == 2 * number of edges`.
+/// `indices[offsets[v]..offsets[v + 1]]`. Built from faces or edges, each row is sorted
+/// ascending, without duplicates or `v` itself, and each undirected edge appears once in
+/// each direction, so the structure is symmetric and `indices.len() == 2 * number of
+/// edges`. [`Csr::from_parts`] takes any well-formed lists as they are (hava-engine's
+/// kernels run on a checkpoint's lists and on their transpose).
 #[derive(Debug, Clone, PartialEq, Eq, Default)]
 pub struct Csr {
     /// `num_vertices + 1` entries, starting at 0, non-decreasing.
@@ -69,6 +71,44 @@ impl Csr {
         Ok(csr)
     }
 
+    /// Lists given as they are, after checking their shape: `offsets` has N + 1
+    /// non-decreasing entries from 0 to `indices.len()`, N >= 1, and every index is below
+    /// N. Rows need not be sorted or symmetric.
+    pub fn from_parts(offsets: Vec<u32>, indices: Vec<u32>) -> Result<Self> {
+        let Some(&first) = offsets.first() else {
+            return Err(MeshError::invalid(
+                "offsets is empty (needs vertex_count + 1 entries)",
+            ));
+        };
+        let n = offsets.len() - 1;
+        if n == 0 {
+            return Err(MeshError::invalid("the mesh has no vertices"));
+        }
+        if first != 0 {
+            return Err(MeshError::invalid(format!(
+                "offsets[0] = {first}, must be 0"
+            )));
+        }
+        if let Some(i) = offsets.windows(2).position(|w| w[1] < w[0]) {
+            return Err(MeshError::invalid(format!(
+                "offsets decrease at vertex {i}"
+            )));
+        }
+        if offsets[n] as usize != indices.len() {
+            return Err(MeshError::invalid(format!(
+                "offsets end at {} but there are {} indices",
+                offsets[n],
+                indices.len()
+            )));
+        }
+        if let Some(bad) = indices.iter().find(|&&j| j as usize >= n) {
+            return Err(MeshError::invalid(format!(
+                "neighbour index {bad} out of range for {n} vertices"
+            )));
+        }
+        Ok(Self { offsets, indices })
+    }
+
     pub fn num_vertices(&self) -> usize {
         self.offsets.len().saturating_sub(1)
     }
@@ -78,11 +118,15 @@ impl Csr {
         self.indices.len()
     }
 
+    // Inlined across crates: hava-engine's GraphConv kernels call `neighbours` per vertex.
+    #[inline]
     fn row_range(&self, v: usize) -> (usize, usize) {
         (self.offsets[v] as usize, self.offsets[v + 1] as usize)
     }
 
-    /// Sorted neighbours of vertex `v`. Panics if `v >= num_vertices()`.
+    /// Neighbours of vertex `v` (sorted, unless given unsorted to [`Csr::from_parts`]).
+    /// Panics if `v >= num_vertices()`.
+    #[inline]
     pub fn neighbours(&self, v: usize) -> &[u32] {
         let (start, end) = self.row_range(v);
         &self.indices[start..end]
@@ -99,8 +143,8 @@ impl Csr {
         self.offsets.windows(2).map(|w| w[1] - w[0]).collect()
     }
 
-    /// True if `u` lists `v` exactly when `v` lists `u` (always true for a `Csr` built here;
-    /// useful to check one read from elsewhere).
+    /// True if `u` lists `v` exactly when `v` lists `u` (always true for a `Csr` built from
+    /// faces or edges; useful to check one read from elsewhere). Needs sorted rows.
     pub fn is_symmetric(&self) -> bool {
         (0..self.num_vertices()).all(|u| {
             self.neighbours(u).iter().all(|&v| {
@@ -347,6 +391,24 @@ mod tests {
         let csr = Csr::from_faces(5, &[[0, 1, 2]]).unwrap();
         assert_eq!(csr.offsets, vec![0, 2, 4, 6, 6, 6]);
         assert!(csr.neighbours(4).is_empty());
+    }
+
+    #[test]
+    fn from_parts_keeps_well_formed_lists_and_names_what_is_wrong() {
+        let csr = Csr::from_parts(vec![0, 2, 3, 3], vec![2, 1, 0]).unwrap();
+        assert_eq!(csr.neighbours(0), &[2, 1]);
+        assert!(csr.neighbours(2).is_empty());
+        for (offsets, indices, says) in [
+            (vec![], vec![], "offsets is empty"),
+            (vec![0], vec![], "no vertices"),
+            (vec![1, 1, 2], vec![0], "offsets[0] = 1"),
+            (vec![0, 2, 1], vec![1], "decrease at vertex 1"),
+            (vec![0, 1, 2], vec![1], "end at 2 but there are 1"),
+            (vec![0, 1, 2], vec![1, 5], "index 5 out of range for 2"),
+        ] {
+            let err = Csr::from_parts(offsets, indices).unwrap_err();
+            assert!(err.to_string().contains(says), "{err}");
+        }
     }
 
     #[test]

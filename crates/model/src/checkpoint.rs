@@ -26,8 +26,8 @@ use safetensors::SafeTensors;
 
 use crate::config::ModelConfig;
 use crate::error::{ModelError, Result};
+use crate::face_network::Stage1;
 use crate::psm::Psm;
-use crate::stage1::Stage1;
 
 /// Format tag written to and required from every checkpoint.
 pub const FORMAT: &str = "hava-model/1";

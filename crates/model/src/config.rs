@@ -1,9 +1,9 @@
 //! The model configuration: every width, option and training default of both stages in
-//! one TOML document (`configs/default.toml` is the documented default). Unknown keys are
-//! rejected and nonsense values are reported with the key that holds them.
+//! one TOML document (`configs/paper.toml`, the paper's, is the documented default).
+//! Unknown keys are rejected and nonsense values are reported with the key that holds them.
 //!
 //! Missing keys take the defaults written here, which are the paper's values where it
-//! states them and DESIGN.md §2's suggested widths where it does not.
+//! states them and widths sized for a 2-core CPU where it does not (`configs/paper.toml`).
 
 use std::path::Path;
 
@@ -73,33 +73,8 @@ pub struct ModelConfig {
     pub train: TrainConfig,
 }
 
-/// The speech-content features stage 1 consumes: one window of `window` frames of `dim`
-/// values per mesh frame, centred on that frame.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct FeatureConfig {
-    /// Name of the feature extractor (e.g. "deepspeech", "whisper-base"). A checkpoint
-    /// only runs on features from the backend it was trained with.
-    pub backend: String,
-    /// Values per feature frame (DeepSpeech logits: 29; whisper-base encoder: 512).
-    pub dim: usize,
-    /// Frames per window (W), centred on the mesh frame.
-    pub window: usize,
-    /// Backend-specific settings (frame rate, model file, layer, ...), stored verbatim
-    /// in checkpoints so a mismatch can be reported.
-    pub settings: toml::Table,
-}
-
-impl Default for FeatureConfig {
-    fn default() -> Self {
-        Self {
-            backend: "deepspeech".into(),
-            dim: 29,
-            window: 16,
-            settings: toml::Table::new(),
-        }
-    }
-}
+/// The `[features]` section; defined in hava-features beside the backends it selects.
+pub use hava_features::FeatureConfig;
 
 /// Audio local module: convolutions over time, then an MLP whose last layer gives one
 /// `c_local` feature per vertex.
@@ -252,7 +227,7 @@ pub struct Stage1TrainConfig {
     /// The rig group `mouth_weight` applies to.
     pub mouth_group: String,
     /// Normalise the speech features per dimension by the training frames' mean and std
-    /// (stored as `input_norm.*` in the checkpoint; see `hava_model::stage1`).
+    /// (stored as `input_norm.*` in the checkpoint; see `hava_model::face_network`).
     pub normalise_input: bool,
     /// Learning-rate schedule over the run: `constant` (the paper) or `cosine` (from `lr`
     /// down to `lr * lr_final_ratio` at the last step).

@@ -38,6 +38,10 @@ pub enum ModelError {
     #[error("invalid input: {0}")]
     Input(String),
 
+    /// Saved optimiser state does not fit the variables it is loaded for.
+    #[error("invalid optimiser state: {0}")]
+    Optimiser(String),
+
     /// An error inside the tensor library.
     #[error("tensor error: {0}")]
     Candle(#[from] candle_core::Error),

@@ -1,86 +1,23 @@
-//! Fusion module (FsM): GraphConv layers over the mesh, then Linear -> 3 displacement.
+//! Fusion module (FsM): GraphConv layers ([`GraphConv`], pytorch3d's, in [`crate::graph`])
+//! over the mesh, then Linear -> 3 displacement.
 //!
-//! GraphConv is pytorch3d's: `y_i = w0(x_i) + sum_{j in N(i)} w1(x_j)` where `w0` and `w1`
-//! are Linear layers with biases (so the neighbour term carries `deg(i) * b1`). Layer 0
-//! maps the concatenated [local, global, mlm] feature to `hidden` and has no residual
-//! (its input and output widths differ); layers 1.. are `x + GraphConv(x)`. Every layer is
-//! followed by a LeakyReLU. The `lg-mlp` ablation drops `w1` and the neighbour term.
-//! Fresh weights: GraphConv as pytorch3d initialises it (normal, std 0.01, zero bias);
-//! `fsm.out` zero, so training starts from the static template.
+//! Layer 0 maps the concatenated [local, global, mlm] feature to `hidden` and has no
+//! residual (its input and output widths differ); layers 1.. are `x + GraphConv(x)`. Every
+//! layer is followed by a LeakyReLU. The `lg-mlp` ablation builds its layers without
+//! edges. Fresh weights: GraphConv as pytorch3d initialises it; `fsm.out` zero, so training
+//! starts from the static template.
 //! Weights: `fsm.gcn{k}.w0`, `fsm.gcn{k}.w1`, `fsm.out`.
 
-use candle_core::{Module, Tensor};
+use candle_core::Tensor;
 use candle_nn::{Init, Linear, VarBuilder};
 
 use crate::config::ModelConfig;
 use crate::error::Result;
+// FsM's layer lives beside the graph it convolves over (the fused op's trait names it
+// too); this path stays for the crates that name it here.
+pub use crate::graph::GraphConv;
 use crate::graph::NeighbourGraph;
-
-/// One pytorch3d-style graph convolution.
-#[derive(Debug, Clone)]
-pub struct GraphConv {
-    w0: Linear,
-    /// None in the no-edges ablation.
-    w1: Option<Linear>,
-}
-
-/// Applies a Linear to every row of a (B, N, C) tensor as one matrix product.
-/// A Linear whose fresh weights are drawn from `weight_init` and whose fresh bias is 0
-/// (loaded weights are used as they are).
-pub(crate) fn linear_init(
-    in_dim: usize,
-    out_dim: usize,
-    weight_init: Init,
-    vb: VarBuilder,
-) -> Result<Linear> {
-    let weight = vb.get_with_hints((out_dim, in_dim), "weight", weight_init)?;
-    let bias = vb.get_with_hints(out_dim, "bias", Init::Const(0.0))?;
-    Ok(Linear::new(weight, Some(bias)))
-}
-
-/// pytorch3d's GraphConv initialisation: weights normal with std 0.01, biases zero.
-const GRAPH_CONV_INIT: Init = Init::Randn {
-    mean: 0.0,
-    stdev: 0.01,
-};
-
-pub(crate) fn linear_rows(linear: &Linear, x: &Tensor) -> Result<Tensor> {
-    let (b, n, c) = x.dims3()?;
-    let y = linear.forward(&x.reshape((b * n, c))?)?;
-    let out = y.dim(1)?;
-    Ok(y.reshape((b, n, out))?)
-}
-
-impl GraphConv {
-    /// The Linear applied to each vertex's own feature.
-    pub fn w0(&self) -> &Linear {
-        &self.w0
-    }
-
-    /// The Linear applied to the neighbours' features (None without edges).
-    pub fn w1(&self) -> Option<&Linear> {
-        self.w1.as_ref()
-    }
-
-    pub fn new(in_dim: usize, out_dim: usize, use_edges: bool, vb: VarBuilder) -> Result<Self> {
-        let w0 = linear_init(in_dim, out_dim, GRAPH_CONV_INIT, vb.pp("w0"))?;
-        let w1 = if use_edges {
-            Some(linear_init(in_dim, out_dim, GRAPH_CONV_INIT, vb.pp("w1"))?)
-        } else {
-            None
-        };
-        Ok(Self { w0, w1 })
-    }
-
-    /// `x (B, N, in)` -> `(B, N, out)`.
-    pub fn forward(&self, x: &Tensor, graph: &NeighbourGraph) -> Result<Tensor> {
-        let own = linear_rows(&self.w0, x)?;
-        match &self.w1 {
-            Some(w1) => Ok((own + graph.neighbour_sum(&linear_rows(w1, x)?)?)?),
-            None => Ok(own),
-        }
-    }
-}
+use crate::linear::{linear_init, linear_rows};
 
 /// Layer 0's input `[local | global | mlm]` `(B, N, fsm_in_dim)` from its parts
 /// (`local (B, N, c)`, `global (B, s)` broadcast to every vertex, `mlm (N, m)` to every

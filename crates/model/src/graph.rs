@@ -1,22 +1,28 @@
-//! The mesh neighbour structure and the neighbour sum `out_i = sum_{j in N(i)} x_j` that
-//! GraphConv needs.
+//! The mesh neighbour structure, the neighbour sum `out_i = sum_{j in N(i)} x_j` and the
+//! GraphConv layer built on it.
 //!
 //! The sum is built on `index_select` + `index_add`, whose backward passes are correct in
-//! candle 0.11 (its `scatter_add` backward is not; DESIGN.md §5). The tests check the
+//! candle 0.11 (its `scatter_add` backward is not: `tests/gradients.rs` shows both). The tests check the
 //! gradient by finite differences.
 //!
 //! A graph may also carry a [`FusedFsm`]: the whole fusion module (GraphConv layers and
 //! output Linear) as one differentiable op (hava-engine's fused kernels), which
 //! [`crate::fsm::Fsm`] then uses instead of composing candle ops; the composite path stays
-//! the reference it is tested against.
+//! the reference it is tested against. The graph, its layer and the fused op's trait name
+//! one another, so they share this module (FsM builds on it, not the other way round).
+//!
+//! GraphConv is pytorch3d's: `y_i = w0(x_i) + sum_{j in N(i)} w1(x_j)` where `w0` and `w1`
+//! are Linear layers with biases (so the neighbour term carries `deg(i) * b1`); the
+//! `lg-mlp` ablation drops `w1` and the neighbour term. Fresh weights as pytorch3d
+//! initialises them (normal, std 0.01, zero bias).
 
 use std::sync::Arc;
 
 use candle_core::{Device, Tensor};
-use candle_nn::Linear;
+use candle_nn::{Init, Linear, VarBuilder};
 
 use crate::error::{ModelError, Result};
-use crate::fsm::GraphConv;
+use crate::linear::{linear_init, linear_rows};
 
 /// FsM as one differentiable op: the GraphConv `layers` (LeakyReLU after each, residual
 /// from layer 1) then the `out` Linear, on layer 0's input `[local | global | mlm]` given
@@ -135,5 +141,50 @@ impl NeighbourGraph {
         }
         let gathered = x.index_select(&self.sources, 1)?;
         Ok(x.zeros_like()?.index_add(&self.targets, &gathered, 1)?)
+    }
+}
+
+/// One pytorch3d-style graph convolution.
+#[derive(Debug, Clone)]
+pub struct GraphConv {
+    w0: Linear,
+    /// None in the no-edges ablation.
+    w1: Option<Linear>,
+}
+
+/// pytorch3d's GraphConv initialisation: weights normal with std 0.01, biases zero.
+const GRAPH_CONV_INIT: Init = Init::Randn {
+    mean: 0.0,
+    stdev: 0.01,
+};
+
+impl GraphConv {
+    /// The Linear applied to each vertex's own feature.
+    pub fn w0(&self) -> &Linear {
+        &self.w0
+    }
+
+    /// The Linear applied to the neighbours' features (None without edges).
+    pub fn w1(&self) -> Option<&Linear> {
+        self.w1.as_ref()
+    }
+
+    pub fn new(in_dim: usize, out_dim: usize, use_edges: bool, vb: VarBuilder) -> Result<Self> {
+        let w0 = linear_init(in_dim, out_dim, GRAPH_CONV_INIT, vb.pp("w0"))?;
+        let w1 = if use_edges {
+            Some(linear_init(in_dim, out_dim, GRAPH_CONV_INIT, vb.pp("w1"))?)
+        } else {
+            None
+        };
+        Ok(Self { w0, w1 })
+    }
+
+    /// `x (B, N, in)` -> `(B, N, out)`.
+    pub fn forward(&self, x: &Tensor, graph: &NeighbourGraph) -> Result<Tensor> {
+        let own = linear_rows(&self.w0, x)?;
+        match &self.w1 {
+            Some(w1) => Ok((own + graph.neighbour_sum(&linear_rows(w1, x)?)?)?),
+            None => Ok(own),
+        }
     }
 }

@@ -8,6 +8,7 @@ use candle_core::{DType, Device, Result, Shape, Tensor, Var};
 use candle_nn::init::NormalOrUniform;
 use candle_nn::var_builder::SimpleBackend;
 use candle_nn::{Init, VarBuilder, VarMap};
+use hava_rng::{SplitMix64, fnv1a};
 
 /// A VarBuilder that fills `varmap` with seeded fresh weights (existing ones are kept).
 pub fn seeded_var_builder(varmap: &VarMap, seed: u64, device: &Device) -> VarBuilder<'static> {
@@ -23,43 +24,21 @@ struct SeededBackend {
     seed: u64,
 }
 
-/// splitmix64: small, fast, and good enough for weight initialisation.
-struct SplitMix(u64);
-
-impl SplitMix {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    /// Uniform in [0, 1).
-    fn unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-    /// Standard normal (Box-Muller).
-    fn normal(&mut self) -> f64 {
-        let u = 1.0 - self.unit();
-        let v = self.unit();
-        (-2.0 * u.ln()).sqrt() * (2.0 * std::f64::consts::PI * v).cos()
-    }
+/// Standard normal by Box-Muller on `rng`'s uniforms. Not `SplitMix64::normal`: that one
+/// guards `ln(0)` with `max(MIN_POSITIVE)` where this takes `1 - u`, and fresh weights must
+/// stay bit-identical so checkpoints and tests remain reproducible from their seeds.
+fn box_muller(rng: &mut SplitMix64) -> f64 {
+    let u = 1.0 - rng.uniform();
+    let v = rng.uniform();
+    (-2.0 * u.ln()).sqrt() * (2.0 * std::f64::consts::PI * v).cos()
 }
 
-fn name_hash(name: &str) -> u64 {
-    // FNV-1a: stable across runs and platforms, unlike std's RandomState.
-    name.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
-        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
-    })
-}
-
-fn seeded_values(shape: &Shape, init: Init, rng: &mut SplitMix) -> Vec<f64> {
+fn seeded_values(shape: &Shape, init: Init, rng: &mut SplitMix64) -> Vec<f64> {
     let n = shape.elem_count();
-    let uniform = |lo: f64, up: f64, rng: &mut SplitMix| {
-        (0..n).map(|_| lo + (up - lo) * rng.unit()).collect()
-    };
-    let normal = |mean: f64, std: f64, rng: &mut SplitMix| {
-        (0..n).map(|_| mean + std * rng.normal()).collect()
+    let uniform =
+        |lo: f64, up: f64, rng: &mut SplitMix64| (0..n).map(|_| rng.range(lo, up)).collect();
+    let normal = |mean: f64, std: f64, rng: &mut SplitMix64| {
+        (0..n).map(|_| mean + std * box_muller(rng)).collect()
     };
     match init {
         Init::Const(v) => vec![v; n],
@@ -84,7 +63,7 @@ impl SimpleBackend for SeededBackend {
         {
             let mut data = self.varmap.data().lock().unwrap_or_else(|p| p.into_inner());
             if !data.contains_key(name) {
-                let mut rng = SplitMix(self.seed ^ name_hash(name));
+                let mut rng = SplitMix64::new(self.seed ^ fnv1a(name));
                 let values = seeded_values(&s, h, &mut rng);
                 let t = Tensor::from_vec(values, s.clone(), dev)?.to_dtype(dtype)?;
                 data.insert(name.to_string(), Var::from_tensor(&t)?);

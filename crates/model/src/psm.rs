@@ -171,7 +171,7 @@ impl Psm {
             width = p.lstm_hidden;
         }
         // Zero-initialised: an untrained model predicts the zero pose.
-        let out = crate::fsm::linear_init(width, 3, Init::Const(0.0), vb.pp("out"))?;
+        let out = crate::linear::linear_init(width, 3, Init::Const(0.0), vb.pp("out"))?;
         Ok(Self {
             norm,
             convs,

@@ -6,17 +6,18 @@
 //! over elements (frames, vertices) rather than the paper's sums: Adam's update does not
 //! depend on the loss scale (up to its epsilon), and means keep values comparable across
 //! batch sizes and meshes.
-//! Adam is candle-nn's AdamW with zero weight decay (betas 0.9, 0.999, eps 1e-8).
+//! Adam is [`crate::adam::Adam`] (PyTorch's: betas 0.9, 0.999, eps 1e-8), the one
+//! hava-train's runs take.
 
 use candle_core::{Device, Tensor};
 use candle_nn::VarMap;
-use candle_nn::optim::{AdamW, Optimizer, ParamsAdamW};
 
+use crate::adam::{Adam, AdamParams};
 use crate::config::ModelConfig;
 use crate::error::{ModelError, Result};
+use crate::face_network::Stage1;
 use crate::init::seeded_var_builder;
 use crate::psm::Psm;
-use crate::stage1::Stage1;
 
 /// `mean |pred - target| + velocity_weight * mean |dpred - dtarget|` over (B, N, 3)
 /// frames in temporal order (velocity term needs B >= 2, otherwise it is 0).
@@ -56,20 +57,11 @@ pub fn stage2_loss(pred: &Tensor, target: &Tensor) -> Result<Tensor> {
         .mean_all()?)
 }
 
-fn adam(varmap: &VarMap, lr: f64) -> Result<AdamW> {
-    let params = ParamsAdamW {
-        lr,
-        weight_decay: 0.0,
-        ..Default::default()
-    };
-    Ok(AdamW::new(varmap.all_vars(), params)?)
-}
-
 /// Stage 1 with trainable weights and its optimiser.
 pub struct Stage1Trainer {
     pub varmap: VarMap,
     pub model: Stage1,
-    optimizer: AdamW,
+    optimizer: Adam,
     velocity_weight: f64,
 }
 
@@ -85,7 +77,7 @@ impl Stage1Trainer {
         let varmap = VarMap::new();
         let vb = seeded_var_builder(&varmap, seed, device);
         let model = Stage1::new(cfg, offsets, indices, vb)?;
-        let optimizer = adam(&varmap, cfg.train.stage1.lr)?;
+        let optimizer = Adam::new(&varmap, AdamParams::with_lr(cfg.train.stage1.lr))?;
         Ok(Self {
             varmap,
             model,
@@ -112,7 +104,7 @@ impl Stage1Trainer {
 pub struct Stage2Trainer {
     pub varmap: VarMap,
     pub model: Psm,
-    optimizer: AdamW,
+    optimizer: Adam,
 }
 
 impl Stage2Trainer {
@@ -121,7 +113,7 @@ impl Stage2Trainer {
         let varmap = VarMap::new();
         let vb = seeded_var_builder(&varmap, seed, device);
         let model = Psm::new(cfg, vb.pp("psm"))?;
-        let optimizer = adam(&varmap, cfg.train.stage2.lr)?;
+        let optimizer = Adam::new(&varmap, AdamParams::with_lr(cfg.train.stage2.lr))?;
         Ok(Self {
             varmap,
             model,

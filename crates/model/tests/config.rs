@@ -4,13 +4,13 @@ use std::path::PathBuf;
 
 use hava_model::{ModelConfig, Variant};
 
-fn default_toml() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("configs/default.toml")
+fn paper_toml() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("configs/paper.toml")
 }
 
 #[test]
 fn committed_default_file_equals_built_in_defaults() {
-    let cfg = ModelConfig::load(&default_toml()).unwrap();
+    let cfg = ModelConfig::load(&paper_toml()).unwrap();
     let mut expected = ModelConfig::default();
     // The file also documents the DeepSpeech frame rate as a backend setting.
     expected
@@ -25,7 +25,7 @@ fn committed_default_file_equals_built_in_defaults() {
 
 #[test]
 fn config_survives_toml_round_trip() {
-    let cfg = ModelConfig::load(&default_toml()).unwrap();
+    let cfg = ModelConfig::load(&paper_toml()).unwrap();
     let again = ModelConfig::from_toml_str(&cfg.to_toml_string(), "round trip").unwrap();
     assert_eq!(cfg, again);
 }

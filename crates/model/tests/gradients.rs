@@ -1,5 +1,6 @@
-//! Finite-difference checks of the backward passes training relies on (DESIGN.md §5:
-//! some candle 0.11 backward ops are wrong, so every one used is checked). In f64, against
+//! Finite-difference checks of the backward passes training relies on (some
+//! candle 0.11 backward ops are wrong, `scatter_add`'s among them, so every one used is
+//! checked). In f64, against
 //! central differences.
 
 mod common;

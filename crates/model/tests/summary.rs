@@ -1,5 +1,5 @@
-//! The size/cost summary against the models actually built, and against DESIGN.md's
-//! independently computed GraphConv cost.
+//! The size/cost summary against the models actually built, and against a GraphConv cost
+//! computed independently by hand.
 
 mod common;
 
@@ -66,7 +66,7 @@ fn parameter_counts_equal_the_built_models_for_every_variant() {
 
 #[test]
 fn graphconv_flops_agree_with_design_benchmark_figure() {
-    // DESIGN.md §5: 8 GraphConv layers, hidden 64, N = 5023, one second at 60 fps is
+    // Counted by hand: 8 GraphConv layers, hidden 64, N = 5023, one second at 60 fps is
     // 39.5 GFLOP (the w0 and w1 products of 64 -> 64 layers). Choose S so the fused input
     // is 64 wide too: 8 + S + 41 = 64.
     let mut cfg = ModelConfig::default();

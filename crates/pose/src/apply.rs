@@ -1,6 +1,6 @@
 //! Applying a head pose to mesh vertices: for frame `i` with rotation vector `p_i`, pivot
-//! `c` and per-vertex weight `w_v` in `[0, 1]`, `v' = c + R(w_v p_i) (v - c)` (DESIGN §2:
-//! full weight on the head, falling to a fraction on the neck and shoulders).
+//! `c` and per-vertex weight `w_v` in `[0, 1]`, `v' = c + R(w_v p_i) (v - c)` (the
+//! head turns rigidly on the neck: full weight on the head, falling to a fraction on the neck and shoulders).
 //!
 //! Speed: a [`PoseRig`] groups the vertices by their (bit-identical) weight once; each frame
 //! then builds one rotation matrix per distinct weight and does one 3x3 matrix-vector

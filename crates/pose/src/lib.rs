@@ -5,9 +5,9 @@
 //!
 //! A pose is a rotation vector (axis-angle, radians) per frame, as the paper's PsM outputs
 //! it: the head's rotation relative to the first frame. Everything here works on plain arrays
-//! (`&[[f32; 3]]` vertices, `[f64; 3]` rotation vectors) and knows nothing of mesh or pose
-//! file formats; importers build tracks with [`PoseTrack::from_euler_degrees`],
-//! [`PoseTrack::from_matrices`] or [`PoseTrack::new`]. Arithmetic is f64 throughout; vertex
+//! (`&[[f32; 3]]` vertices, `[f64; 3]` rotation vectors) and reads no files; importers build
+//! tracks with [`PoseTrack::from_euler_degrees`], [`PoseTrack::from_matrices`] or
+//! [`PoseTrack::new`], and parse pose tables (CSV, text) by the one set of rules of [`file`]. Arithmetic is f64 throughout; vertex
 //! positions are f32 in and out.
 //!
 //! ```
@@ -29,6 +29,7 @@
 //! ```
 
 pub mod apply;
+pub mod file;
 pub mod procrustes;
 pub mod rotation;
 pub mod smoothing;

@@ -1,6 +1,6 @@
 //! A head-pose track: one rotation vector (radians) per frame at a frame rate, with the
 //! operations that make a pose "controllable" (relative to the first frame, scale, offset,
-//! smoothing, resampling) and the pose metrics of DESIGN §4.
+//! smoothing, resampling) and the pose metrics (error in degrees, smoothness).
 //!
 //! Frame `i` is at time `i / fps` seconds; a track of `T` frames lasts `T / fps` seconds.
 

@@ -7,6 +7,7 @@ use hava_pose::{
     Boundary, EulerConvention, GaussianSmoothing, PoseRig, PoseTrack, Rotation, Similarity,
     apply_pose, nearest_rotation,
 };
+use hava_testkit::max_abs_diff;
 use serde::Deserialize;
 
 fn load<T: for<'de> Deserialize<'de>>(name: &str) -> T {
@@ -49,13 +50,6 @@ fn assert_rotvec(actual: [f64; 3], expected: [f64; 3], what: &str) {
 
 fn norm(v: [f64; 3]) -> f64 {
     (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
-}
-
-fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| (x - y).abs())
-        .fold(0.0, f64::max)
 }
 
 #[derive(Deserialize)]

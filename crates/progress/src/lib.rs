@@ -50,7 +50,10 @@ impl Recorder {
 
     /// The events so far, in the order they were reported.
     pub fn events(&self) -> Vec<Event> {
-        self.events.lock().unwrap_or_else(|e| e.into_inner()).clone()
+        self.events
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .clone()
     }
 
     /// The steps' `(done, total, item)` so far.
@@ -76,7 +79,10 @@ impl Recorder {
     }
 
     fn push(&self, event: Event) {
-        self.events.lock().unwrap_or_else(|e| e.into_inner()).push(event);
+        self.events
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .push(event);
     }
 }
 

@@ -164,7 +164,12 @@ impl Camera {
     /// Pixel coordinates of `p` (x right, y down, pixel centres at .5), `None` when
     /// it is not in front of the near plane.
     pub fn project(&self, p: [f32; 3]) -> Option<[f32; 2]> {
-        let [x, y, depth] = self.to_camera(p);
+        self.project_camera(self.to_camera(p))
+    }
+
+    /// [`Camera::project`] of a point already in camera coordinates ([`Camera::to_camera`]),
+    /// for callers that also need its depth.
+    fn project_camera(&self, [x, y, depth]: [f32; 3]) -> Option<[f32; 2]> {
         (depth > self.near).then(|| {
             [
                 0.5 * self.width as f32 + self.focal_px * x / depth,
@@ -459,8 +464,10 @@ impl Renderer {
         let projected: Vec<Option<([f32; 2], f32)>> = vertices
             .iter()
             .map(|&p| {
-                let depth = camera.to_camera(p)[2];
-                camera.project(p).map(|xy| (xy, 1.0 / depth))
+                let in_camera = camera.to_camera(p);
+                camera
+                    .project_camera(in_camera)
+                    .map(|xy| (xy, 1.0 / in_camera[2]))
             })
             .collect();
         let triangles = self.setup_triangles(&projected, width, height);

@@ -24,26 +24,13 @@ fn have_ffmpeg(test: &str) -> bool {
 /// A mono 16-bit PCM wav of a 440 Hz tone.
 fn write_wav(path: &Path, seconds: f64, rate: u32) {
     let n = (seconds * f64::from(rate)) as u32;
-    let mut bytes = Vec::new();
-    let data_len = n * 2;
-    bytes.extend_from_slice(b"RIFF");
-    bytes.extend_from_slice(&(36 + data_len).to_le_bytes());
-    bytes.extend_from_slice(b"WAVEfmt ");
-    bytes.extend_from_slice(&16u32.to_le_bytes());
-    bytes.extend_from_slice(&1u16.to_le_bytes()); // PCM
-    bytes.extend_from_slice(&1u16.to_le_bytes()); // mono
-    bytes.extend_from_slice(&rate.to_le_bytes());
-    bytes.extend_from_slice(&(rate * 2).to_le_bytes());
-    bytes.extend_from_slice(&2u16.to_le_bytes());
-    bytes.extend_from_slice(&16u16.to_le_bytes());
-    bytes.extend_from_slice(b"data");
-    bytes.extend_from_slice(&data_len.to_le_bytes());
-    for i in 0..n {
-        let t = f64::from(i) / f64::from(rate);
-        let s = (0.3 * (2.0 * std::f64::consts::PI * 440.0 * t).sin() * 32767.0) as i16;
-        bytes.extend_from_slice(&s.to_le_bytes());
-    }
-    std::fs::write(path, bytes).unwrap();
+    let pcm: Vec<i16> = (0..n)
+        .map(|i| {
+            let t = f64::from(i) / f64::from(rate);
+            (0.3 * (2.0 * std::f64::consts::PI * 440.0 * t).sin() * 32767.0) as i16
+        })
+        .collect();
+    hava_testkit::write_wav_i16(path, &pcm, rate);
 }
 
 fn frame(width: u32, height: u32, index: u32) -> RgbaImage {

@@ -135,12 +135,18 @@ mod tests {
         for _ in 0..50_000 {
             counts[rng.below(5) as usize] += 1;
         }
-        assert!(counts.iter().all(|&c| (9_000..11_000).contains(&c)), "{counts:?}");
+        assert!(
+            counts.iter().all(|&c| (9_000..11_000).contains(&c)),
+            "{counts:?}"
+        );
         let mut scaled = [0usize; 5];
         for _ in 0..50_000 {
             scaled[rng.below_scaled(5)] += 1;
         }
-        assert!(scaled.iter().all(|&c| (9_000..11_000).contains(&c)), "{scaled:?}");
+        assert!(
+            scaled.iter().all(|&c| (9_000..11_000).contains(&c)),
+            "{scaled:?}"
+        );
     }
 
     #[test]

@@ -11,11 +11,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         options.sentences = n.parse()?;
     }
     options.regions = args.get(4).map(Into::into);
-    let summary = hava_synth::generate(&options, &mut |p| {
-        if p.done % 10 == 0 || p.done == p.total {
-            eprintln!("{}/{} {}", p.done, p.total, p.item);
-        }
-    })?;
+    let summary = hava_synth::generate(&options, &EveryTenth)?;
     println!(
         "{} subjects, {} sequences, {:.1} s of speech, {} frames in {:.2} s: {:.1}x real time ({:.0} frames/s; espeak-ng {:.2} s)",
         summary.subjects.len(),
@@ -28,4 +24,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         summary.speech_seconds
     );
     Ok(())
+}
+
+/// Prints every tenth sequence and the last.
+struct EveryTenth;
+
+impl hava_progress::Progress for EveryTenth {
+    fn step(&self, done: u64, total: u64, item: &str) {
+        if done.is_multiple_of(10) || done == total {
+            eprintln!("{done}/{total} {item}");
+        }
+    }
 }

@@ -3,7 +3,8 @@
 use hava_io::one_line;
 use std::path::PathBuf;
 
-use crate::espeak::DEBIAN_PACKAGES;
+/// The Debian/Ubuntu packages that provide espeak-ng's run-time library and its data.
+pub const DEBIAN_PACKAGES: &str = "libespeak-ng1 espeak-ng-data (or simply espeak-ng)";
 
 #[derive(Debug, thiserror::Error)]
 pub enum SynthError {
@@ -14,9 +15,8 @@ pub enum SynthError {
     EspeakUnavailable { reason: String },
     #[error("espeak-ng: {0}")]
     EspeakFailed(String),
-    /// A rig file is malformed or its rules cannot be resolved on the template.
-    #[error("{}: rig: {}", path.display(), one_line(.message))]
-    Rig { path: PathBuf, message: String },
+    #[error(transparent)]
+    Rig(#[from] hava_rig::RigError),
     #[error("{}: corpus: {}", path.display(), one_line(.message))]
     Corpus { path: PathBuf, message: String },
     #[error("{}: {source}", path.display())]
@@ -44,13 +44,6 @@ impl SynthError {
         SynthError::Io {
             path: path.into(),
             source,
-        }
-    }
-
-    pub(crate) fn rig(path: impl Into<PathBuf>, message: impl Into<String>) -> Self {
-        SynthError::Rig {
-            path: path.into(),
-            message: message.into(),
         }
     }
 }

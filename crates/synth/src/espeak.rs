@@ -80,9 +80,6 @@ unsafe extern "C" {
 
 type SynthCallback = unsafe extern "C" fn(*mut c_short, c_int, *mut EspeakEvent) -> c_int;
 
-/// The Debian/Ubuntu packages that provide the run-time library and its data.
-pub const DEBIAN_PACKAGES: &str = "libespeak-ng1 espeak-ng-data (or simply espeak-ng)";
-
 /// The library names tried, in order, unless `HAVA_ESPEAK_LIB` is set.
 const LIBRARY_NAMES: [&str; 2] = ["libespeak-ng.so.1", "libespeak-ng.so"];
 

@@ -29,9 +29,10 @@ use crate::identity::identity_template;
 use crate::motion::{Deformer, FaceControls};
 use crate::prosody;
 use crate::rig::{ResolvedRig, Rig};
-use crate::rng::Rng;
 use crate::viseme::{self, PhonemeClass, Segment, Viseme};
 use hava_arkit::ARKIT_COUNT;
+use hava_progress::Progress;
+use hava_rng::SplitMix64;
 
 /// The voices used when none are given: several English accents and variants, and French,
 /// German, Spanish and Japanese.
@@ -111,15 +112,6 @@ impl SynthOptions {
             ict_head: None,
         }
     }
-}
-
-/// Progress after each written sequence.
-#[derive(Debug, Clone, Copy)]
-pub struct Progress<'a> {
-    pub done: usize,
-    pub total: usize,
-    /// The sequence just written (`<subj>_sentenceNN`).
-    pub item: &'a str,
 }
 
 /// One subject as written to the manifest.
@@ -223,7 +215,7 @@ pub fn animate<'a>(
     face: impl Into<Face<'a>>,
     rest: &[[f32; 3]],
     fps: f64,
-    rng: &mut Rng,
+    rng: &mut SplitMix64,
     pose_rig: Option<&PoseRig>,
     viseme_lead_s: f64,
 ) -> Result<Animation> {
@@ -450,7 +442,7 @@ struct Counts {
 /// A subject's voice: the espeak-ng voice `name` with seeded prosody settings (rate, pitch,
 /// range) drawn for subject `index`.
 pub fn subject_voice(name: &str, seed: u64, index: usize) -> Voice {
-    let mut rng = Rng::derive(seed, "voice", index as u64);
+    let mut rng = SplitMix64::derive(seed, "voice", index as u64);
     Voice {
         name: name.to_string(),
         rate_wpm: rng.range(145.0, 205.0) as u32,
@@ -493,8 +485,8 @@ pub fn plan_subjects(options: &SynthOptions) -> Result<Vec<SubjectPlan>> {
         for k in 0..options.subjects_per_voice {
             let index = v * options.subjects_per_voice + k;
             let mut order: Vec<usize> = (0..sentences.len()).collect();
-            let mut pick = Rng::derive(options.seed, "sentences", index as u64);
-            pick.shuffle(&mut order);
+            let mut pick = SplitMix64::derive(options.seed, "sentences", index as u64);
+            pick.shuffle_scaled(&mut order);
             plan.push(SubjectPlan {
                 name: format!("Synth_{:02}_{}", index + 1, sanitize_voice(voice_name)),
                 voice: subject_voice(voice_name, options.seed, index),
@@ -508,13 +500,10 @@ pub fn plan_subjects(options: &SynthOptions) -> Result<Vec<SubjectPlan>> {
     Ok(plan)
 }
 
-/// Generates the corpus described by `options` into `options.out_dir`, calling `progress`
-/// after each sequence. Errors name the file concerned; espeak-ng missing gives
+/// Generates the corpus described by `options` into `options.out_dir`, reporting a step to
+/// `progress` after each sequence (its item the sequence's id, `<subj>_sentenceNN`). Errors name the file concerned; espeak-ng missing gives
 /// [`SynthError::EspeakUnavailable`] before anything is written.
-pub fn generate(
-    options: &SynthOptions,
-    progress: &mut dyn FnMut(Progress<'_>),
-) -> Result<SynthSummary> {
+pub fn generate(options: &SynthOptions, progress: &dyn Progress) -> Result<SynthSummary> {
     let plan = plan_subjects(options)?;
     generate_plan(options, &plan, progress)
 }
@@ -555,7 +544,7 @@ fn check_plan(plan: &[SubjectPlan]) -> Result<()> {
 pub fn generate_plan(
     options: &SynthOptions,
     plan: &[SubjectPlan],
-    progress: &mut dyn FnMut(Progress<'_>),
+    progress: &dyn Progress,
 ) -> Result<SynthSummary> {
     let started = Instant::now();
     check_plan(plan)?;
@@ -624,7 +613,7 @@ pub fn generate_plan(
         let mut sequences = Vec::new();
         for (s, text) in subject.sentences.iter().enumerate() {
             let id = format!("{name}_sentence{:02}", s + 1);
-            let mut rng = Rng::derive(options.seed, &id, 0);
+            let mut rng = SplitMix64::derive(options.seed, &id, 0);
             let this_voice = Voice {
                 rate_wpm: ((f64::from(voice.rate_wpm) * rng.range(0.92, 1.08)) as u32)
                     .clamp(80, 450),
@@ -696,11 +685,7 @@ pub fn generate_plan(
                 pitch: this_voice.pitch,
             });
             done += 1;
-            progress(Progress {
-                done,
-                total,
-                item: &id,
-            });
+            progress.step(done as u64, total as u64, &id);
         }
         templates.push((name.clone(), template));
         subjects.push(SubjectInfo {
@@ -743,4 +728,44 @@ pub fn generate_plan(
         speech_seconds,
         sample_rate,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use hava_rng::SplitMix64;
+
+    /// Draws computed by the crate's own SplitMix64 (`rng::Rng`) before it gave way to
+    /// hava-rng's: the corpus stays bit-identical for a seed only while these hold.
+    #[test]
+    fn streams_match_the_retired_synth_rng() {
+        let mut seeded = SplitMix64::seeded(42);
+        let draws: Vec<u64> = (0..3).map(|_| seeded.next_u64()).collect();
+        assert_eq!(
+            draws,
+            [
+                2_949_826_092_126_892_291,
+                5_139_283_748_462_763_858,
+                6_349_198_060_258_255_764
+            ]
+        );
+        let mut identity = SplitMix64::derive(123, "identity", 4);
+        let draws: Vec<u64> = (0..3).map(|_| identity.next_u64()).collect();
+        assert_eq!(
+            draws,
+            [
+                1_975_403_192_729_730_859,
+                17_134_947_757_881_619_620,
+                10_903_100_492_969_798_987
+            ]
+        );
+        let mut order: Vec<usize> = (0..12).collect();
+        SplitMix64::derive(7, "sentences", 3).shuffle_scaled(&mut order);
+        assert_eq!(order, [2, 6, 10, 7, 9, 8, 4, 5, 11, 3, 0, 1]);
+        let mut voice = SplitMix64::derive(0, "voice", 1);
+        assert_eq!(voice.range(145.0, 205.0), 176.25332719189592);
+        assert_eq!(voice.range(30.0, 70.0), 52.77072083978501);
+        assert_eq!(voice.below_scaled(10), 9);
+        assert_eq!(voice.normal().to_bits(), 4_598_699_807_144_652_196);
+        assert_eq!(voice.uniform().to_bits(), 4_607_158_995_364_575_314);
+    }
 }

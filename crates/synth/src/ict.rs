@@ -18,7 +18,7 @@ use hava_mesh::BlendshapeHead;
 
 use crate::error::{Result, SynthError};
 use crate::motion::FaceControls;
-use crate::rng::Rng;
+use hava_rng::SplitMix64;
 
 /// How far each identity mode is drawn (its coefficients are ~N(0, 1) over ICT's scans),
 /// and where the draw is cut.
@@ -150,7 +150,7 @@ impl IctFaces {
     /// Subject `index`'s template: identity coefficients drawn (seeded) from N(0, 1), cut
     /// at 2.5, the head wearing the rest expression, at the landmarks; with its style.
     pub fn subject(&self, seed: u64, index: usize) -> Result<(Vec<[f32; 3]>, Style)> {
-        let mut rng = Rng::derive(seed, "ict-identity", index as u64);
+        let mut rng = SplitMix64::derive(seed, "ict-identity", index as u64);
         let identity: Vec<f32> = (0..self.head.identities.len())
             .map(|_| rng.normal().clamp(-IDENTITY_CLAMP, IDENTITY_CLAMP) as f32)
             .collect();

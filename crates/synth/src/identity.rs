@@ -2,7 +2,7 @@
 //! smooth, seeded deformation (a few low-frequency displacement fields of a few mm plus a
 //! small anisotropic scale), so that models can be tested on templates they never saw.
 
-use crate::rng::Rng;
+use hava_rng::SplitMix64;
 
 /// A smooth deformation of `base`: `amplitude_mm` is the typical (RMS) displacement.
 /// `units_per_mm` converts to mesh units. Same seed and subject, same shape.
@@ -16,7 +16,7 @@ pub fn identity_template(
     if base.is_empty() || amplitude_mm == 0.0 {
         return base.to_vec();
     }
-    let mut rng = Rng::derive(seed, "identity", subject as u64);
+    let mut rng = SplitMix64::derive(seed, "identity", subject as u64);
     let n = base.len() as f64;
     let mut centre = [0.0f64; 3];
     let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);

@@ -5,8 +5,8 @@
 use hava_pose::{Boundary, GaussianSmoothing, PoseTrack};
 
 use crate::error::Result;
-use crate::rng::Rng;
 use crate::viseme::Segment;
+use hava_rng::SplitMix64;
 
 /// Loudness per frame: RMS in dB (re full scale, floored at -80) over a 30 ms window
 /// centred on each frame.
@@ -78,7 +78,7 @@ pub fn frame_pitch_hz(
 
 /// Blink closure per frame: blinks at random intervals of 2-6 s, each ~150 ms (fast close,
 /// slower open).
-pub fn blinks(rng: &mut Rng, fps: f64, frames: usize) -> Vec<f64> {
+pub fn blinks(rng: &mut SplitMix64, fps: f64, frames: usize) -> Vec<f64> {
     let mut out = vec![0.0; frames];
     let duration = frames as f64 / fps;
     let mut t = rng.range(0.3, 3.0);
@@ -164,7 +164,12 @@ fn nod_response(since: f64) -> f64 {
 
 /// Brow raise per frame: follows pitch above the speaker's median (smoothed) plus a raise
 /// on some accents; small, in about -0.2..1.
-pub fn brows(rng: &mut Rng, pitch: &[Option<f64>], accents: &[(f64, f64)], fps: f64) -> Vec<f64> {
+pub fn brows(
+    rng: &mut SplitMix64,
+    pitch: &[Option<f64>],
+    accents: &[(f64, f64)],
+    fps: f64,
+) -> Vec<f64> {
     let mut voiced: Vec<f64> = pitch.iter().flatten().copied().collect();
     voiced.sort_by(f64::total_cmp);
     let median = voiced.get(voiced.len() / 2).copied().unwrap_or(120.0);
@@ -206,7 +211,7 @@ pub fn brows(rng: &mut Rng, pitch: &[Option<f64>], accents: &[(f64, f64)], fps: 
 /// heard the accent can predict the nod; the drift, which nothing in the audio predicts, is
 /// kept smaller than the nods.
 pub fn head_pose(
-    rng: &mut Rng,
+    rng: &mut SplitMix64,
     accents: &[(f64, f64)],
     energy_db: &[f64],
     fps: f64,
@@ -265,8 +270,8 @@ mod tests {
         let fps = 60.0;
         let energy = vec![-30.0; 180];
         // Same seed: the drift and lift are identical, so the difference is the nod alone.
-        let still = head_pose(&mut Rng::new(7), &[], &energy, fps).unwrap();
-        let nodding = head_pose(&mut Rng::new(7), &[(1.0, 1.0)], &energy, fps).unwrap();
+        let still = head_pose(&mut SplitMix64::seeded(7), &[], &energy, fps).unwrap();
+        let nodding = head_pose(&mut SplitMix64::seeded(7), &[(1.0, 1.0)], &energy, fps).unwrap();
         let pitch: Vec<f64> = still
             .rotvecs()
             .iter()

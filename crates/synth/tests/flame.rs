@@ -11,9 +11,9 @@ use std::path::{Path, PathBuf};
 mod common;
 
 use common::espeak_ok;
+use hava_rng::SplitMix64;
 use hava_synth::espeak::{self, Voice};
 use hava_synth::motion::FaceControls;
-use hava_synth::rng::Rng;
 use hava_synth::viseme::{PhonemeClass, Viseme};
 use hava_synth::{Setup, SynthOptions, animate, generate};
 
@@ -158,7 +158,7 @@ fn mouth_closes_on_bilabials_opens_on_open_vowels_and_rests_in_pauses() {
             &deformer,
             &rest,
             60.0,
-            &mut Rng::new(k as u64),
+            &mut SplitMix64::seeded(k as u64),
             None,
             0.0,
         )
@@ -282,7 +282,7 @@ fn motion_follows_phonetic_content_not_loudness() {
             &deformer,
             &rest,
             60.0,
-            &mut Rng::new(k as u64),
+            &mut SplitMix64::seeded(k as u64),
             None,
             0.0,
         )
@@ -353,11 +353,9 @@ fn writes_a_faceformer_layout_dataset_reproducibly() {
     }
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("a");
-    let mut seen = Vec::new();
-    let summary = generate(&options(&dir, &out, 7), &mut |p| {
-        seen.push((p.done, p.total, p.item.to_string()))
-    })
-    .unwrap();
+    let progress = hava_progress::Recorder::new();
+    let summary = generate(&options(&dir, &out, 7), &progress).unwrap();
+    let seen = progress.steps();
     println!(
         "generated {} sequences, {:.1} s of speech, {} frames in {:.2} s ({:.1}x real time; espeak-ng {:.2} s)",
         summary.sequences,
@@ -560,7 +558,7 @@ fn helper_generate_in_a_child_process() {
         .parse()
         .unwrap();
     let dir = assets().unwrap();
-    generate(&options(&dir, Path::new(&out), seed), &mut |_| {}).unwrap();
+    generate(&options(&dir, Path::new(&out), seed), &()).unwrap();
 }
 
 #[test]

@@ -149,7 +149,7 @@ fn the_ict_corpus_saves_weights_the_solver_gives_back() {
     o.sentences = 2;
     o.seed = 3;
     o.ict_head = Some(assets().join("ict/ict_head.npz"));
-    generate(&o, &mut |_| {}).unwrap();
+    generate(&o, &()).unwrap();
     let id = "Synth_01_en-us_sentence01";
     let frames =
         hava_io::NpyArray::read(out.join("vertices_npy").join(format!("{id}.npy"))).unwrap();

@@ -74,7 +74,7 @@ fn bad_plans_are_refused_before_anything_is_written() {
         (vec![subject("a/b", one.clone())], "must be non-empty"),
     ];
     for (plan, want) in cases {
-        let err = generate_plan(&o, &plan, &mut |_| {}).unwrap_err();
+        let err = generate_plan(&o, &plan, &()).unwrap_err();
         assert!(err.to_string().contains(want), "{err}");
     }
     assert!(!out.exists(), "nothing may be written for a bad plan");
@@ -120,11 +120,9 @@ fn a_written_plan_has_the_names_texts_and_shapes_asked_for() {
             sentences: vec!["Fish swim far.".into()],
         },
     ];
-    let mut seen = Vec::new();
-    let summary = generate_plan(&o, &plan, &mut |p| {
-        seen.push((p.done, p.total, p.item.to_string()))
-    })
-    .unwrap();
+    let progress = hava_progress::Recorder::new();
+    let summary = generate_plan(&o, &plan, &progress).unwrap();
+    let seen = progress.steps();
     assert_eq!(summary.sequences, 4);
     assert_eq!(
         seen.last().unwrap(),

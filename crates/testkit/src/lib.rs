@@ -1,11 +1,23 @@
 //! hava's test support, used only as a dev-dependency: where the repository and the
 //! read-only `../shared/assets` are, skipping a test loudly when a tool or asset is missing
 //! (a failure instead under `HAVA_REQUIRE_TOOLS`, which `.ci/run` sets, so CI cannot pass
-//! by skipping), and the Khronos glTF validator every GLB test runs.
+//! by skipping), the Khronos glTF validator every GLB test runs, array comparison
+//! ([`max_abs_diff`]), 16-bit PCM wav files ([`write_wav`]) and, with the `model` feature,
+//! the tiny model config of the pipeline tests ([`tiny_config`]).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
+
+mod compare;
+#[cfg(feature = "model")]
+mod model;
+mod wav;
+
+pub use compare::{Float, max_abs_diff, max_abs_diff_f64};
+#[cfg(feature = "model")]
+pub use model::tiny_config;
+pub use wav::{write_wav, write_wav_i16};
 
 /// The workspace root.
 pub fn repo() -> PathBuf {
@@ -17,6 +29,24 @@ pub fn repo() -> PathBuf {
 pub fn shared_assets() -> Option<PathBuf> {
     let dir = repo().join("../shared/assets");
     dir.is_dir().then_some(dir)
+}
+
+/// The path of `relative` (e.g. `flame/FLAME_sample.ply`) under `../shared/assets`, whether
+/// or not it is there.
+pub fn shared_asset(relative: &str) -> PathBuf {
+    repo().join("../shared/assets").join(relative)
+}
+
+/// `../shared/assets/<relative>` when it exists; otherwise says `SKIPPED: <what>: <path>
+/// not found` and gives `None`. Never a failure, even under `HAVA_REQUIRE_TOOLS`: the
+/// assets are not part of the repository (tools are, for CI).
+pub fn shared_asset_or_skip(relative: &str, what: &str) -> Option<PathBuf> {
+    let path = shared_asset(relative);
+    if path.exists() {
+        return Some(path);
+    }
+    eprintln!("SKIPPED: {what}: {} not found", path.display());
+    None
 }
 
 /// Whether `HAVA_REQUIRE_TOOLS` is set: every tool and asset must be there (CI).

@@ -13,7 +13,7 @@ use hava_io::npy::{ArrayData, NpyArray};
 use hava_io::pickle::PyValue;
 use hava_mesh::Mesh;
 use hava_model::ModelConfig;
-use hava_train::{Progress, Stage, TrainOptions, run};
+use hava_train::{Stage, TrainOptions, run};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -111,7 +111,8 @@ fn main() {
         o.micro_batch = micro;
         o.fused_graph_conv = fused;
         let start = std::time::Instant::now();
-        let summary = run(&o, &Progress::terminal()).expect("training runs");
+        // Silent: the line below is what this example measures.
+        let summary = run(&o, &()).expect("training runs");
         println!(
             "{} GraphConv: {n} vertices, batch {batch} (micro-batch {micro:?}): {} steps, {:.2} frames/s of step time ({:.2} s per step); wall {:.1} s",
             if fused { "fused" } else { "composite" },

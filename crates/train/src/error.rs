@@ -32,7 +32,7 @@ pub enum TrainError {
 
     /// The rig (mouth loss weights) could not be read or resolved (the message names it).
     #[error(transparent)]
-    Rig(#[from] hava_synth::SynthError),
+    Rig(#[from] hava_rig::RigError),
 
     /// The loss curve could not be drawn or written.
     #[error("{}: cannot draw the loss curve: {message}", path.display())]

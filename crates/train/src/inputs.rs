@@ -15,6 +15,7 @@ use hava_features::SpeechFeatures;
 use hava_features::backends::LogMel;
 use hava_io::NpyMmap;
 use hava_model::ModelConfig;
+use hava_progress::Progress;
 
 use crate::error::{Result, TrainError};
 
@@ -108,7 +109,7 @@ impl RowStore {
     /// Computes rows for every sequence in `seqs` with `compute`. `cache` is the folder
     /// for on-disk rows, used when `frames * dim * 4` summed over `seqs` exceeds
     /// `memory_budget` bytes; files already there with the right shape are reused (a
-    /// resumed run does not recompute them). `tick` is called after each sequence.
+    /// resumed run does not recompute them). Each sequence done is a step of `progress`.
     pub fn build(
         dataset: &Dataset,
         seqs: &[usize],
@@ -116,7 +117,7 @@ impl RowStore {
         cache: &Path,
         memory_budget: usize,
         compute: &mut dyn FnMut(usize) -> Result<FrameMatrix>,
-        tick: &mut dyn FnMut(),
+        progress: &dyn Progress,
     ) -> Result<Self> {
         let total: usize = seqs
             .iter()
@@ -135,7 +136,7 @@ impl RowStore {
             );
         }
         let mut rows = BTreeMap::new();
-        for &seq in seqs {
+        for (done, &seq) in seqs.iter().enumerate() {
             let info = dataset.info(seq)?;
             let entry = if on_disk {
                 let path = cache.join(format!("{}.npy", info.key()));
@@ -150,7 +151,7 @@ impl RowStore {
                 Rows::Memory(checked(compute(seq)?, info.frames, dim, &info.key())?)
             };
             rows.insert(seq, entry);
-            tick();
+            progress.step(done as u64 + 1, seqs.len() as u64, &info.key());
         }
         Ok(Self { dim, rows })
     }

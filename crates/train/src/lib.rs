@@ -29,24 +29,28 @@
 //!
 //! Stage 2's input is defined once, in [`inputs::psm_input`]: inference feeds a stage-2
 //! checkpoint through the same function.
+//!
+//! Stage 1's loop is `face_training`, stage 2's `pose_training`; the losses, seeded
+//! initialiser and Adam they step with are hava-model's. A run reports to the
+//! [`Progress`] it is handed (a phase per epoch, a step per batch with its loss and speed,
+//! a note per finished epoch) and draws nothing itself: the CLI does.
 
-pub mod adam;
 mod error;
+mod face_training;
 pub mod inputs;
 mod options;
 mod plan;
-mod progress;
+mod pose_training;
 mod run;
-mod stage1;
-mod stage2;
 pub mod state;
 
 use std::path::Path;
 
 pub use error::{Result, TrainError};
 pub use options::{Losses, RunSummary, SplitChoice, Stage, TrainOptions};
-pub use progress::Progress;
-pub use stage1::{Topology, topology};
+// The progress sink `run` and `evaluate` report to, so callers need not name hava-progress.
+pub use face_training::{Topology, topology};
+pub use hava_progress::Progress;
 
 /// The seed of a run: the one asked for, else the saved one when resuming, else 0.
 fn seed_of(options: &TrainOptions) -> Result<u64> {
@@ -68,20 +72,24 @@ fn seed_of(options: &TrainOptions) -> Result<u64> {
 
 /// Trains (or, with [`TrainOptions::resume`], continues) the stage `options.stage` and
 /// says how it went.
-pub fn run(options: &TrainOptions, progress: &Progress) -> Result<RunSummary> {
+pub fn run(options: &TrainOptions, progress: &dyn Progress) -> Result<RunSummary> {
     let seed = seed_of(options)?;
     match options.stage {
-        Stage::Stage1 => stage1::train(options, seed, progress),
-        Stage::Stage2 => stage2::train(options, seed, progress),
+        Stage::Stage1 => face_training::train(options, seed, progress),
+        Stage::Stage2 => pose_training::train(options, seed, progress),
     }
 }
 
 /// Validation losses of `checkpoint` on the validation split `options` select, computed
 /// exactly as a run computes them for its epochs.
-pub fn evaluate(options: &TrainOptions, checkpoint: &Path, progress: &Progress) -> Result<Losses> {
+pub fn evaluate(
+    options: &TrainOptions,
+    checkpoint: &Path,
+    progress: &dyn Progress,
+) -> Result<Losses> {
     let seed = options.seed.unwrap_or(0);
     match options.stage {
-        Stage::Stage1 => stage1::evaluate(options, seed, checkpoint, progress),
-        Stage::Stage2 => stage2::evaluate(options, seed, checkpoint, progress),
+        Stage::Stage1 => face_training::evaluate(options, seed, checkpoint, progress),
+        Stage::Stage2 => pose_training::evaluate(options, seed, checkpoint, progress),
     }
 }

@@ -11,17 +11,17 @@ use candle_nn::VarMap;
 use hava_data::{Dataset, SplitSpec};
 use hava_model::checkpoint::{self, Checkpoint, CheckpointMeta, Expected};
 use hava_model::{LrSchedule, ModelConfig};
+use hava_progress::Progress;
 use serde_json::json;
 
-use crate::adam::{Adam, AdamParams};
 use crate::error::{Result, TrainError};
 use crate::options::{Losses, RunSummary, SplitChoice, Stage, TrainOptions};
 use crate::plan::{Purpose, rng_for};
-use crate::progress::Progress;
 use crate::state::{
     Accum, BEST_FILE, LAST_FILE, METRICS_FILE, MetricsLog, PLOT_FILE, Position, STATE_FILE,
     load_state, plot_losses, save_state,
 };
+use hava_model::adam::{Adam, AdamParams};
 
 /// One stage's part of the loop.
 pub(crate) trait Task {
@@ -274,7 +274,7 @@ impl Loop<'_> {
     }
 
     /// Runs (or resumes) the loop to the end or to `stop_after`.
-    pub fn run<T: Task>(self, task: &mut T, progress: &Progress) -> Result<RunSummary> {
+    pub fn run<T: Task>(self, task: &mut T, progress: &dyn Progress) -> Result<RunSummary> {
         let out = &self.options.out;
         let stage = self.options.stage;
         let state_path = out.join(STATE_FILE);
@@ -388,16 +388,17 @@ impl Loop<'_> {
         'epochs: while pos.epoch < self.epochs {
             let epoch = pos.epoch;
             let plan = task.plan(epoch);
-            let bar = progress.bar(
-                plan.len() as u64,
-                &format!("{} epoch {}/{}", stage.name(), epoch + 1, self.epochs),
-            );
-            bar.set_position(pos.batch);
+            progress.phase(&format!(
+                "{} epoch {}/{}",
+                stage.name(),
+                epoch + 1,
+                self.epochs
+            ));
             for (k, batch) in plan.iter().enumerate().skip(pos.batch as usize) {
                 if self.options.stop_after.is_some_and(|n| pos.step >= n) {
                     pos.batch = k as u64;
                     save(&mut pos, &log, &adam)?;
-                    bar.abandon_with_message(format!("stopped at step {}", pos.step));
+                    progress.note(&format!("stopped at step {}", pos.step));
                     finished = false;
                     break 'epochs;
                 }
@@ -421,8 +422,11 @@ impl Loop<'_> {
                 pos.epoch_accum.add(losses.total, &losses.parts, frames);
                 pos.log_accum.add(losses.total, &losses.parts, frames);
                 let fps = step_frames as f64 / step_seconds.max(1e-9);
-                bar.set_message(format!("loss {:.5} | {fps:.1} frames/s", losses.total));
-                bar.inc(1);
+                progress.step(
+                    k as u64 + 1,
+                    plan.len() as u64,
+                    &format!("loss {:.5} | {fps:.1} frames/s", losses.total),
+                );
                 if pos.step % self.options.log_every.max(1) == 0 {
                     log.append(&json!({"kind": "step", "stage": stage.name(), "step": pos.step,
                         "epoch": epoch, "batch": k + 1, "train": losses_json(&pos.log_accum.mean()),
@@ -434,7 +438,6 @@ impl Loop<'_> {
                     save(&mut pos, &log, &adam)?;
                 }
             }
-            bar.finish_and_clear();
 
             let val = task.validate()?;
             let improved = pos.best_val.as_ref().is_none_or(|b| val.total < b.total);
@@ -444,7 +447,7 @@ impl Loop<'_> {
                 "val": losses_json(&val), "best": improved, "lr": adam.params().lr,
                 "time_s": now(elapsed_before)}),
             )?;
-            progress.line(&format!(
+            let summary = format!(
                 "{} epoch {}/{}: train {:.6}, val {:.6}{}",
                 stage.name(),
                 epoch + 1,
@@ -452,7 +455,11 @@ impl Loop<'_> {
                 pos.epoch_accum.mean().total,
                 val.total,
                 if improved { " (best)" } else { "" }
-            ));
+            );
+            // A note, which the CLI prints once; at debug level, so logs get it even when
+            // the progress is silent without the CLI printing it twice.
+            progress.note(&summary);
+            tracing::debug!("{summary}");
             let info = json!({"epoch": epoch, "step": pos.step, "val": losses_json(&val)});
             if improved {
                 self.save_checkpoint(&best_path, info.clone())?;

@@ -1,7 +1,7 @@
 //! Run-folder behaviour through the public API: a killed-and-resumed run ends with the
 //! same weights as an uninterrupted one, the metrics log is well-formed, the best
 //! checkpoint loads back with hava-model and scores the best validation loss reported,
-//! and misuse is refused with a clear error.
+//! progress is reported per epoch and batch, and misuse is refused with a clear error.
 
 mod common;
 
@@ -193,6 +193,55 @@ fn metrics_log_is_well_formed() {
     );
     let png = std::fs::read(summary.loss_plot.unwrap()).unwrap();
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+}
+
+#[test]
+fn progress_has_a_phase_per_epoch_steps_per_batch_and_epoch_notes() {
+    let dir = tempfile::tempdir().unwrap();
+    let (data, topology) = dataset(dir.path(), false);
+    let mut o = options(Stage::Stage1, &data, &dir.path().join("run"), &topology, LR);
+    o.epochs = Some(2);
+    let recorder = hava_progress::Recorder::new();
+    let summary = run(&o, &recorder).unwrap();
+    assert_eq!(
+        recorder.phases(),
+        [
+            "stage1 speech features",
+            "stage1 epoch 1/2",
+            "stage1 epoch 2/2"
+        ]
+    );
+    let steps = recorder.steps();
+    // One step per sequence while preparing inputs (3 sentences of 2 subjects), then one
+    // per batch, each counting its epoch's batches (their number varies with the epoch's
+    // chunk offsets) and saying the loss.
+    let (prepare, batches) = steps.split_at(6);
+    assert!(prepare.iter().all(|(_, total, _)| *total == 6));
+    assert_eq!(batches.len() as u64, summary.steps);
+    let first_epoch = batches[0].1 as usize;
+    for epoch in [&batches[..first_epoch], &batches[first_epoch..]] {
+        for (k, (done, total, item)) in epoch.iter().enumerate() {
+            assert_eq!((*done, *total), (k as u64 + 1, epoch.len() as u64));
+            assert!(
+                item.starts_with("loss ") && item.ends_with(" frames/s"),
+                "{item}"
+            );
+        }
+    }
+    let notes: Vec<String> = recorder
+        .events()
+        .into_iter()
+        .filter_map(|e| match e {
+            hava_progress::Event::Note(text) => Some(text),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(notes.len(), 2);
+    assert!(
+        notes[0].starts_with("stage1 epoch 1/2: train "),
+        "{notes:?}"
+    );
+    assert!(notes[0].ends_with("(best)"), "{notes:?}");
 }
 
 #[test]

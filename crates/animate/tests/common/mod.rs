@@ -9,37 +9,18 @@ use hava_mesh::Mesh;
 use hava_model::checkpoint::{CheckpointMeta, save, varmap_tensors};
 use hava_model::{Device, ModelConfig, Psm, Stage1, Tensor, VarMap};
 
-pub const SR: u32 = 16_000;
+pub const SR: u32 = hava_audio::SPEECH_SAMPLE_RATE;
 
 pub fn default_face() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/face/canonical_face.obj")
 }
 
 pub fn flame_sample() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/assets/flame/FLAME_sample.ply")
+    hava_testkit::shared_asset("flame/FLAME_sample.ply")
 }
 
 /// A 16-bit PCM mono wav.
-pub fn write_wav(path: &Path, samples: &[f32], rate: u32) {
-    let data_len = (samples.len() * 2) as u32;
-    let mut b = Vec::with_capacity(44 + samples.len() * 2);
-    b.extend_from_slice(b"RIFF");
-    b.extend_from_slice(&(36 + data_len).to_le_bytes());
-    b.extend_from_slice(b"WAVEfmt ");
-    b.extend_from_slice(&16u32.to_le_bytes());
-    b.extend_from_slice(&1u16.to_le_bytes());
-    b.extend_from_slice(&1u16.to_le_bytes());
-    b.extend_from_slice(&rate.to_le_bytes());
-    b.extend_from_slice(&(rate * 2).to_le_bytes());
-    b.extend_from_slice(&2u16.to_le_bytes());
-    b.extend_from_slice(&16u16.to_le_bytes());
-    b.extend_from_slice(b"data");
-    b.extend_from_slice(&data_len.to_le_bytes());
-    for s in samples {
-        b.extend_from_slice(&((s.clamp(-1.0, 1.0) * 32767.0).round() as i16).to_le_bytes());
-    }
-    std::fs::write(path, b).unwrap();
-}
+pub use hava_testkit::write_wav;
 
 /// Speech-like audio: a gliding harmonic voice with syllable-rate loudness changes and a
 /// little seeded noise, so features and poses vary over time.
@@ -72,38 +53,7 @@ pub fn speech_file(dir: &Path, name: &str, seconds: f64, seed: u64) -> PathBuf {
 
 /// Tiny widths, log-mel features (16 bands) for stage 1, 16 mels for PsM.
 pub fn tiny_config() -> ModelConfig {
-    ModelConfig::from_toml_str(
-        r#"
-[features]
-backend = "log-mel"
-dim = 16
-window = 16
-[features.settings]
-n_mels = 16
-[alm]
-conv_channels = 8
-hidden = 16
-linear_layers = 2
-c_local = 4
-[agm]
-conv_filters = [8, 8]
-hidden = 16
-out = 8
-[mlm]
-frequencies = 4
-[fsm]
-layers = 2
-hidden = 8
-[psm]
-mels = 16
-conv_layers = 2
-conv_channels = 8
-lstm_layers = 2
-lstm_hidden = 8
-"#,
-        "tiny test config",
-    )
-    .unwrap()
+    hava_testkit::tiny_config("")
 }
 
 /// The documented default widths with an 80-band log-mel front end.
@@ -125,7 +75,7 @@ pub fn make_checkpoint(path: &Path, template: &Mesh, cfg: &ModelConfig, seed: u6
     if with_psm {
         Psm::new(cfg, vb.pp("psm")).unwrap();
     }
-    hava_engine::testing::redraw_weights(&varmap, seed).unwrap();
+    hava_bench::reference::redraw_weights(&varmap, seed).unwrap();
     let meta = CheckpointMeta {
         config: cfg.clone(),
         vertex_count: template.num_vertices(),
@@ -196,11 +146,7 @@ pub fn read_npy(path: &Path) -> (Vec<usize>, Vec<f32>) {
 }
 
 pub fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
-    assert_eq!(a.len(), b.len(), "compared arrays differ in length");
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| (x - y).abs())
-        .fold(0.0, f32::max)
+    hava_testkit::max_abs_diff(a, b)
 }
 
 /// Options for a quick run in `out`: npy only, tiny chunks.

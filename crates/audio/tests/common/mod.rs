@@ -15,7 +15,7 @@ pub fn librosa_fixtures() -> PathBuf {
 }
 
 pub fn speech_asset(name: &str) -> PathBuf {
-    crate_dir().join("../../../shared/assets/speech").join(name)
+    hava_testkit::shared_asset("speech").join(name)
 }
 
 pub fn manifest(dir: &Path) -> serde_json::Value {
@@ -33,20 +33,13 @@ pub fn read_npy(path: &Path) -> (Vec<usize>, Vec<f32>) {
 /// speech asset decoded by hava-audio (None when the asset is absent).
 pub fn signal(name: &str) -> Option<Vec<f32>> {
     if name == "faceformer" {
-        let path = speech_asset("faceformer_test.wav");
-        if !path.exists() {
-            eprintln!("SKIPPED: {} not found", path.display());
-            return None;
-        }
+        let path = hava_testkit::shared_asset_or_skip("speech/faceformer_test.wav", "speech")?;
         return Some(hava_audio::decode::load(&path).unwrap().samples);
     }
     Some(read_npy(&librosa_fixtures().join(format!("{name}.npy"))).1)
 }
 
+/// Largest difference, in f64.
 pub fn max_abs_diff(a: &[f32], b: &[f32]) -> f64 {
-    assert_eq!(a.len(), b.len());
-    a.iter()
-        .zip(b)
-        .map(|(&x, &y)| (f64::from(x) - f64::from(y)).abs())
-        .fold(0.0, f64::max)
+    hava_testkit::max_abs_diff_f64(a, b)
 }

@@ -90,13 +90,9 @@ pub fn run(args: &AnimateArgs) -> Result<()> {
         options.stage1 = Stage1Path::Reference;
     }
     options.cache_dir = args.cache_dir.clone();
-    let bar = progress::bar(0, "animate");
-    let report = hava::animate::run(&options, &mut |p| {
-        bar.set_prefix(p.stage.label());
-        bar.set_length(p.total);
-        bar.set_position(p.done);
-    })?;
-    bar.finish_and_clear();
+    let terminal = progress::Terminal::new("animate");
+    let report = hava::animate::run(&options, &terminal)?;
+    terminal.finish();
     println!("{report}");
     Ok(())
 }

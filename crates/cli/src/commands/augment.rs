@@ -124,13 +124,9 @@ pub fn run(args: &AugmentArgs) -> Result<()> {
     options.import.fps = fps;
     options.import.euler = args.euler;
     options.keep_going = args.keep_going;
-    let bar = progress::bar(0, "poses");
-    let report = hava::augment::run(&options, &mut |p| {
-        bar.set_length(p.total as u64);
-        bar.set_position(p.done as u64);
-        bar.set_message(p.item.to_string());
-    })?;
-    bar.finish_and_clear();
+    let terminal = progress::Terminal::new("poses");
+    let report = hava::augment::run(&options, &terminal)?;
+    terminal.finish();
     println!("{report}");
     Ok(())
 }

@@ -37,7 +37,7 @@ pub struct BenchArgs {
 }
 
 pub fn run(args: &BenchArgs) -> Result<()> {
-    let mut options = hava::engine::bench::BenchOptions::standard()?;
+    let mut options = hava_bench::inference::BenchOptions::standard()?;
     options.torch = !args.no_torch;
     if let Some(dir) = &args.cache_dir {
         options.whisper_cache_dir = Some(dir.clone());
@@ -47,7 +47,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         options.whisper_runs = 1;
     }
     if !args.train_only {
-        let report = hava::engine::bench::run(&options).context("benchmark failed")?;
+        let report = hava_bench::inference::run(&options).context("benchmark failed")?;
         println!("{report}");
         if !args.no_main_job {
             preview_render()?;
@@ -55,10 +55,10 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         }
     }
     if !args.no_train {
-        let mut train = hava::engine::train_bench::TrainStepOptions::standard()?;
+        let mut train = hava_bench::train_step::TrainStepOptions::standard()?;
         train.torch = !args.no_torch;
         let report =
-            hava::engine::train_bench::run(&train).context("training-step benchmark failed")?;
+            hava_bench::train_step::run(&train).context("training-step benchmark failed")?;
         println!("{report}");
     }
     Ok(())
@@ -86,7 +86,7 @@ fn main_job(cache_dir: Option<&std::path::Path>) -> Result<()> {
         options.out = scratch.join(label.split(' ').next().unwrap_or("run"));
         options.formats = formats.into_iter().collect();
         options.cache_dir = cache_dir.map(PathBuf::from);
-        let result = hava::animate::run(&options, &mut |_| {});
+        let result = hava::animate::run(&options, &());
         let _ = std::fs::remove_dir_all(&options.out);
         match result {
             Ok(report) => rows.push((label, report.audio_seconds, report.timings)),

@@ -90,7 +90,7 @@ pub fn run(args: &EvalVideoArgs) -> Result<()> {
         options.head = HeadChoice::Canonical;
         options.out = args.out.join("animation").join(&stem);
         options.cache_dir = args.cache_dir.clone();
-        let report = hava::animate::run(&options, &mut |_| {})?;
+        let report = hava::animate::run(&options, &())?;
         let npy = options.out.join("vertices.npy");
         let array = hava::io::NpyArray::read(&npy)?;
         let values = array.to_f32_vec()?;

@@ -2,16 +2,13 @@
 //! default face (corpus, features, the four stage-1 variants and the pose module, every
 //! held-out condition with and without noise, the report).
 
-use std::cell::RefCell;
 use std::path::PathBuf;
-use std::time::Instant;
 
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
-use hava::experiment::{ExperimentOptions, Progress};
-use indicatif::ProgressBar;
+use hava::experiment::ExperimentOptions;
 
-use crate::progress;
+use crate::progress::Terminal;
 
 #[derive(Args)]
 pub struct ExperimentArgs {
@@ -56,45 +53,6 @@ pub struct SynthExperimentArgs {
     pub resume: bool,
 }
 
-/// Phases as lines on stderr, items on a bar.
-struct Terminal {
-    bar: RefCell<Option<ProgressBar>>,
-    started: Instant,
-}
-
-impl Terminal {
-    fn finish(&self) {
-        if let Some(bar) = self.bar.borrow_mut().take() {
-            bar.finish_and_clear();
-        }
-    }
-}
-
-impl Progress for Terminal {
-    fn phase(&self, name: &str) {
-        self.finish();
-        eprintln!("[{:>6.0} s] {name}", self.started.elapsed().as_secs_f64());
-    }
-    fn step(&self, done: usize, total: usize, item: &str) {
-        // Made on the first item, so phases that draw their own bars (training) get none.
-        let mut slot = self.bar.borrow_mut();
-        let bar = slot.get_or_insert_with(|| progress::bar(0, "experiment"));
-        if total > 0 {
-            bar.set_length(total as u64);
-            bar.set_position(done as u64);
-        } else {
-            bar.inc(1);
-        }
-        bar.set_message(item.to_string());
-    }
-    fn note(&self, text: &str) {
-        match self.bar.borrow().as_ref() {
-            Some(bar) => bar.suspend(|| eprintln!("  {text}")),
-            None => eprintln!("  {text}"),
-        }
-    }
-}
-
 pub fn run(args: &ExperimentArgs) -> Result<()> {
     match &args.command {
         ExperimentCommand::Synth(a) => synth(a),
@@ -115,13 +73,9 @@ fn synth(args: &SynthExperimentArgs) -> Result<()> {
     options.features = args.features.clone();
     options.seed = args.seed;
     options.cache_dir = args.cache_dir.clone();
-    options.train_progress = hava::train::Progress::terminal();
     options.command_line = std::env::args().collect();
     options.resume = args.resume;
-    let terminal = Terminal {
-        bar: RefCell::new(None),
-        started: Instant::now(),
-    };
+    let terminal = Terminal::new("experiment");
     let summary = hava::experiment::run(&options, &terminal)
         .with_context(|| format!("experiment into {}", args.out.display()))?;
     terminal.finish();

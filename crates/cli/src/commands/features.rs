@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::Args;
 use hava::features::precompute::{self, AudioSource, FeatureJob};
+use hava::progress::Progress;
 
 use crate::progress;
 
@@ -54,10 +55,10 @@ pub fn run(args: &FeaturesArgs) -> Result<()> {
         .clone()
         .unwrap_or_else(|| hava::features::dataset_feature_dir(&args.dir, &backend));
     // One sequence at a time, so memory holds one clip's audio, not the dataset's.
-    let bar = progress::bar(dataset.len() as u64, "features");
+    let terminal = progress::Terminal::new("features");
+    let total = dataset.len() as u64;
     let (mut computed, mut skipped, mut audio_seconds, mut compute_seconds) = (0, 0, 0.0, 0.0);
     for (seq, info) in dataset.sequences().iter().enumerate() {
-        bar.set_message(info.key());
         let audio = dataset
             .audio(seq)
             .with_context(|| format!("sequence {}", info.key()))?;
@@ -68,14 +69,14 @@ pub fn run(args: &FeaturesArgs) -> Result<()> {
                 sample_rate: audio.sample_rate,
             },
         };
-        let summary = precompute::precompute(features.as_ref(), &[job], &out, &mut |_| {})?;
+        let summary = precompute::precompute(features.as_ref(), &[job], &out, &())?;
         computed += summary.computed;
         skipped += summary.skipped;
         audio_seconds += summary.audio_seconds;
         compute_seconds += summary.compute_seconds;
-        bar.inc(1);
+        terminal.step(seq as u64 + 1, total, &info.key());
     }
-    bar.finish_and_clear();
+    terminal.finish();
     println!(
         "{} features in {}: {} computed, {} already there, {:.1} s of audio in {:.1} s",
         backend,

@@ -62,13 +62,9 @@ pub fn run(args: &SynthArgs) -> Result<()> {
         "ict" => Some(hava::animate::template::default_head_path()?),
         other => bail!("--head {other:?}: choose rig or ict"),
     };
-    let bar = progress::bar(0, "synth");
-    let summary = hava::synth::generate(&options, &mut |p| {
-        bar.set_length(p.total as u64);
-        bar.set_position(p.done as u64);
-        bar.set_message(p.item.to_string());
-    })?;
-    bar.finish_and_clear();
+    let terminal = progress::Terminal::new("synth");
+    let summary = hava::synth::generate(&options, &terminal)?;
+    terminal.finish();
     println!(
         "{}: {} subjects, {} sequences, {} frames, {:.1} s of speech in {:.1} s",
         args.out.display(),

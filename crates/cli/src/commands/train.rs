@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::{Args, ValueEnum};
 use hava::model::ModelConfig;
-use hava::train::{Progress, SplitChoice, Stage, TrainOptions};
+use hava::train::{SplitChoice, Stage, TrainOptions};
 
 #[derive(Clone, Copy, ValueEnum)]
 pub enum StageArg {
@@ -108,7 +108,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     }
     options.fused_graph_conv = !args.reference_graph_conv;
     options.command_line = std::env::args().collect();
-    let summary = hava::train::run(&options, &Progress::terminal())?;
+    let summary = hava::train::run(&options, &crate::progress::Terminal::new("train"))?;
     let best = summary
         .best_val
         .as_ref()

@@ -22,14 +22,7 @@ pub fn read_json(name: &str) -> Value {
 
 /// The FLAME template in shared/assets, or `None` (with a loud message) when absent.
 pub fn flame_path() -> Option<PathBuf> {
-    let path =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/assets/flame/FLAME_sample.ply");
-    if path.exists() {
-        Some(path)
-    } else {
-        eprintln!("SKIPPED: FLAME template {} not found", path.display());
-        None
-    }
+    hava_testkit::shared_asset_or_skip("flame/FLAME_sample.ply", "FLAME template")
 }
 
 pub fn f32_rows<const N: usize>(value: &Value) -> Vec<[f32; N]> {

@@ -1,8 +1,6 @@
 //! Shared test helpers: synthetic meshes and the path of the shared FLAME asset.
 #![allow(dead_code)]
 
-use std::path::PathBuf;
-
 use hava_mesh::Mesh;
 
 /// A UV sphere of `radius` at `centre`, faces counter-clockwise seen from outside.
@@ -55,12 +53,7 @@ pub fn sphere() -> Mesh {
 
 /// The shared FLAME sample, or `None` (after a loud message) when it is absent.
 pub fn flame(test: &str) -> Option<Mesh> {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/assets/flame/FLAME_sample.ply");
-    if !path.is_file() {
-        eprintln!("SKIPPED {test}: {} not found", path.display());
-        return None;
-    }
+    let path = hava_testkit::shared_asset_or_skip("flame/FLAME_sample.ply", test)?;
     Some(Mesh::load(&path).expect("FLAME sample loads"))
 }
 

@@ -17,7 +17,7 @@ use hava_mesh::Mesh;
 use hava_model::ModelConfig;
 use hava_train::{Progress, Stage, TrainOptions};
 
-pub const SAMPLE_RATE: u32 = 16_000;
+pub const SAMPLE_RATE: u32 = hava_audio::SPEECH_SAMPLE_RATE;
 pub const FPS: f64 = 60.0;
 pub const GRID: (usize, usize) = (4, 6);
 /// Vertex displacement per unit of envelope (metres).
@@ -182,33 +182,23 @@ pub fn write_dataset(dir: &Path, spec: &Spec, seed: u64) -> PathBuf {
 
 /// Tiny widths; log-mel speech features (8 bands) computed by the run itself.
 pub fn tiny_config(lr: f64) -> ModelConfig {
-    let text = format!(
+    hava_testkit::tiny_config(&format!(
         r#"
 variant = "lg-gcn"
 [features]
-backend = "log-mel"
 dim = 8
-window = 16
 [features.settings]
 n_mels = 8
 [alm]
-conv_channels = 8
-hidden = 16
-c_local = 4
+linear_layers = 4
 [agm]
 conv_filters = [8, 8, 8, 8]
-hidden = 16
-out = 8
-[mlm]
-frequencies = 4
 [fsm]
 layers = 3
 hidden = 16
 [psm]
-mels = 16
 conv_layers = 3
 conv_channels = 16
-lstm_layers = 2
 lstm_hidden = 24
 [train.stage1]
 lr = {lr}
@@ -220,8 +210,7 @@ batch = 4
 seq_len = 30
 epochs = 10
 "#
-    );
-    ModelConfig::from_toml_str(&text, "<test config>").unwrap()
+    ))
 }
 
 pub fn options(stage: Stage, data: &Path, out: &Path, topology: &Path, lr: f64) -> TrainOptions {
@@ -233,6 +222,4 @@ pub fn options(stage: Stage, data: &Path, out: &Path, topology: &Path, lr: f64) 
     o
 }
 
-pub fn quiet() -> Progress {
-    Progress::hidden()
-}
+pub fn quiet() -> impl Progress {}

@@ -1,0 +1,477 @@
+//! The file outputs as [`FrameSink`]s, all written inside the run's staging folder: the
+//! streamed ones (the NPY arrays and the preview video, written frame by frame) and the
+//! exports made once the clip is complete (pose.npy; OBJ, PLY and the template's GLB read
+//! back from the streamed face motion; the ICT head's GLB and the ARKit files from the
+//! collected weights).
+
+use std::path::{Path, PathBuf};
+
+use hava_arkit::{ARKIT_COUNT, ArkitSolver};
+use hava_export::{
+    Animation, GlbOptions, HeadPose, NpyFrames, NpyStreamWriter, SequenceOptions, write_glb,
+    write_obj_sequence, write_ply_sequence, write_pose_npy,
+};
+use hava_mesh::{BlendshapeHead, Mesh};
+use hava_render::{PreviewOutcome, PreviewSettings, PreviewWriter, RenderOptions, Renderer};
+
+use crate::animator::Animator;
+use crate::arkit::{ArkitJob, write_arkit, write_head_glb};
+use crate::error::Result;
+use crate::options::{Format, speech_stem};
+use crate::report::Output;
+use crate::sink::{Clip, Finished, Frame, FrameSink};
+
+/// A boxed sink borrowing from the animator.
+pub(crate) type Sink<'a> = Box<dyn FrameSink + 'a>;
+
+/// The file sinks for the animator's formats, writing into `dir`: those that stream frame
+/// by frame, and the exports made when the clip is complete (each list in the order its
+/// outputs are reported).
+pub(crate) fn file_sinks<'a>(
+    animator: &'a Animator,
+    dir: &Path,
+) -> Result<(Vec<Sink<'a>>, Vec<Sink<'a>>)> {
+    let options = animator.options();
+    let formats = animator.formats();
+    let has = |f: Format| formats.contains(&f);
+    let ict = animator.ict();
+    let stem = speech_stem(&options.speech);
+    let audio_name = options
+        .speech
+        .file_name()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let shown = animator.shown_mesh();
+    // OBJ, PLY and the template's GLB read the face motion back when the whole sequence is
+    // there; the ICT head's GLB and the ARKit files are made from the streamed weights.
+    let needs_frames = has(Format::Obj) || has(Format::Ply) || (has(Format::Glb) && ict.is_none());
+    let mut streams: Vec<Sink<'a>> = Vec::new();
+    if has(Format::Npy) || needs_frames {
+        streams.push(Box::new(StreamedArrays::new(
+            dir,
+            has(Format::Npy),
+            ict.is_some(),
+        )));
+    }
+    if has(Format::Mp4) {
+        streams.push(Box::new(PreviewVideo::new(
+            animator,
+            dir.join(format!("{stem}.mp4")),
+        )?));
+    }
+    let mut exports: Vec<Sink<'a>> = Vec::new();
+    if has(Format::Npy) {
+        exports.push(Box::new(PoseNpy {
+            path: dir.join("pose.npy"),
+        }));
+    }
+    for format in [Format::Obj, Format::Ply] {
+        if has(format) {
+            exports.push(Box::new(MeshSequence {
+                format,
+                dir: dir.join(format.name()),
+                mesh: shown,
+                fps: options.fps,
+                audio_name: audio_name.clone(),
+            }));
+        }
+    }
+    if has(Format::Glb) {
+        let path = dir.join(format!("{stem}.glb"));
+        match ict {
+            Some(ict) => exports.push(Box::new(HeadGlb {
+                head: ict.head,
+                lips: animator.lips(),
+                weights: Vec::new(),
+                fps: options.fps,
+                path,
+                audio_name: audio_name.clone(),
+            })),
+            None => exports.push(Box::new(TemplateGlb {
+                mesh: shown,
+                metres_per_unit: animator
+                    .template()
+                    .likely_units()
+                    .metres_per_unit()
+                    .unwrap_or(1.0),
+                fps: options.fps,
+                path,
+                audio_name,
+            })),
+        }
+    }
+    if let Some((head, solver)) = animator.arkit()
+        && has(Format::Arkit)
+    {
+        exports.push(Box::new(ArkitFiles {
+            head,
+            solver,
+            weights: Vec::new(),
+            fps: options.fps,
+            dir: dir.to_path_buf(),
+        }));
+    }
+    Ok((streams, exports))
+}
+
+/// `face_motion.npy` (the shown mesh without pose; also the read-back source of the
+/// exports, removed afterwards when NPY was not asked for), `vertices.npy` (posed) and,
+/// with the ICT head, `landmarks.npy` (the network's own motion).
+struct StreamedArrays {
+    dir: PathBuf,
+    /// NPY was asked for (otherwise only the face motion is written, for the exports).
+    npy: bool,
+    landmarks: bool,
+    shown_vertices: usize,
+    template_vertices: usize,
+    face_writer: Option<NpyStreamWriter>,
+    vertices_writer: Option<NpyStreamWriter>,
+    landmarks_writer: Option<NpyStreamWriter>,
+}
+
+impl StreamedArrays {
+    fn new(dir: &Path, npy: bool, ict: bool) -> Self {
+        Self {
+            dir: dir.to_path_buf(),
+            npy,
+            landmarks: ict && npy,
+            shown_vertices: 0,
+            template_vertices: 0,
+            face_writer: None,
+            vertices_writer: None,
+            landmarks_writer: None,
+        }
+    }
+}
+
+impl FrameSink for StreamedArrays {
+    fn begin(&mut self, clip: &Clip) -> Result<()> {
+        self.shown_vertices = clip.mesh.num_vertices();
+        self.template_vertices = clip.template_vertices;
+        let frames = clip.frames;
+        let create = |wanted: bool, name: &str, vertices: usize| {
+            wanted
+                .then(|| NpyStreamWriter::create(self.dir.join(name), &[frames, vertices, 3]))
+                .transpose()
+        };
+        self.face_writer = create(true, "face_motion.npy", self.shown_vertices)?;
+        self.vertices_writer = create(self.npy, "vertices.npy", self.shown_vertices)?;
+        self.landmarks_writer = create(self.landmarks, "landmarks.npy", self.template_vertices)?;
+        Ok(())
+    }
+
+    fn frame(&mut self, frame: &Frame) -> Result<()> {
+        if let Some(w) = self.landmarks_writer.as_mut() {
+            w.write_frame(frame.face)?;
+        }
+        if let Some(w) = self.face_writer.as_mut() {
+            w.write_frame(frame.shown)?;
+        }
+        if let Some(w) = self.vertices_writer.as_mut() {
+            w.write_frame(frame.posed)?;
+        }
+        Ok(())
+    }
+
+    fn finish(self: Box<Self>, finished: &mut Finished) -> Result<Vec<Output>> {
+        let mut outputs = Vec::new();
+        let face_path = self.face_writer.map(NpyStreamWriter::finish).transpose()?;
+        let shape = format!("T x {} x 3 float32", self.shown_vertices);
+        if let (Some(w), Some(face_path)) = (self.vertices_writer, &face_path) {
+            outputs.push(Output::new(
+                Format::Npy,
+                w.finish()?,
+                &format!("posed vertices ({shape})"),
+            ));
+            outputs.push(Output::new(
+                Format::Npy,
+                face_path.clone(),
+                &format!("face motion without head pose ({shape})"),
+            ));
+        }
+        if let Some(w) = self.landmarks_writer {
+            outputs.push(Output::new(
+                Format::Npy,
+                w.finish()?,
+                &format!(
+                    "the network's face motion, without head pose (T x {} x 3 float32)",
+                    self.template_vertices
+                ),
+            ));
+        }
+        finished.face_motion = face_path;
+        Ok(outputs)
+    }
+}
+
+/// `<stem>.mp4` with the speech as soundtrack (PNG frames without ffmpeg), drawn from the
+/// posed frames.
+struct PreviewVideo {
+    renderer: Renderer,
+    settings: PreviewSettings,
+    size: u32,
+    path: PathBuf,
+    writer: Option<PreviewWriter>,
+}
+
+impl PreviewVideo {
+    fn new(animator: &Animator, path: PathBuf) -> Result<Self> {
+        let options = animator.options();
+        let render_options = RenderOptions {
+            width: options.video.size,
+            height: options.video.size,
+            supersample: options.video.supersample,
+            ..RenderOptions::default()
+        };
+        let renderer = match animator.ict() {
+            Some(ict) => ict.renderer(render_options, animator.lips())?,
+            None => Renderer::new(animator.template(), render_options)?,
+        };
+        let mut settings = PreviewSettings::new(options.fps).with_audio(&options.speech);
+        settings.force_png_frames = options.video.force_png_frames;
+        settings.ffmpeg = options.video.ffmpeg.clone();
+        Ok(Self {
+            renderer,
+            settings,
+            size: options.video.size,
+            path,
+            writer: None,
+        })
+    }
+}
+
+impl FrameSink for PreviewVideo {
+    fn begin(&mut self, _clip: &Clip) -> Result<()> {
+        self.writer = Some(PreviewWriter::create(
+            &self.path,
+            self.size,
+            self.size,
+            &self.settings,
+        )?);
+        Ok(())
+    }
+
+    fn frame(&mut self, frame: &Frame) -> Result<()> {
+        let image = self.renderer.render(frame.posed.as_chunks::<3>().0)?;
+        if let Some(writer) = self.writer.as_mut() {
+            writer.push_frame(&image)?;
+        }
+        Ok(())
+    }
+
+    fn finish(self: Box<Self>, finished: &mut Finished) -> Result<Vec<Output>> {
+        let Some(writer) = self.writer else {
+            return Ok(Vec::new());
+        };
+        let outcome = writer.finish()?;
+        let (path, note) = match &outcome {
+            PreviewOutcome::Video { path, .. } => (path.clone(), "preview video".to_string()),
+            PreviewOutcome::PngFrames { dir, .. } => {
+                finished.warnings.push(outcome.to_string());
+                (dir.clone(), outcome.to_string())
+            }
+        };
+        Ok(vec![Output::new(Format::Mp4, path, &note)])
+    }
+}
+
+/// `pose.npy`: the applied head pose track (nothing without a pose).
+struct PoseNpy {
+    path: PathBuf,
+}
+
+impl FrameSink for PoseNpy {
+    fn frame(&mut self, _frame: &Frame) -> Result<()> {
+        Ok(())
+    }
+
+    fn finish(self: Box<Self>, finished: &mut Finished) -> Result<Vec<Output>> {
+        let Some(track) = finished.track else {
+            return Ok(Vec::new());
+        };
+        let path = write_pose_npy(track, &self.path)?;
+        Ok(vec![Output::new(
+            Format::Npy,
+            path,
+            "head pose (T x 3 axis-angle radians)",
+        )])
+    }
+}
+
+/// The streamed face motion read back through a memory map, with the head pose and the
+/// audio's name, for the formats that make several passes.
+fn read_back<'f>(
+    mesh: &'f Mesh,
+    frames: &'f NpyFrames,
+    fps: f64,
+    pose: Option<&'f HeadPose>,
+    audio_name: &str,
+) -> Result<Animation<'f>> {
+    let mut animation = Animation::new(mesh, frames, fps)?;
+    if let Some(pose) = pose {
+        animation = animation.with_pose(pose)?;
+    }
+    Ok(animation.with_audio(audio_name.to_string()))
+}
+
+/// The streamed face motion's file; its sink comes first in the streamed outputs.
+fn face_motion<'f>(finished: &'f Finished) -> &'f Path {
+    finished
+        .face_motion
+        .as_deref()
+        .expect("the face motion is streamed for these formats")
+}
+
+/// `obj/00000.obj, ...` or `ply/00000.ply, ...`: the posed shown mesh per frame.
+struct MeshSequence<'a> {
+    format: Format,
+    dir: PathBuf,
+    mesh: &'a Mesh,
+    fps: f64,
+    audio_name: String,
+}
+
+impl FrameSink for MeshSequence<'_> {
+    fn frame(&mut self, _frame: &Frame) -> Result<()> {
+        Ok(())
+    }
+
+    fn finish(self: Box<Self>, finished: &mut Finished) -> Result<Vec<Output>> {
+        finished.progress.phase(&format!("writing {}", self.format));
+        let frames = NpyFrames::open(face_motion(finished))?;
+        let animation = read_back(
+            self.mesh,
+            &frames,
+            self.fps,
+            finished.head_pose,
+            &self.audio_name,
+        )?;
+        let report = if self.format == Format::Obj {
+            write_obj_sequence(&animation, &self.dir, &SequenceOptions::default())?
+        } else {
+            write_ply_sequence(&animation, &self.dir, &SequenceOptions::default())?
+        };
+        Ok(vec![Output::new(
+            self.format,
+            self.dir,
+            &format!("{} files", report.files),
+        )])
+    }
+}
+
+/// `<stem>.glb` of the template: its face motion as morph targets, a rotating head node.
+struct TemplateGlb<'a> {
+    mesh: &'a Mesh,
+    metres_per_unit: f64,
+    fps: f64,
+    path: PathBuf,
+    audio_name: String,
+}
+
+impl FrameSink for TemplateGlb<'_> {
+    fn frame(&mut self, _frame: &Frame) -> Result<()> {
+        Ok(())
+    }
+
+    fn finish(self: Box<Self>, finished: &mut Finished) -> Result<Vec<Output>> {
+        finished.progress.phase("writing glb");
+        let frames = NpyFrames::open(face_motion(finished))?;
+        let animation = read_back(
+            self.mesh,
+            &frames,
+            self.fps,
+            finished.head_pose,
+            &self.audio_name,
+        )?;
+        let glb_options = GlbOptions {
+            metres_per_unit: self.metres_per_unit,
+            ..GlbOptions::default()
+        };
+        let report = write_glb(&animation, &self.path, &glb_options)?;
+        if let Some(w) = &report.warning {
+            finished.warnings.push(w.clone());
+        }
+        Ok(vec![Output::new(
+            Format::Glb,
+            self.path,
+            &format!(
+                "{} morph targets, max error {:.4} mm",
+                report.morph_targets, report.max_error_mm
+            ),
+        )])
+    }
+}
+
+/// The frames' ARKit weights, collected for the exports made from the whole sequence.
+fn collect_weights(weights: &mut Vec<[f32; ARKIT_COUNT]>, frame: &Frame) {
+    if let Some(w) = frame.arkit {
+        weights.push(*w);
+    }
+}
+
+/// `<stem>.glb` of the ICT head: its 52 ARKit-named morph targets driven by the weights.
+struct HeadGlb<'a> {
+    head: &'a BlendshapeHead,
+    lips: &'a [usize],
+    weights: Vec<[f32; ARKIT_COUNT]>,
+    fps: f64,
+    path: PathBuf,
+    audio_name: String,
+}
+
+impl FrameSink for HeadGlb<'_> {
+    fn frame(&mut self, frame: &Frame) -> Result<()> {
+        collect_weights(&mut self.weights, frame);
+        Ok(())
+    }
+
+    fn finish(self: Box<Self>, finished: &mut Finished) -> Result<Vec<Output>> {
+        finished.progress.phase("writing glb");
+        let audio = Some(self.audio_name.as_str()).filter(|a| !a.is_empty());
+        let bytes = write_head_glb(
+            self.head,
+            self.lips,
+            &self.weights,
+            self.fps,
+            finished.head_pose,
+            audio,
+            &self.path,
+        )?;
+        Ok(vec![Output::new(
+            Format::Glb,
+            self.path,
+            &format!(
+                "the ICT head with the 52 ARKit-named morph targets, animated ({:.1} MB)",
+                bytes as f64 / 1e6
+            ),
+        )])
+    }
+}
+
+/// `arkit.json`, `arkit.csv` and `arkit.png` from the weights.
+struct ArkitFiles<'a> {
+    head: &'a BlendshapeHead,
+    solver: &'a ArkitSolver,
+    weights: Vec<[f32; ARKIT_COUNT]>,
+    fps: f64,
+    dir: PathBuf,
+}
+
+impl FrameSink for ArkitFiles<'_> {
+    fn frame(&mut self, frame: &Frame) -> Result<()> {
+        collect_weights(&mut self.weights, frame);
+        Ok(())
+    }
+
+    fn finish(self: Box<Self>, finished: &mut Finished) -> Result<Vec<Output>> {
+        finished.progress.phase("writing arkit");
+        write_arkit(ArkitJob {
+            head: self.head,
+            solver: self.solver,
+            weights: self.weights,
+            pose: finished.head_pose,
+            fps: self.fps,
+            dir: &self.dir,
+        })
+    }
+}

@@ -10,18 +10,8 @@ use hava_model::{ModelConfig, Psm, PsmState, Stage1};
 use crate::error::Result;
 use crate::mesh::Template;
 
-/// xorshift values in [-1, 1), deterministic in `seed`.
-pub fn pseudo_random(len: usize, seed: u64) -> Vec<f32> {
-    let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-    (0..len)
-        .map(|_| {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            ((s >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
-        })
-        .collect()
-}
+/// xorshift values in [-1, 1), deterministic in `seed` (hava-rng's).
+pub use hava_rng::xorshift_symmetric as pseudo_random;
 
 /// Redraws every variable uniformly with a fan-in scale (`sqrt(3 / fan_in)`, so unit
 /// gain), biases at 0.1, and GraphConv layers scaled so 8 residual layers stay O(1).

@@ -95,6 +95,21 @@ impl SplitMix64 {
     }
 }
 
+/// `len` values in `[-1, 1)` from xorshift64 (13, 7, 17) seeded by `seed`: the test and
+/// benchmark inputs made in Rust (cheaper than SplitMix64's distributions, and the inputs
+/// the engine's references were checked on).
+pub fn xorshift_symmetric(len: usize, seed: u64) -> Vec<f32> {
+    let mut s = seed.wrapping_mul(GOLDEN) | 1;
+    (0..len)
+        .map(|_| {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            ((s >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+        })
+        .collect()
+}
+
 /// FNV-1a of a string: a hash stable across runs and platforms (std's is seeded per process).
 pub fn fnv1a(text: &str) -> u64 {
     text.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {

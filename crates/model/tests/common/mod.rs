@@ -72,17 +72,7 @@ pub fn assert_close(what: &str, a: &Tensor, b: &Tensor, tol: f32) {
 }
 
 /// Deterministic pseudo-random values in [-1, 1) (xorshift), for inputs made in Rust.
-pub fn pseudo_random(len: usize, seed: u64) -> Vec<f32> {
-    let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-    (0..len)
-        .map(|_| {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            ((s >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
-        })
-        .collect()
-}
+pub use hava_rng::xorshift_symmetric as pseudo_random;
 
 /// Overwrites every variable with pseudo-random values in [-scale, scale), so outputs
 /// depend on every weight (fresh output layers start at zero).

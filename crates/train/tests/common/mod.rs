@@ -26,21 +26,8 @@ pub const MOTION: f64 = 0.01;
 pub const TURN_RATE: f64 = 0.5;
 pub const AXIS: [f64; 3] = [0.6, 0.8, 0.0];
 
-/// splitmix64 in [0, 1).
-pub struct Rng(u64);
-
-impl Rng {
-    pub fn new(seed: u64) -> Self {
-        Self(seed)
-    }
-    pub fn unit(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
+/// The workspace's generator (its `uniform()` is the same [0, 1) draw as before).
+pub use hava_rng::SplitMix64 as Rng;
 
 /// A slow envelope in [0.1, 1]: three sinusoids between 0.3 and 1.5 Hz.
 pub struct Envelope {
@@ -49,7 +36,7 @@ pub struct Envelope {
 
 impl Envelope {
     pub fn random(rng: &mut Rng) -> Self {
-        let mut part = || (0.3 + 1.2 * rng.unit(), TAU * rng.unit());
+        let mut part = || (0.3 + 1.2 * rng.uniform(), TAU * rng.uniform());
         Self {
             parts: [part(), part(), part()],
         }
@@ -96,7 +83,13 @@ pub fn write_dataset(dir: &Path, spec: &Spec, seed: u64) -> PathBuf {
         std::fs::create_dir_all(dir.join(sub)).unwrap();
     }
     let directions: Vec<[f64; 3]> = (0..n)
-        .map(|_| [rng.unit() - 0.5, rng.unit() - 0.5, rng.unit() - 0.5])
+        .map(|_| {
+            [
+                rng.uniform() - 0.5,
+                rng.uniform() - 0.5,
+                rng.uniform() - 0.5,
+            ]
+        })
         .collect();
     let mut templates = Vec::new();
     let cols = GRID.1;
@@ -106,9 +99,9 @@ pub fn write_dataset(dir: &Path, spec: &Spec, seed: u64) -> PathBuf {
             .map(|i| {
                 let (r, c) = (i / cols, i % cols);
                 [
-                    0.02 * c as f32 + 0.003 * rng.unit() as f32,
-                    0.02 * r as f32 + 0.003 * rng.unit() as f32,
-                    0.01 * (s as f32 + rng.unit() as f32),
+                    0.02 * c as f32 + 0.003 * rng.uniform() as f32,
+                    0.02 * r as f32 + 0.003 * rng.uniform() as f32,
+                    0.01 * (s as f32 + rng.uniform() as f32),
                 ]
             })
             .collect();
@@ -130,7 +123,7 @@ pub fn write_dataset(dir: &Path, spec: &Spec, seed: u64) -> PathBuf {
                 let t = i as f64 / f64::from(SAMPLE_RATE);
                 let x = 0.3 * a.at(t) * (TAU * 440.0 * t).sin()
                     + 0.3 * b.at(t) * (TAU * 3000.0 * t).sin()
-                    + 0.01 * (rng.unit() - 0.5);
+                    + 0.01 * (rng.uniform() - 0.5);
                 wav.write_sample((x * 32767.0) as i16).unwrap();
             }
             wav.finalize().unwrap();

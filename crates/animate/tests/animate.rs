@@ -415,10 +415,10 @@ fn wrong_topology_is_refused_naming_both_files() {
             "{text}"
         );
     } else {
-        eprintln!(
-            "SKIPPED: FLAME vertex-count mismatch: {} not found",
+        hava_testkit::skip_optional(&format!(
+            "FLAME vertex-count mismatch: {} not found",
             flame.display()
-        );
+        ));
     }
 }
 
@@ -521,7 +521,7 @@ fn missing_default_model_says_how_to_get_one() {
         .join("../../assets")
         .join(hava_animate::template::DEFAULT_MODEL);
     if default_model.exists() {
-        eprintln!("SKIPPED: the default checkpoint exists, its absence cannot be tested");
+        hava_testkit::skip_optional("the default checkpoint exists, its absence cannot be tested");
         return;
     }
     let text = run(&o, &()).unwrap_err().to_string();
@@ -571,11 +571,11 @@ fn head_rigs_come_from_the_template_rig_or_the_default_pivot() {
     let flame = flame_sample();
     let flame_rig = Path::new(env!("CARGO_MANIFEST_DIR")).join("../synth/rigs/flame.toml");
     if !flame.exists() || !flame_rig.exists() {
-        eprintln!(
-            "SKIPPED: FLAME head rig: {} or {} not found",
+        hava_testkit::skip_optional(&format!(
+            "FLAME head rig: {} or {} not found",
             flame.display(),
             flame_rig.display()
-        );
+        ));
         return;
     }
     let mesh = Mesh::load(&flame).unwrap();

@@ -103,6 +103,6 @@ fn chunk_buffers_and_rss_do_not_grow_with_duration() {
             growth[0]
         );
     } else {
-        eprintln!("SKIPPED: peak-RSS check, /proc/self/clear_refs or VmHWM unavailable");
+        hava_testkit::skip_optional("peak-RSS check, /proc/self/clear_refs or VmHWM unavailable");
     }
 }

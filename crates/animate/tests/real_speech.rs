@@ -254,10 +254,10 @@ fn measure(speech: &Path, out: &Path, template: &Mesh) -> Figures {
 fn real_speech_drives_the_default_face() {
     let dir = shared_speech_dir();
     if !dir.is_dir() {
-        eprintln!(
-            "SKIPPED: {} is absent (real speech recordings)",
+        hava_testkit::skip_optional(&format!(
+            "{} is absent (real speech recordings)",
             dir.display()
-        );
+        ));
         return;
     }
     if !default_model().is_file() {

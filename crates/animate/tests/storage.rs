@@ -31,9 +31,9 @@ impl Tmpfs {
             .status()
             .is_ok_and(|s| s.success());
         if !mounted {
-            eprintln!(
-                "SKIPPED: cannot mount a tmpfs here (needs root or CAP_SYS_ADMIN); \
-                 the CLI's file-size-limit test covers full disks without it"
+            hava_testkit::skip_optional(
+                "cannot mount a tmpfs here (needs root or CAP_SYS_ADMIN); \
+                 the CLI's file-size-limit test covers full disks without it",
             );
         }
         mounted.then_some(Tmpfs { dir })

@@ -176,7 +176,7 @@ fn info_levels_match_the_samples() {
 fn every_speech_asset_loads() {
     let dir = speech_assets();
     let Ok(entries) = std::fs::read_dir(&dir) else {
-        eprintln!("SKIPPED: speech assets not found at {}", dir.display());
+        hava_testkit::skip_optional(&format!("speech assets not found at {}", dir.display()));
         return;
     };
     let mut paths: Vec<PathBuf> = entries.map(|e| e.unwrap().path()).collect();
@@ -213,10 +213,10 @@ fn speech_matches_soundfile_exactly() {
             .unwrap();
     let facts = &manifest["faceformer"];
     if !path.exists() || facts.is_null() {
-        eprintln!(
-            "SKIPPED: {} (or its librosa_mel reference) not found",
+        hava_testkit::skip_optional(&format!(
+            "{} (or its librosa_mel reference) not found",
             path.display()
-        );
+        ));
         return;
     }
     let audio = decode::load(&path).unwrap();

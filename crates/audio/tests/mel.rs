@@ -50,7 +50,7 @@ fn log_mel_matches_librosa() {
         assert!(diff <= 1e-3, "{name}: max |log-mel diff| {diff:e} > 1e-3");
     }
     if speech_cases == 0 {
-        eprintln!("SKIPPED: speech log-mel cases (asset or fixtures absent)");
+        hava_testkit::skip_optional("speech log-mel cases (asset or fixtures absent)");
     }
 }
 

@@ -276,7 +276,7 @@ fn in_place_on_a_vocaset_layout_writes_beside_training_data_files() {
     let source =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/tests/fixtures/datasets/vocaset");
     if !source.is_dir() {
-        eprintln!("SKIPPED: {} not found", source.display());
+        hava_testkit::skip_optional(&format!("{} not found", source.display()));
         return;
     }
     let dir = tempfile::tempdir().unwrap();

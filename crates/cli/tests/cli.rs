@@ -30,7 +30,7 @@ fn shared_assets() -> Option<PathBuf> {
     if dir.is_dir() {
         Some(dir)
     } else {
-        eprintln!("SKIPPED: {} not found", dir.display());
+        hava_testkit::skip_optional(&format!("{} not found", dir.display()));
         None
     }
 }
@@ -191,7 +191,7 @@ fn track_writes_every_output_of_a_real_clip_and_refuses_a_missing_file() {
     };
     let video = assets.join("video/obama/clip06.mp4");
     if !video.is_file() || Command::new("ffmpeg").arg("-version").output().is_err() {
-        eprintln!("SKIPPED: {} or ffmpeg missing", video.display());
+        hava_testkit::skip_optional(&format!("{} or ffmpeg missing", video.display()));
         return;
     }
     hava_ok(&[
@@ -315,7 +315,7 @@ fn data_from_video_makes_a_dataset_that_data_check_passes() {
     if !clips.join("clip06.mp4").is_file()
         || Command::new("ffmpeg").arg("-version").output().is_err()
     {
-        eprintln!("SKIPPED: the Obama clips or ffmpeg missing");
+        hava_testkit::skip_optional("the Obama clips or ffmpeg missing");
         return;
     }
     let dir = tempfile::tempdir().unwrap();

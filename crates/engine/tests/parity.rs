@@ -56,8 +56,8 @@ fn flame() -> Option<Template> {
     match mesh::flame_asset_path() {
         Some(p) => Some(Template::load(&p).expect("FLAME sample loads")),
         None => {
-            eprintln!(
-                "SKIPPED: FLAME template ../../../shared/assets/flame/FLAME_sample.ply not found"
+            hava_testkit::skip_optional(
+                "FLAME template ../../../shared/assets/flame/FLAME_sample.ply not found",
             );
             None
         }

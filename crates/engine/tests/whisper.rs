@@ -415,11 +415,9 @@ fn real_weights() -> Option<PathBuf> {
 }
 
 fn speech_asset(name: &str) -> Option<Vec<f32>> {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/assets/speech")
-        .join(name);
+    let path = hava_testkit::shared_asset("speech").join(name);
     if !path.is_file() {
-        eprintln!("SKIPPED: {} not found", path.display());
+        hava_testkit::skip_optional(&format!("{} not found", path.display()));
         return None;
     }
     Some(hava_audio::load_mono(&path, Some(16000)).unwrap().samples)

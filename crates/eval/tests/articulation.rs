@@ -198,7 +198,7 @@ fn flame_rig_resolves_landmarks_on_the_template() {
         shared.join("FLAME_masks.pkl"),
     );
     if !template.exists() || !masks.exists() {
-        eprintln!("SKIPPED: {} or its masks are absent", template.display());
+        hava_testkit::skip_optional(&format!("{} or its masks are absent", template.display()));
         return;
     }
     let lm = resolved(

@@ -299,10 +299,9 @@ fn default_face_regions_are_built_in_and_flame_needs_a_file() {
 
 #[test]
 fn flame_masks_give_lips_eyes_and_the_upper_face() {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/assets/flame/FLAME_masks.pkl");
+    let path = hava_testkit::shared_asset("flame/FLAME_masks.pkl");
     if !path.is_file() {
-        eprintln!("SKIPPED: {} not found", path.display());
+        hava_testkit::skip_optional(&format!("{} not found", path.display()));
         return;
     }
     let r = hava_eval::regions::metric_regions(Some(&path), 5023).unwrap();

@@ -144,10 +144,10 @@ fn flame_template_loads_with_its_published_counts() {
 pub fn flame_reference() -> Option<serde_json::Value> {
     let path = fixture("flame_expected.json");
     if !path.exists() {
-        eprintln!(
-            "SKIPPED: {} not found (fixture script ran without FLAME)",
+        hava_testkit::skip_optional(&format!(
+            "{} not found (fixture script ran without FLAME)",
             path.display()
-        );
+        ));
         return None;
     }
     Some(read_json("flame_expected.json"))

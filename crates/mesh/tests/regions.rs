@@ -142,10 +142,9 @@ fn insert_validates_against_the_vertex_count() {
 /// them, counted as distinct vertices.
 #[test]
 fn real_flame_masks_load_against_the_flame_vertex_count() {
-    let path =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/assets/flame/FLAME_masks.pkl");
+    let path = hava_testkit::shared_asset("flame/FLAME_masks.pkl");
     if !path.exists() {
-        eprintln!("SKIPPED: {} not found", path.display());
+        hava_testkit::skip_optional(&format!("{} not found", path.display()));
         return;
     }
     let regions = Regions::from_pickle(&path, 5023).unwrap();

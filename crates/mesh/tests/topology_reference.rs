@@ -129,7 +129,9 @@ fn flame_csr_is_symmetric_and_covers_every_face_edge() {
     assert_eq!(euler, 2 * components as i64 - loops.len() as i64);
 
     let Some(text) = std::fs::read_to_string(fixture("flame_expected.json")).ok() else {
-        eprintln!("SKIPPED: flame_expected.json not found (fixture script ran without FLAME)");
+        hava_testkit::skip_optional(
+            "flame_expected.json not found (fixture script ran without FLAME)",
+        );
         return;
     };
     let expected: serde_json::Value = serde_json::from_str(&text).unwrap();
@@ -203,7 +205,9 @@ fn info_matches_scipy_components_and_boundary_loops() {
 
     let Some(path) = flame_path() else { return };
     if !fixture("flame_expected.json").exists() {
-        eprintln!("SKIPPED: flame_expected.json not found (fixture script ran without FLAME)");
+        hava_testkit::skip_optional(
+            "flame_expected.json not found (fixture script ran without FLAME)",
+        );
         return;
     }
     let flame = Mesh::load(path).unwrap();

@@ -1,8 +1,6 @@
 //! Applying poses to vertices: fixed points, rigidity, weights, sequences, pivot and weight
 //! helpers, and bad input.
 
-use std::path::PathBuf;
-
 use hava_pose::{
     Axis, HeightFalloff, PoseError, PoseRig, PoseTrack, Rotation, apply_pose, apply_pose_in_place,
     apply_pose_sequence, default_pivot,
@@ -235,10 +233,9 @@ fn default_pivot_is_below_the_centroid() {
 
 /// Reads the vertex block of the FLAME sample (binary little-endian PLY, float x y z first).
 fn flame_template() -> Option<Vec<[f32; 3]>> {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/assets/flame/FLAME_sample.ply");
+    let path = hava_testkit::shared_asset("flame/FLAME_sample.ply");
     let Ok(bytes) = std::fs::read(&path) else {
-        eprintln!("SKIPPED: FLAME template {} not found", path.display());
+        hava_testkit::skip_optional(&format!("FLAME template {} not found", path.display()));
         return None;
     };
     let marker = b"end_header\n";

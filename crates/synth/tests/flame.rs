@@ -18,11 +18,11 @@ use hava_synth::viseme::{PhonemeClass, Viseme};
 use hava_synth::{Setup, SynthOptions, animate, generate};
 
 fn assets() -> Option<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/assets/flame");
+    let dir = hava_testkit::shared_asset("flame");
     if dir.join("FLAME_sample.ply").exists() && dir.join("FLAME_masks.pkl").exists() {
         Some(dir)
     } else {
-        eprintln!("SKIPPED: FLAME assets not found at {}", dir.display());
+        hava_testkit::skip_optional(&format!("FLAME assets not found at {}", dir.display()));
         None
     }
 }
@@ -511,7 +511,7 @@ fn python_reads_the_layout(root: &Path, id: &str) {
         .output()
         .is_ok_and(|o| o.status.success());
     if !has_numpy {
-        eprintln!("SKIPPED: python3 with numpy not found; layout not checked from Python");
+        hava_testkit::skip_optional("python3 with numpy not found; layout not checked from Python");
         return;
     }
     let script = r#"

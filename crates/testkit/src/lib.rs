@@ -45,7 +45,7 @@ pub fn shared_asset_or_skip(relative: &str, what: &str) -> Option<PathBuf> {
     if path.exists() {
         return Some(path);
     }
-    eprintln!("SKIPPED: {what}: {} not found", path.display());
+    skip_optional(&format!("{what}: {} not found", path.display()));
     None
 }
 
@@ -61,6 +61,13 @@ pub fn skip(why: &str) {
         !tools_required(),
         "HAVA_REQUIRE_TOOLS is set but a required tool is missing ({why})"
     );
+    eprintln!("SKIPPED: {why}");
+}
+
+/// Says `SKIPPED: why` for something a test may go without anywhere, CI included (research
+/// assets beside the repository, fixtures made only where those are, machine features such
+/// as a tmpfs mount); the caller then returns.
+pub fn skip_optional(why: &str) {
     eprintln!("SKIPPED: {why}");
 }
 

@@ -14,6 +14,7 @@ use hava_arkit::{ARKIT_COUNT, ArkitSolver, SolveStream};
 use hava_engine::{PsmEngine, Workspace};
 use hava_export::HeadPose;
 use hava_features::SpeechFeatures;
+use hava_features::backends::LogMel;
 use hava_mesh::{BlendshapeHead, Mesh};
 use hava_model::ModelConfig;
 use hava_pose::{PoseRig, PoseTrack};
@@ -47,6 +48,8 @@ pub struct Animator<'o> {
     config: ModelConfig,
     model_fps: f64,
     psm: Option<PsmEngine>,
+    /// PsM's input features (log-mel), defined by PsM's mel count.
+    pose_features: Option<LogMel>,
     pose_model_path: Option<PathBuf>,
     /// The default face's lip vertices, which the ICT head's preview and GLB tint.
     lips: Vec<usize>,
@@ -115,6 +118,15 @@ impl<'o> Animator<'o> {
             _ => Some(head_rig(&template, rig.as_ref(), &options.pose_weights)?),
         };
         let pose_rig = head.as_ref().map(HeadRig::pose_rig).transpose()?;
+        let pose_features = psm
+            .as_ref()
+            .map(|psm| LogMel::pose_input(psm.mels()))
+            .transpose()
+            .map_err(|e| AnimateError::Features {
+                audio: options.speech.clone(),
+                backend: "log-mel (pose module input)".into(),
+                message: e.to_string(),
+            })?;
         let template_flat = template.vertices.as_flattened().to_vec();
         let t = Instant::now();
         let runner = build_stage1(
@@ -139,6 +151,7 @@ impl<'o> Animator<'o> {
             config: checkpoint.meta.config.clone(),
             model_fps,
             psm,
+            pose_features,
             pose_model_path,
             lips,
             head,
@@ -251,6 +264,23 @@ impl<'o> Animator<'o> {
         self.pose_model_path.as_deref()
     }
 
+    /// PsM and its input features, when the pose is predicted.
+    pub(crate) fn pose_model(&self) -> Option<(&PsmEngine, &LogMel)> {
+        self.psm.as_ref().zip(self.pose_features.as_ref())
+    }
+
+    pub(crate) fn speech_features(&self) -> &dyn SpeechFeatures {
+        self.features.as_ref()
+    }
+
+    pub(crate) fn config(&self) -> &ModelConfig {
+        &self.config
+    }
+
+    pub(crate) fn solver(&self) -> Option<&ArkitSolver> {
+        self.character.solver.as_ref()
+    }
+
     pub(crate) fn model_fps(&self) -> f64 {
         self.model_fps
     }
@@ -292,10 +322,29 @@ pub struct Played {
     pub total_time: Duration,
 }
 
+/// What the chunk loop carries from chunk to chunk: stage 1's scratch, the ARKit solver's
+/// stream (each frame's weights start from the last's) and the buffers.
+pub(crate) struct ChunkState<'s> {
+    pub(crate) buffers: ChunkBuffers,
+    pub(crate) workspace: Workspace,
+    pub(crate) solve: Option<SolveStream<'s>>,
+}
+
+impl Animator<'_> {
+    /// A chunk loop's state for chunks of up to the options' `chunk_frames`.
+    pub(crate) fn chunk_state(&self) -> ChunkState<'_> {
+        ChunkState {
+            buffers: ChunkBuffers::default(),
+            workspace: Workspace::new(self.options.chunk_frames),
+            solve: self.character.solver.as_ref().map(ArkitSolver::stream),
+        }
+    }
+}
+
 /// The per-chunk buffers, reused from chunk to chunk.
 #[derive(Default)]
-struct ChunkBuffers {
-    windows: Vec<f32>,
+pub(crate) struct ChunkBuffers {
+    pub(crate) windows: Vec<f32>,
     /// The network's motion of the template.
     face: Vec<f32>,
     arkit: Vec<[f32; ARKIT_COUNT]>,
@@ -305,7 +354,7 @@ struct ChunkBuffers {
 }
 
 impl ChunkBuffers {
-    fn bytes(&self) -> usize {
+    pub(crate) fn bytes(&self) -> usize {
         4 * (self.windows.capacity()
             + self.face.capacity()
             + self.shown.capacity()
@@ -340,12 +389,7 @@ impl<'a> Take<'a> {
         progress.phase("animating");
         let frames = self.out.frames;
         let chunk = animator.options.chunk_frames;
-        let n = animator.template.num_vertices();
-        let shown_n = animator.shown_mesh().num_vertices();
-        let mut buffers = ChunkBuffers::default();
-        let mut workspace = Workspace::new(chunk);
-        // ARKit weights, solved frame by frame as the chunks come (each depends on the last).
-        let mut solve = animator.character.solver.as_ref().map(ArkitSolver::stream);
+        let mut state = animator.chunk_state();
         let (mut model_time, mut dress_time) = (Duration::ZERO, Duration::ZERO);
         let mut chunks = 0usize;
         let started = Instant::now();
@@ -357,44 +401,17 @@ impl<'a> Take<'a> {
                 self.out,
                 self.model,
                 animator.config.features.window,
-                &mut buffers.windows,
+                &mut state.buffers.windows,
             )?;
-            let tm = Instant::now();
-            buffers.face.resize(range.len() * n * 3, 0.0);
-            animator.runner.forward(
-                &mut workspace,
-                &buffers.windows,
-                &animator.template_flat,
-                &mut buffers.face,
-            )?;
-            model_time += tm.elapsed();
-            if let Some(i) = buffers.face.iter().position(|v| !v.is_finite()) {
-                return Err(AnimateError::NonFinite {
-                    checkpoint: animator.model_path.clone(),
-                    what: "stage 1",
-                    frame: start + i / (n * 3),
-                });
-            }
-            let tw = Instant::now();
-            self.dress(start, &mut buffers, solve.as_mut())?;
-            for k in 0..range.len() {
-                let frame = Frame {
-                    index: start + k,
-                    face: &buffers.face[k * n * 3..(k + 1) * n * 3],
-                    arkit: buffers.arkit.get(k),
-                    shown: &buffers.shown[k * shown_n * 3..(k + 1) * shown_n * 3],
-                    posed: &buffers.posed[k * shown_n * 3..(k + 1) * shown_n * 3],
-                };
-                for sink in sinks.iter_mut() {
-                    sink.frame(&frame)?;
-                }
-            }
-            dress_time += tw.elapsed();
+            let poses = self.track.as_ref().map(|t| &t.rotvecs()[range.clone()]);
+            let (tm, tw) = animator.animate_chunk(start, &mut state, poses, true, sinks)?;
+            model_time += tm;
+            dress_time += tw;
             chunks += 1;
             self.peak_bytes = self.peak_bytes.max(
-                buffers.bytes()
+                state.buffers.bytes()
                     + self.stream.peak_bytes()
-                    + animator.runner.buffer_bytes(&workspace),
+                    + animator.runner.buffer_bytes(&state.workspace),
             );
             progress.step(range.end as u64, frames as u64, "");
         }
@@ -405,27 +422,87 @@ impl<'a> Take<'a> {
             total_time: started.elapsed(),
         })
     }
+}
 
-    /// The chunk's ARKit weights (when solved), the shown mesh (the ICT head wearing them,
-    /// or the face itself) and the shown mesh turned by the head pose.
-    fn dress(
+impl Animator<'_> {
+    /// Stage 1 on the chunk's windows (`buffers.windows`, frames from `start`), dressed as
+    /// the character with `poses` (one per frame) and sent to `sinks`. Returns the network's
+    /// time and the rest's.
+    pub(crate) fn animate_chunk(
         &self,
         start: usize,
+        state: &mut ChunkState,
+        poses: Option<&[[f64; 3]]>,
+        meshes: bool,
+        sinks: &mut [&mut dyn FrameSink],
+    ) -> Result<(Duration, Duration)> {
+        let ChunkState {
+            buffers,
+            workspace,
+            solve,
+        } = state;
+        let n = self.template.num_vertices();
+        let shown_n = self.shown_mesh().num_vertices();
+        let window = self.config.features.window * self.config.features.dim;
+        let frames = buffers.windows.len() / window.max(1);
+        let tm = Instant::now();
+        buffers.face.resize(frames * n * 3, 0.0);
+        self.runner.forward(
+            workspace,
+            &buffers.windows,
+            &self.template_flat,
+            &mut buffers.face,
+        )?;
+        let model_time = tm.elapsed();
+        if let Some(i) = buffers.face.iter().position(|v| !v.is_finite()) {
+            return Err(AnimateError::NonFinite {
+                checkpoint: self.model_path.clone(),
+                what: "stage 1",
+                frame: start + i / (n * 3),
+            });
+        }
+        let tw = Instant::now();
+        self.dress(buffers, solve.as_mut(), poses, meshes)?;
+        let shown_n = if meshes { shown_n } else { 0 };
+        for k in 0..frames {
+            let frame = Frame {
+                index: start + k,
+                face: &buffers.face[k * n * 3..(k + 1) * n * 3],
+                arkit: buffers.arkit.get(k),
+                shown: &buffers.shown[k * shown_n * 3..(k + 1) * shown_n * 3],
+                posed: &buffers.posed[k * shown_n * 3..(k + 1) * shown_n * 3],
+                pose: poses.map(|p| p[k]),
+            };
+            for sink in sinks.iter_mut() {
+                sink.frame(&frame)?;
+            }
+        }
+        Ok((model_time, tw.elapsed()))
+    }
+
+    /// The chunk's ARKit weights (when solved), and with `meshes` the shown mesh (the ICT
+    /// head wearing them, or the face itself) and the shown mesh turned by the head pose.
+    fn dress(
+        &self,
         buffers: &mut ChunkBuffers,
         solve: Option<&mut SolveStream>,
+        poses: Option<&[[f64; 3]]>,
+        meshes: bool,
     ) -> Result<()> {
-        let animator = self.animator;
-        let n = animator.template.num_vertices();
+        let n = self.template.num_vertices();
         buffers.arkit.clear();
         if let Some(solve) = solve {
             for f in buffers.face.chunks_exact(n * 3) {
-                let weights =
-                    solve.next_frame(&in_metres(f.as_chunks::<3>().0, animator.metres))?;
+                let weights = solve.next_frame(&in_metres(f.as_chunks::<3>().0, self.metres))?;
                 buffers.arkit.push(weights);
             }
         }
         buffers.shown.clear();
-        match animator.ict() {
+        buffers.posed.clear();
+        if !meshes {
+            return Ok(());
+        }
+        match self.ict() {
             Some(ict) => {
                 for weights in &buffers.arkit {
                     ict.push_frame(weights, &mut buffers.shown)?;
@@ -433,17 +510,18 @@ impl<'a> Take<'a> {
             }
             None => buffers.shown.extend_from_slice(&buffers.face),
         }
-        buffers.posed.clear();
         buffers.posed.extend_from_slice(&buffers.shown);
-        if let (Some(track), Some(rig)) = (&self.track, &animator.pose_rig) {
-            let shown_n = animator.shown_mesh().num_vertices();
-            for (k, frame) in buffers.posed.chunks_exact_mut(shown_n * 3).enumerate() {
-                rig.apply_in_place(as_vertices(frame), track.rotvecs()[start + k])?;
+        if let (Some(poses), Some(rig)) = (poses, &self.pose_rig) {
+            let shown_n = self.shown_mesh().num_vertices();
+            for (frame, &pose) in buffers.posed.chunks_exact_mut(shown_n * 3).zip(poses) {
+                rig.apply_in_place(as_vertices(frame), pose)?;
             }
         }
         Ok(())
     }
+}
 
+impl<'a> Take<'a> {
     /// The applied head pose track (after scale and smoothing).
     pub fn track(&self) -> Option<&PoseTrack> {
         self.track.as_ref()

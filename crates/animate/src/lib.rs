@@ -37,6 +37,7 @@ mod animator;
 mod arkit;
 mod error;
 mod head;
+pub mod live;
 pub mod options;
 mod outputs;
 mod pipeline;
@@ -49,6 +50,7 @@ pub mod template;
 pub use animator::{Animator, Played, Speech, Take};
 pub use error::{AnimateError, Result};
 pub use head::ict_preview_renderer;
+pub use live::Live;
 pub use options::{
     AnimateOptions, Format, HeadChoice, PoseFileOptions, PoseSource, PoseWeights, Stage1Path,
     VideoOptions,

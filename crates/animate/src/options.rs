@@ -266,6 +266,10 @@ pub struct AnimateOptions {
     /// Extra audio context each side of a feature segment, in seconds; `None`: exact for
     /// log-mel (from its FFT size), 2 s for Whisper.
     pub feature_context_s: Option<f64>,
+    /// Whisper encoder windows of this many frames (50 per second), overlapping by half,
+    /// instead of the model's own definition: short windows let a live session send its
+    /// frames sooner (`hava serve`); offline the same option gives the same frames.
+    pub feature_window: Option<usize>,
     /// Where `hava setup` put feature-model weights (Whisper); `None`: its default.
     pub cache_dir: Option<PathBuf>,
     pub video: VideoOptions,
@@ -299,6 +303,7 @@ impl AnimateOptions {
             chunk_frames: 128,
             feature_segment_s: 30.0,
             feature_context_s: None,
+            feature_window: None,
             cache_dir: None,
             video: VideoOptions::default(),
         }

@@ -34,10 +34,14 @@ pub struct Frame<'f> {
     pub face: &'f [f32],
     /// The ARKit-52 weights solved from `face`, when the ICT head or ARKit output needs them.
     pub arkit: Option<&'f [f32; ARKIT_COUNT]>,
-    /// The shown mesh without head pose.
+    /// The shown mesh without head pose (empty from a live session without meshes,
+    /// [`crate::Live::without_meshes`]).
     pub shown: &'f [f32],
-    /// The shown mesh turned by the head pose (equal to `shown` without a pose).
+    /// The shown mesh turned by the head pose (equal to `shown` without a pose; empty with
+    /// `shown`).
     pub posed: &'f [f32],
+    /// The head rotation applied to `posed` (rotation vector, radians); `None` without a pose.
+    pub pose: Option<[f64; 3]>,
 }
 
 /// What the sinks are told after the last frame, passed to each in turn.

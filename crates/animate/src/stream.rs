@@ -14,11 +14,11 @@
 //! aligned rates the result equals hava-features' `mesh_windows` of the whole clip.
 
 use std::ops::Range;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use hava_audio::FrameMatrix;
 use hava_audio::SPEECH_SAMPLE_RATE;
-use hava_features::SpeechFeatures;
+use hava_features::{LiveFeatures, SpeechFeatures};
 
 use crate::error::{AnimateError, Result};
 
@@ -238,45 +238,232 @@ impl<'a> FeatureStream<'a> {
 
     /// Prepares the frames needed to sample times `t0..=t1` (seconds).
     pub fn prepare(&mut self, t0: f64, t1: f64) -> Result<()> {
-        let lo = (t0.max(0.0) * self.fps).floor() as usize;
-        let hi = (t1.max(0.0) * self.fps).floor() as usize + 2;
-        self.ensure(lo.saturating_sub(1)..hi)
+        self.ensure(rows_for(self.fps, t0, t1))
     }
 
     /// The features at time `t` seconds (linear interpolation between frames, as
     /// `np.interp`), into `out` (`dim` values). Call [`FeatureStream::prepare`] first.
     pub fn sample(&mut self, t: f64, out: &mut [f32]) -> Result<()> {
-        let r = self.fps;
-        let mut left = ((t * r).floor().max(0.0)) as usize;
+        let left = ((t * self.fps).floor().max(0.0)) as usize;
         // Make sure left and left + 1 are loaded (a no-op when prepared).
         self.ensure(left.saturating_sub(1)..left + 2)?;
         let seg = self.segment.as_ref().expect("ensure leaves a segment");
         let row = |g: usize| seg.rows.row(g - seg.first);
-        if t <= 0.0 {
-            out.copy_from_slice(row(0));
-            return Ok(());
-        }
-        if let Some(total) = self.total
-            && t >= (total - 1) as f64 / r
-        {
-            out.copy_from_slice(row(total - 1));
-            return Ok(());
-        }
-        // The same comparisons as the one-pass interpolation, so the same bracket.
-        while (left + 1) as f64 / r <= t {
-            left += 1;
-        }
-        while left > 0 && left as f64 / r > t {
-            left -= 1;
-        }
-        if left + 1 >= seg.trusted.end || left < seg.trusted.start {
+        if !interpolate(self.fps, self.total, seg.trusted.clone(), row, t, out) {
             return Err(self.fail(format!("time {t} s outside the prepared frames")));
         }
-        let (t0, t1) = (left as f64 / r, (left + 1) as f64 / r);
-        let (a, b) = (row(left), row(left + 1));
-        for ((o, &fa), &fb) in out.iter_mut().zip(a).zip(b) {
-            let (fa, fb) = (f64::from(fa), f64::from(fb));
-            *o = ((fb - fa) / (t1 - t0) * (t - t0) + fa) as f32;
+        Ok(())
+    }
+}
+
+impl FeatureSource for FeatureStream<'_> {
+    fn dim(&self) -> usize {
+        FeatureStream::dim(self)
+    }
+    fn prepare(&mut self, t0: f64, t1: f64) -> Result<()> {
+        FeatureStream::prepare(self, t0, t1)
+    }
+    fn sample(&mut self, t: f64, out: &mut [f32]) -> Result<()> {
+        FeatureStream::sample(self, t, out)
+    }
+}
+
+/// Feature rows sampled at any time: a whole clip's ([`FeatureStream`]) or a live
+/// session's ([`LiveRows`]); the stage-1 windows and the pose input are cut from either.
+pub trait FeatureSource {
+    fn dim(&self) -> usize;
+    /// Makes the rows needed to sample times `t0..=t1` (seconds) available.
+    fn prepare(&mut self, t0: f64, t1: f64) -> Result<()>;
+    /// The features at time `t` (after `prepare`), into `out`.
+    fn sample(&mut self, t: f64, out: &mut [f32]) -> Result<()>;
+}
+
+/// The rows `sample` needs for times `t0..=t1`: `lo..hi` (the row before the first
+/// bracket to the row after the last).
+fn rows_for(fps: f64, t0: f64, t1: f64) -> std::ops::Range<usize> {
+    let lo = (t0.max(0.0) * fps).floor() as usize;
+    let hi = (t1.max(0.0) * fps).floor() as usize + 2;
+    lo.saturating_sub(1)..hi
+}
+
+/// `np.interp` of rows at `fps` (row `k` at `k / fps`, the first and, once `total` is
+/// known, the last held beyond the ends) at time `t`, into `out`; `row(g)` gives global row
+/// `g` for `g` in `available`. False when the rows needed are not available.
+fn interpolate<'r>(
+    fps: f64,
+    total: Option<usize>,
+    available: Range<usize>,
+    row: impl Fn(usize) -> &'r [f32],
+    t: f64,
+    out: &mut [f32],
+) -> bool {
+    let r = fps;
+    if t <= 0.0 {
+        if available.start > 0 || available.is_empty() {
+            return false;
+        }
+        out.copy_from_slice(row(0));
+        return true;
+    }
+    if let Some(total) = total
+        && t >= (total - 1) as f64 / r
+    {
+        if !available.contains(&(total - 1)) {
+            return false;
+        }
+        out.copy_from_slice(row(total - 1));
+        return true;
+    }
+    let mut left = ((t * r).floor().max(0.0)) as usize;
+    // The same comparisons as the one-pass interpolation, so the same bracket.
+    while (left + 1) as f64 / r <= t {
+        left += 1;
+    }
+    while left > 0 && left as f64 / r > t {
+        left -= 1;
+    }
+    if left + 1 >= available.end || left < available.start {
+        return false;
+    }
+    let (t0, t1) = (left as f64 / r, (left + 1) as f64 / r);
+    let (a, b) = (row(left), row(left + 1));
+    for ((o, &fa), &fb) in out.iter_mut().zip(a).zip(b) {
+        let (fa, fb) = (f64::from(fa), f64::from(fb));
+        *o = ((fb - fa) / (t1 - t0) * (t - t0) + fa) as f32;
+    }
+    true
+}
+
+/// A live session's feature rows: each final row as the backend's [`LiveFeatures`] hands it
+/// out, the oldest dropped once no frame can need them.
+pub struct LiveRows<'a> {
+    live: Box<dyn LiveFeatures + 'a>,
+    backend: String,
+    /// Names the session in errors.
+    label: PathBuf,
+    dim: usize,
+    fps: f64,
+    rows: Vec<f32>,
+    /// Global index of the first row held.
+    first: usize,
+    /// Rows in all, once the audio has ended.
+    total: Option<usize>,
+}
+
+impl<'a> LiveRows<'a> {
+    /// Rows of `backend` for a session named `label` in errors; fails for a backend that
+    /// cannot run live.
+    pub fn new(backend: &'a dyn SpeechFeatures, label: &Path) -> Result<Self> {
+        let fail = |message: String| AnimateError::Features {
+            audio: label.to_path_buf(),
+            backend: backend.backend().to_string(),
+            message,
+        };
+        let live = backend
+            .live()
+            .map_err(|e| fail(e.to_string()))?
+            .ok_or_else(|| fail("this backend cannot run on live audio".into()))?;
+        Ok(Self {
+            dim: live.dim(),
+            live,
+            backend: backend.backend().to_string(),
+            label: label.to_path_buf(),
+            fps: backend.fps(),
+            rows: Vec::new(),
+            first: 0,
+            total: None,
+        })
+    }
+
+    fn fail(&self, message: String) -> AnimateError {
+        AnimateError::Features {
+            audio: self.label.clone(),
+            backend: self.backend.clone(),
+            message,
+        }
+    }
+
+    fn checked(&mut self, result: hava_features::Result<()>, before: usize) -> Result<()> {
+        result.map_err(|e| self.fail(e.to_string()))?;
+        if let Some(i) = self.rows[before..].iter().position(|v| !v.is_finite()) {
+            let row = self.first + (before + i) / self.dim.max(1);
+            return Err(self.fail(format!("feature frame {row} is not finite")));
+        }
+        Ok(())
+    }
+
+    pub fn push(&mut self, samples: &[f32]) -> Result<()> {
+        let before = self.rows.len();
+        let result = self.live.push(samples, &mut self.rows);
+        self.checked(result, before)
+    }
+
+    /// Ends the audio: every remaining row is final.
+    pub fn finish(&mut self) -> Result<()> {
+        let before = self.rows.len();
+        let result = self.live.finish(&mut self.rows);
+        self.checked(result, before)?;
+        self.total = Some(self.final_rows());
+        Ok(())
+    }
+
+    /// Rows final so far (global count).
+    pub fn final_rows(&self) -> usize {
+        self.first + self.rows.len() / self.dim.max(1)
+    }
+
+    pub fn fps(&self) -> f64 {
+        self.fps
+    }
+
+    /// Whether sampling times `t0..=t1` needs only final rows.
+    pub fn covers(&self, t0: f64, t1: f64) -> bool {
+        let need = rows_for(self.fps, t0, t1);
+        match self.total {
+            Some(_) => true,
+            None => need.end <= self.final_rows(),
+        }
+    }
+
+    /// Forgets the rows before time `t` (no later frame samples before it).
+    pub fn drop_before(&mut self, t: f64) {
+        let keep = rows_for(self.fps, t, t).start.min(self.final_rows());
+        if keep > self.first + 256 {
+            self.rows.drain(..(keep - self.first) * self.dim);
+            self.first = keep;
+        }
+    }
+
+    /// The worst-case seconds of audio a row waits for after its own time.
+    pub fn lookahead_s(&self) -> f64 {
+        self.live.lookahead_rows() as f64 / self.fps
+    }
+
+    /// Bytes held.
+    pub fn bytes(&self) -> usize {
+        self.rows.capacity() * 4
+    }
+}
+
+impl FeatureSource for LiveRows<'_> {
+    fn dim(&self) -> usize {
+        self.dim
+    }
+    fn prepare(&mut self, t0: f64, t1: f64) -> Result<()> {
+        if !self.covers(t0, t1) {
+            return Err(self.fail(format!(
+                "times {t0}..{t1} s need feature rows that are not final yet"
+            )));
+        }
+        Ok(())
+    }
+    fn sample(&mut self, t: f64, out: &mut [f32]) -> Result<()> {
+        let available = self.first..self.final_rows();
+        let (first, dim) = (self.first, self.dim);
+        let rows = &self.rows;
+        let row = |g: usize| &rows[(g - first) * dim..(g - first + 1) * dim];
+        if !interpolate(self.fps, self.total, available, row, t, out) {
+            return Err(self.fail(format!("time {t} s outside the final feature rows")));
         }
         Ok(())
     }
@@ -303,7 +490,7 @@ impl Timeline {
 /// out.fps`; rows outside `0..=model.frames - 1` are zero (VOCA's zero padding). Writes
 /// `range.len() * window * dim` values into `buffer` (resized).
 pub fn stage1_windows(
-    stream: &mut FeatureStream,
+    stream: &mut dyn FeatureSource,
     range: Range<usize>,
     out: Timeline,
     model: Timeline,
@@ -338,7 +525,7 @@ pub fn stage1_windows(
 
 /// One feature row per model frame `range` (frame `j` at `j / model.fps`), the PsM input.
 pub fn frame_rows(
-    stream: &mut FeatureStream,
+    stream: &mut dyn FeatureSource,
     range: Range<usize>,
     model: Timeline,
     buffer: &mut Vec<f32>,

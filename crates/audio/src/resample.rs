@@ -18,7 +18,7 @@
 //! 1e-4 of full scale; for speech the relative RMS difference is about 1e-3.
 
 use rubato::audioadapter_buffers::direct::InterleavedSlice;
-use rubato::{Fft, FixedSync, Resampler, WindowFunction};
+use rubato::{Fft, FixedSync, Indexing, Resampler, WindowFunction};
 
 use crate::{Error, Result};
 
@@ -67,22 +67,7 @@ pub fn resample_interleaved(
         return Ok(Vec::new());
     }
     let resampler_error = |reason: String| Error::Resample { from, to, reason };
-
-    let common = gcd(from as usize, to as usize);
-    let (min_in, min_out) = (from as usize / common, to as usize / common);
-    // An even block count makes both FFT sizes even, which removes rubato's fractional delay
-    // (see the module docs).
-    let blocks = 2 * TARGET_LOW_RATE_BLOCK.div_ceil(2 * min_in.min(min_out));
-    let mut resampler = Fft::<f64>::new_custom(
-        from as usize,
-        to as usize,
-        blocks * min_in,
-        1,
-        channels,
-        WindowFunction::BlackmanHarris2,
-        FixedSync::Input,
-    )
-    .map_err(|e| resampler_error(e.to_string()))?;
+    let mut resampler = fft_resampler(from, to, channels)?;
 
     let input: Vec<f64> = samples.iter().map(|&s| f64::from(s)).collect();
     let adapter = InterleavedSlice::new(&input, channels, frames)
@@ -95,6 +80,131 @@ pub fn resample_interleaved(
     data.truncate(wanted * channels);
     data.resize(wanted * channels, 0.0);
     Ok(data.into_iter().map(|s| s as f32).collect())
+}
+
+/// The resampler both the whole-clip and the streaming paths use.
+fn fft_resampler(from: u32, to: u32, channels: usize) -> Result<Fft<f64>> {
+    let common = gcd(from as usize, to as usize);
+    let (min_in, min_out) = (from as usize / common, to as usize / common);
+    // An even block count makes both FFT sizes even, which removes rubato's fractional delay
+    // (see the module docs).
+    let blocks = 2 * TARGET_LOW_RATE_BLOCK.div_ceil(2 * min_in.min(min_out));
+    Fft::<f64>::new_custom(
+        from as usize,
+        to as usize,
+        blocks * min_in,
+        1,
+        channels,
+        WindowFunction::BlackmanHarris2,
+        FixedSync::Input,
+    )
+    .map_err(|e| Error::Resample {
+        from,
+        to,
+        reason: e.to_string(),
+    })
+}
+
+/// Mono audio arriving in pieces, resampled `from` -> `to` as it comes: the same resampler
+/// as [`resample`], fed one fixed input block at a time with its startup delay trimmed,
+/// and its end padded and cut to [`output_len`], so the result equals [`resample`] of the
+/// whole audio (a live session sees the samples `hava animate` decodes from a file).
+pub struct StreamResampler {
+    from: u32,
+    to: u32,
+    resampler: Fft<f64>,
+    /// Input not yet a whole block.
+    pending: Vec<f64>,
+    /// Output frames of startup delay still to drop.
+    to_trim: usize,
+    input_frames: usize,
+    output_frames: usize,
+    out_block: Vec<f64>,
+}
+
+impl StreamResampler {
+    pub fn new(from: u32, to: u32) -> Result<Self> {
+        if from == 0 || to == 0 {
+            return Err(Error::InvalidArgument(format!(
+                "sample rates must be positive (got {from} Hz -> {to} Hz)"
+            )));
+        }
+        let resampler = fft_resampler(from, to, 1)?;
+        let to_trim = resampler.output_delay();
+        let out_block = vec![0.0; resampler.output_frames_max()];
+        Ok(StreamResampler {
+            from,
+            to,
+            resampler,
+            pending: Vec::new(),
+            to_trim,
+            input_frames: 0,
+            output_frames: 0,
+            out_block,
+        })
+    }
+    /// Resamples `samples`, appending every output sample that is final to `out`.
+    pub fn push(&mut self, samples: &[f32], out: &mut Vec<f32>) -> Result<()> {
+        self.input_frames += samples.len();
+        self.pending.extend(samples.iter().map(|&s| f64::from(s)));
+        let block = self.resampler.input_frames_next();
+        let mut start = 0;
+        while self.pending.len() - start >= block {
+            self.process(start, block, None, out)?;
+            start += block;
+        }
+        self.pending.drain(..start);
+        Ok(())
+    }
+
+    /// Ends the input: the last partial block, then zeros until the output has
+    /// [`output_len`] samples in all.
+    pub fn finish(&mut self, out: &mut Vec<f32>) -> Result<()> {
+        let wanted = output_len(self.input_frames, self.from, self.to);
+        let block = self.resampler.input_frames_next();
+        let partial = self.pending.len();
+        self.pending.resize(block, 0.0);
+        if partial > 0 {
+            self.process(0, block, Some(partial), out)?;
+        }
+        while self.output_frames < wanted {
+            self.process(0, block, Some(0), out)?;
+        }
+        // rubato gives ceil(n * ratio) frames and more; the file path keeps round(n * ratio).
+        // The blocks pushed before gave fewer than that (the trimmed delay), so the cut
+        // falls in what this call added.
+        let extra = self.output_frames - wanted;
+        out.truncate(out.len() - extra);
+        self.output_frames = wanted;
+        self.pending.clear();
+        Ok(())
+    }
+
+    fn process(
+        &mut self,
+        start: usize,
+        block: usize,
+        partial: Option<usize>,
+        out: &mut Vec<f32>,
+    ) -> Result<()> {
+        let (from, to) = (self.from, self.to);
+        let err = |reason: String| Error::Resample { from, to, reason };
+        let input = &self.pending[start..start + block];
+        let adapter = InterleavedSlice::new(input, 1, block).map_err(|e| err(e.to_string()))?;
+        let frames = self.out_block.len();
+        let mut output = InterleavedSlice::new_mut(&mut self.out_block, 1, frames)
+            .map_err(|e| err(e.to_string()))?;
+        let indexing = partial.map(|n| Indexing::new().partial_len(n));
+        let (_, produced) = self
+            .resampler
+            .process_into_buffer(&adapter, &mut output, indexing.as_ref())
+            .map_err(|e| err(e.to_string()))?;
+        let trim = self.to_trim.min(produced);
+        self.to_trim -= trim;
+        out.extend(self.out_block[trim..produced].iter().map(|&s| s as f32));
+        self.output_frames += produced - trim;
+        Ok(())
+    }
 }
 
 fn gcd(mut a: usize, mut b: usize) -> usize {
@@ -149,5 +259,47 @@ mod tests {
         let left_peak = out.iter().step_by(2).fold(0.0f32, |m, s| m.max(s.abs()));
         assert!(right_peak < 1e-6, "silent channel picked up {right_peak}");
         assert!((left_peak - 1.0).abs() < 0.01, "tone peak {left_peak}");
+    }
+
+    fn tone(n: usize, rate: u32) -> Vec<f32> {
+        (0..n)
+            .map(|i| {
+                let t = i as f64 / f64::from(rate);
+                (0.4 * (2.0 * std::f64::consts::PI * 220.0 * t).sin()
+                    + 0.2 * (2.0 * std::f64::consts::PI * 1700.0 * t).sin()) as f32
+            })
+            .collect()
+    }
+
+    /// Streamed in uneven pieces, the output is the whole-file resampling.
+    #[test]
+    fn streamed_equals_whole_clip() {
+        for (rate, n) in [
+            (48_000, 48_000 + 777),
+            (44_100, 30_011),
+            (8_000, 5),
+            (22_050, 0),
+        ] {
+            let input = tone(n, rate);
+            let want = resample(&input, rate, 16_000).unwrap();
+            let mut stream = StreamResampler::new(rate, 16_000).unwrap();
+            let mut got = Vec::new();
+            let mut at = 0;
+            let mut step = 1;
+            while at < input.len() {
+                let end = (at + step).min(input.len());
+                stream.push(&input[at..end], &mut got).unwrap();
+                at = end;
+                step = step * 7 % 2003 + 1;
+            }
+            stream.finish(&mut got).unwrap();
+            assert_eq!(got.len(), want.len(), "{rate} Hz, {n} samples");
+            let diff = got
+                .iter()
+                .zip(&want)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0f32, f32::max);
+            assert!(diff < 1e-6, "{rate} Hz: max difference {diff}");
+        }
     }
 }

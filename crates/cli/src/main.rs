@@ -57,6 +57,8 @@ enum Command {
     Track(commands::track::TrackArgs),
     /// Transcribe speech with Whisper base (checks the speech model).
     Transcribe(commands::transcribe::TranscribeArgs),
+    /// Serve live animation over WebSocket, and the viewer page (docs/serve.md).
+    Serve(commands::serve::ServeArgs),
 }
 
 fn init_logging(verbose: u8) {
@@ -102,6 +104,7 @@ fn main() -> ExitCode {
         Command::Track(args) => commands::track::run(&args),
         Command::Arkit(args) => commands::arkit::run(&args),
         Command::Transcribe(args) => commands::transcribe::run(&args),
+        Command::Serve(args) => commands::serve::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

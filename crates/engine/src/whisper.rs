@@ -757,6 +757,14 @@ impl SpeechFeatures for FastWhisperBase {
     fn extract(&self, samples_16k: &[f32]) -> hava_features::Result<FrameMatrix> {
         fw::encode_stitched(self.engine()?, samples_16k, &self.stitch)
     }
+    fn live(&self) -> hava_features::Result<Option<Box<dyn hava_features::LiveFeatures + '_>>> {
+        let engine = self.engine()?;
+        Ok(Some(Box::new(fw::stitch::LiveStitch::new(
+            self.stitch,
+            engine.dims().n_audio_state,
+            move |samples, frames| WindowEncoder::encode_window(engine, samples, frames),
+        ))))
+    }
 }
 
 /// `hava_features::open_from_config` with the `whisper-base` backend on the fast encoder

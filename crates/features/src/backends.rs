@@ -19,8 +19,10 @@ use hava_audio::mel::{MelConfig, MelExtractor, PadMode};
 use serde_json::json;
 
 use crate::error::{Error, Result};
+use crate::live::{LiveFeatures, MarginLive};
 use crate::manifest::{FeatureManifest, MANIFEST_FILE};
 pub use crate::speech::{SAMPLE_RATE, SpeechFeatures};
+use crate::whisper::stitch::LiveStitch;
 use crate::whisper::{self, StitchConfig, WhisperModel};
 
 /// Typed view of a settings table, reporting the key at fault.
@@ -231,6 +233,22 @@ impl SpeechFeatures for LogMel {
         whisper::check_samples(samples_16k)?;
         Ok(self.extractor.log_mel(samples_16k)?)
     }
+    fn live(&self) -> Result<Option<Box<dyn LiveFeatures + '_>>> {
+        let c = self.extractor.config();
+        if !c.center {
+            return Ok(None);
+        }
+        // Frame j's FFT window reaches n_fft / 2 samples either side of j * hop; 100 ms of
+        // rows per extraction.
+        let margin = c.n_fft / (2 * c.hop_length) + 2;
+        let segment = (SAMPLE_RATE as usize / 10).div_ceil(c.hop_length);
+        Ok(Some(Box::new(MarginLive::new(
+            self,
+            c.hop_length,
+            margin,
+            segment,
+        ))))
+    }
 }
 
 /// Whisper base's encoder states (512-d, 50 fps). The weights load on first use, so a
@@ -302,6 +320,14 @@ impl SpeechFeatures for WhisperBase {
     fn extract(&self, samples_16k: &[f32]) -> Result<FrameMatrix> {
         self.model()?.encode(samples_16k, &self.stitch)
     }
+    fn live(&self) -> Result<Option<Box<dyn LiveFeatures + '_>>> {
+        let model = self.model()?;
+        Ok(Some(Box::new(LiveStitch::new(
+            self.stitch,
+            model.dims.n_audio_state,
+            move |samples, frames| model.encode_window(samples, frames),
+        ))))
+    }
 }
 
 /// Any computing backend, reading `<dir>/<name>.npy` written by [`crate::precompute`] when
@@ -337,6 +363,9 @@ impl SpeechFeatures for Cached {
     }
     fn extract(&self, samples_16k: &[f32]) -> Result<FrameMatrix> {
         self.inner.extract(samples_16k)
+    }
+    fn live(&self) -> Result<Option<Box<dyn LiveFeatures + '_>>> {
+        self.inner.live()
     }
     fn sequence(
         &self,

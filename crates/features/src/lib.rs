@@ -11,6 +11,7 @@ mod config;
 pub mod ct2;
 mod error;
 mod fsutil;
+pub mod live;
 mod manifest;
 pub mod precompute;
 pub mod setup;
@@ -25,4 +26,5 @@ pub use backends::{
 };
 pub use config::FeatureConfig;
 pub use error::{Error, Result};
+pub use live::LiveFeatures;
 pub use windows::{FeatureWindows, mesh_windows};

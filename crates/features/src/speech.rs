@@ -4,6 +4,7 @@
 use hava_audio::FrameMatrix;
 
 use crate::error::Result;
+use crate::live::LiveFeatures;
 
 /// Sample rate every backend's audio input is at (hava-audio's, the one home of it).
 pub use hava_audio::SPEECH_SAMPLE_RATE as SAMPLE_RATE;
@@ -30,5 +31,11 @@ pub trait SpeechFeatures: Send + Sync {
     ) -> Result<FrameMatrix> {
         let _ = name;
         self.extract(&audio()?)
+    }
+
+    /// The same features over audio that is still arriving ([`crate::live`]); `None` for
+    /// a backend that cannot (precomputed files).
+    fn live(&self) -> Result<Option<Box<dyn LiveFeatures + '_>>> {
+        Ok(None)
     }
 }

@@ -62,6 +62,44 @@ fn tiny_arkit_track() -> Result<Vec<u8>, String> {
     std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))
 }
 
+/// `hava serve`'s messages as docs/serve.md writes them, and a binary frame as the server
+/// encodes it.
+fn serve_messages() -> Vec<Seed> {
+    let mut weights = [0f32; hava_arkit::ARKIT_COUNT];
+    weights[0] = 0.25;
+    let frame = hava_serve::protocol::FrameOut {
+        index: 3,
+        fps: 60.0,
+        arkit: Some(&weights),
+        pose: Some(Some([0.0, 0.1, -0.05])),
+        vertices: Some(&[0.0, 0.01, 0.02]),
+    };
+    let messages: [(&str, u8, Vec<u8>); 6] = [
+        (
+            "header.json",
+            0,
+            br#"{"type": "start", "sample_rate": 48000, "format": "f32le", "fps": 60, "outputs": ["arkit", "pose"], "encoding": "json"}"#.to_vec(),
+        ),
+        (
+            "header_minimal.json",
+            0,
+            br#"{"type":"start","sample_rate":16000,"format":"s16le","outputs":["vertices"],"encoding":"binary"}"#.to_vec(),
+        ),
+        ("end.json", 1, br#"{"type": "end"}"#.to_vec()),
+        ("chunk.f32le", 2, [0.5f32, -0.25].iter().flat_map(|s| s.to_le_bytes()).collect()),
+        ("chunk.s16le", 3, [1000i16, -2, 7].iter().flat_map(|s| s.to_le_bytes()).collect()),
+        ("frame.bin", 4, frame.binary()),
+    ];
+    messages
+        .into_iter()
+        .map(|(name, selector, bytes)| Seed {
+            target: "serve_messages",
+            name: format!("seed-{selector}-{name}"),
+            bytes: std::iter::once(selector).chain(bytes).collect(),
+        })
+        .collect()
+}
+
 /// Files of `dir` (relative to the repository) whose extension is one of `exts`.
 fn files(dir: &str, exts: &[&str]) -> Vec<PathBuf> {
     let mut found: Vec<PathBuf> = std::fs::read_dir(repo().join(dir))
@@ -246,5 +284,6 @@ pub fn all() -> Result<Vec<Seed>, String> {
         name: "seed-tiny.json".into(),
         bytes: tiny_arkit_track()?,
     });
+    seeds.extend(serve_messages());
     Ok(seeds)
 }

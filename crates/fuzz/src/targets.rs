@@ -164,6 +164,13 @@ pub(crate) const ALL: &[Target] = &[
         memory: MemoryBound::new(64, 4),
         max_len: 32 << 10,
     },
+    Target {
+        name: "serve_messages",
+        about: "hava serve's WebSocket messages: the session header, the end message, PCM chunks, binary frames",
+        fuzz: serve_messages,
+        memory: MemoryBound::new(64, 16),
+        max_len: 64 << 10,
+    },
 ];
 
 fn audio(data: &[u8]) {
@@ -495,4 +502,53 @@ fn split(data: &[u8]) {
         hava_data::SplitSpec::parse_text(text, origin)
     };
     checked(parsed, origin, |_| ());
+}
+
+/// A message as `hava serve` receives it (header, end, audio chunk) or as its clients
+/// decode it (binary frame): a typed one-line error or a value that is usable.
+fn serve_messages(data: &[u8]) {
+    use hava_serve::protocol::{self, SampleFormat};
+    let Some((kind, bytes)) = selector(data, &[0u8, 1, 2, 3, 4]) else {
+        return;
+    };
+    let one_line = |e: &str| assert!(!e.contains('\n') && !e.is_empty(), "error {e:?}");
+    match kind {
+        0 | 1 => {
+            let Ok(text) = std::str::from_utf8(bytes) else {
+                return;
+            };
+            if kind == 0 {
+                match protocol::parse_header(text) {
+                    Ok(header) => {
+                        assert!((8000..=96_000).contains(&header.sample_rate));
+                        assert!(header.fps.is_none_or(|f| f.is_finite() && f > 0.0));
+                        assert!(header.arkit || header.pose || header.vertices);
+                    }
+                    Err(e) => one_line(&e),
+                }
+            } else if let Err(e) = protocol::parse_end(text) {
+                one_line(&e);
+            }
+        }
+        2 | 3 => {
+            let format = if kind == 2 {
+                SampleFormat::F32le
+            } else {
+                SampleFormat::S16le
+            };
+            match protocol::check_chunk(bytes.len(), format) {
+                Ok(samples) => {
+                    let mut out = Vec::new();
+                    protocol::decode_samples(bytes, format, &mut out);
+                    assert_eq!(out.len(), samples);
+                }
+                Err(e) => one_line(&e),
+            }
+        }
+        _ => {
+            if let Some(frame) = protocol::decode_binary_frame(bytes) {
+                assert!(frame.arkit.len() + frame.pose.len() + frame.vertices.len() <= bytes.len());
+            }
+        }
+    }
 }

@@ -270,6 +270,13 @@ impl PoseTrack {
         }
     }
 
+    /// Appends a frame (a track growing as a live session computes it).
+    pub fn push(&mut self, rotvec: [f64; 3]) -> Result<(), PoseError> {
+        check_finite(&rotvec, "rotation vector")?;
+        self.rotvecs.push(rotvec);
+        Ok(())
+    }
+
     /// Per-frame |rotation vector| (radians): the paper's pose plots.
     pub fn magnitudes(&self) -> Vec<f64> {
         self.rotvecs

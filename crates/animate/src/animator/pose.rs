@@ -63,10 +63,10 @@ impl Animator<'_> {
         model: Timeline,
         progress: &dyn Progress,
     ) -> Result<PoseOutcome> {
-        let psm = self.psm.as_ref().expect("loaded for pose auto");
+        let (psm, backend) = self.pose_model().expect("loaded for pose auto");
         progress.phase("head pose");
         let (rotvecs, peak_bytes) = run_psm(
-            psm,
+            (psm, backend),
             &speech.samples,
             &speech.path,
             model,
@@ -141,7 +141,7 @@ fn smoothing(sigma: f64) -> Result<GaussianSmoothing> {
 /// PsM over the whole clip, `chunk` model frames at a time, its state carried across.
 /// Returns the rotation vectors and the peak bytes of its buffers.
 fn run_psm(
-    psm: &PsmEngine,
+    (psm, backend): (&PsmEngine, &LogMel),
     samples: &[f32],
     speech: &Path,
     model: Timeline,
@@ -150,12 +150,7 @@ fn run_psm(
     progress: &dyn Progress,
 ) -> Result<(Vec<[f64; 3]>, usize)> {
     // PsM's input as training defines it, interpolated to one row per model frame.
-    let backend = LogMel::pose_input(psm.mels()).map_err(|e| AnimateError::Features {
-        audio: speech.to_path_buf(),
-        backend: "log-mel (pose module input)".into(),
-        message: e.to_string(),
-    })?;
-    let mut stream = FeatureStream::new(&backend, samples, speech, plan)?;
+    let mut stream = FeatureStream::new(backend, samples, speech, plan)?;
     let mut state = psm.new_stream();
     let mut rows = Vec::new();
     let mut values = Vec::new();

@@ -230,9 +230,27 @@ pub(super) fn open_features(
     config: &ModelConfig,
 ) -> Result<Box<dyn SpeechFeatures>> {
     let cache_dir = options.cache_dir.as_deref();
+    let mut features = config.features.clone();
+    if let Some(window) = options.feature_window {
+        if features.backend != "whisper-base" {
+            return Err(AnimateError::Option(format!(
+                "--feature-window sets Whisper's encoder windows; this model reads {} features",
+                features.backend
+            )));
+        }
+        // Overlapping by half: each row is cross-faded between two windows, away from both
+        // windows' edges.
+        features
+            .settings
+            .insert("window_frames".into(), toml::Value::Integer(window as i64));
+        features.settings.insert(
+            "overlap_frames".into(),
+            toml::Value::Integer((window / 2) as i64),
+        );
+    }
     match options.stage1 {
-        Stage1Path::Engine => hava_engine::whisper::open_from_config(&config.features, cache_dir),
-        Stage1Path::Reference => hava_features::open_from_config(&config.features, cache_dir),
+        Stage1Path::Engine => hava_engine::whisper::open_from_config(&features, cache_dir),
+        Stage1Path::Reference => hava_features::open_from_config(&features, cache_dir),
     }
     .map_err(|e| AnimateError::Features {
         audio: options.speech.clone(),

@@ -61,6 +61,10 @@ pub struct AnimateArgs {
     /// Cache folder holding the speech model (see `hava setup`).
     #[arg(long)]
     pub cache_dir: Option<PathBuf>,
+    /// Whisper encoder windows of this many frames (50 per second, overlapping by half)
+    /// instead of the model's own: the definition `hava serve --feature-window` uses live.
+    #[arg(long)]
+    pub feature_window: Option<usize>,
 }
 
 pub fn run(args: &AnimateArgs) -> Result<()> {
@@ -90,6 +94,7 @@ pub fn run(args: &AnimateArgs) -> Result<()> {
         options.stage1 = Stage1Path::Reference;
     }
     options.cache_dir = args.cache_dir.clone();
+    options.feature_window = args.feature_window;
     let terminal = progress::Terminal::new("animate");
     let report = hava::animate::run(&options, &terminal)?;
     terminal.finish();

@@ -34,9 +34,29 @@ pub struct BenchArgs {
     /// Skip the main job (`hava animate` of the shipped sample, default and all formats).
     #[arg(long)]
     pub no_main_job: bool,
+    /// Only `hava serve`'s latency: a loopback client streams the shipped sample in real
+    /// time (20-100 ms chunks) on concurrent sessions of an in-process server.
+    #[arg(long)]
+    pub serve: bool,
+    /// Concurrent sessions for --serve (at most 64).
+    #[arg(long, default_value_t = 8, requires = "serve")]
+    pub serve_sessions: usize,
+    /// Seconds of the sample each --serve session streams (at most 120).
+    #[arg(long, default_value_t = 10.0, requires = "serve")]
+    pub serve_seconds: f64,
+    /// --serve: the server's Whisper feature window (as `hava serve --feature-window`; 0:
+    /// the model's own).
+    #[arg(long, default_value_t = 100)]
+    pub feature_window: usize,
+    /// --serve: the checkpoint (default: the shipped model).
+    #[arg(long, requires = "serve")]
+    pub model: Option<PathBuf>,
 }
 
 pub fn run(args: &BenchArgs) -> Result<()> {
+    if args.serve {
+        return serve(args);
+    }
     let mut options = hava_bench::inference::BenchOptions::standard()?;
     options.torch = !args.no_torch;
     if let Some(dir) = &args.cache_dir {
@@ -61,6 +81,44 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             hava_bench::train_step::run(&train).context("training-step benchmark failed")?;
         println!("{report}");
     }
+    Ok(())
+}
+
+/// `hava serve`'s per-frame latency and whether concurrent real-time sessions keep up.
+fn serve(args: &BenchArgs) -> Result<()> {
+    if !(args.serve_seconds.is_finite()
+        && args.serve_seconds > 0.0
+        && args.serve_seconds <= hava_serve::bench::MAX_SECONDS)
+    {
+        anyhow::bail!(
+            "--serve-seconds {}: must be in (0, {}]",
+            args.serve_seconds,
+            hava_serve::bench::MAX_SECONDS
+        );
+    }
+    let speech =
+        hava::animate::template::asset_path("speech/arctic_a0007.wav").map_err(|tried| {
+            anyhow::anyhow!("the sample speech is not installed (looked in {tried})")
+        })?;
+    let mut samples =
+        hava::audio::load_mono(&speech, Some(hava::audio::SPEECH_SAMPLE_RATE))?.samples;
+    // The sample repeated up to the asked length.
+    let want = (args.serve_seconds * f64::from(hava::audio::SPEECH_SAMPLE_RATE)) as usize;
+    let one = samples.clone();
+    while samples.len() < want {
+        samples.extend_from_slice(&one);
+    }
+    samples.truncate(want);
+    let mut options = hava_serve::serve_options();
+    options.model = args.model.clone();
+    options.feature_window = (args.feature_window > 0).then_some(args.feature_window);
+    options.cache_dir = args.cache_dir.clone();
+    let engine =
+        hava_serve::AnimatorEngine::new(options).context("cannot start the live animation")?;
+    let report =
+        hava_serve::bench::run_bench(std::sync::Arc::new(engine), &samples, args.serve_sessions)
+            .context("serve benchmark failed")?;
+    println!("{report}");
     Ok(())
 }
 

@@ -11,6 +11,7 @@ pub mod experiment;
 pub mod features;
 pub mod info;
 pub mod model;
+pub mod serve;
 pub mod setup;
 pub mod synth;
 pub mod track;

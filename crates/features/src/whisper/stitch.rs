@@ -165,6 +165,198 @@ pub fn stitch_windows(
     Ok(out)
 }
 
+/// One window's states from its samples and length (`WindowEncoder::encode_window`).
+type EncodeWindow<'e> = dyn Fn(&[f32], usize) -> Result<FrameMatrix> + Send + Sync + 'e;
+
+/// Whisper's stitched windows over audio that is still arriving: a window is encoded once
+/// its audio is complete, and a row is handed out once every window that weighs on it
+/// has been (at most two windows cover a row, the overlap being at most half a window).
+/// Rows equal [`stitch_windows`] of the whole audio: the same windows, the same weights,
+/// added in the same order.
+pub struct LiveStitch<'e> {
+    encode: Box<EncodeWindow<'e>>,
+    config: StitchConfig,
+    dim: usize,
+    audio: crate::live::SampleBuffer,
+    /// Windows encoded so far (all full length).
+    windows: usize,
+    /// Sums of the weighted states for rows `emitted..`, `dim` values per row.
+    pending: Vec<f32>,
+    emitted: usize,
+    /// The last encoded window: its start, its states and the first row of its tail not
+    /// yet added (the tail's weights depend on whether another window follows).
+    last: Option<(usize, FrameMatrix, usize)>,
+    finished: bool,
+}
+
+impl<'e> LiveStitch<'e> {
+    /// `encode(samples, window_frames)`: one window's states, as
+    /// [`crate::whisper::WindowEncoder::encode_window`].
+    pub fn new(
+        config: StitchConfig,
+        dim: usize,
+        encode: impl Fn(&[f32], usize) -> Result<FrameMatrix> + Send + Sync + 'e,
+    ) -> Self {
+        Self {
+            encode: Box::new(encode),
+            config,
+            dim,
+            audio: crate::live::SampleBuffer::default(),
+            windows: 0,
+            pending: Vec::new(),
+            emitted: 0,
+            last: None,
+            finished: false,
+        }
+    }
+
+    /// The first row at or after `start` (a window's start) that the window beginning there
+    /// gives weight to when it follows another: rows before it are final once the window
+    /// before has been added.
+    fn first_weighted(&self, start: usize) -> usize {
+        let mut f = start;
+        while f < start + self.config.overlap_frames
+            && self.config.weight(start, f, true, true) == 0.0
+        {
+            f += 1;
+        }
+        f
+    }
+
+    /// Adds `states` (window starting at `start`) for rows `rows`, with its neighbours as
+    /// given; rows outside the pending range are skipped by the caller.
+    fn add(
+        &mut self,
+        start: usize,
+        states: &FrameMatrix,
+        rows: std::ops::Range<usize>,
+        has_next: bool,
+    ) {
+        let has_previous = start > 0;
+        let dim = self.dim;
+        let need = (rows.end - self.emitted) * dim;
+        if self.pending.len() < need {
+            self.pending.resize(need, 0.0);
+        }
+        for frame in rows {
+            let w = self.config.weight(start, frame, has_previous, has_next);
+            if w == 0.0 {
+                continue;
+            }
+            let at = (frame - self.emitted) * dim;
+            for (o, s) in self.pending[at..at + dim]
+                .iter_mut()
+                .zip(states.row(frame - start))
+            {
+                *o += w * s;
+            }
+        }
+    }
+
+    /// Moves pending rows `emitted..upto` to `out`.
+    fn emit(&mut self, upto: usize, out: &mut Vec<f32>) {
+        if upto <= self.emitted {
+            return;
+        }
+        let n = (upto - self.emitted) * self.dim;
+        if self.pending.len() < n {
+            self.pending.resize(n, 0.0);
+        }
+        out.extend(self.pending.drain(..n));
+        self.emitted = upto;
+    }
+
+    fn encode_window(&self, start: usize, len: usize) -> Result<FrameMatrix> {
+        let samples = self
+            .audio
+            .slice(start * SAMPLES_PER_FRAME, (start + len) * SAMPLES_PER_FRAME);
+        let states = (self.encode)(samples, len)?;
+        let needed = len.min(frames_for_samples(self.audio.received()).saturating_sub(start));
+        if states.dim() != self.dim || states.frames() < needed {
+            return Err(Error::Input(format!(
+                "window at frame {start} gave {:?}, expected at least {needed} x {}",
+                states.shape(),
+                self.dim
+            )));
+        }
+        Ok(states)
+    }
+
+    /// Adds the rest of the held window's tail.
+    fn add_last_tail(&mut self, has_next: bool, frames: usize) {
+        if let Some((start, states, from)) = self.last.take() {
+            let end = (start + self.config.window_frames).min(frames);
+            self.add(start, &states, from.min(end)..end, has_next);
+        }
+    }
+}
+
+impl crate::live::LiveFeatures for LiveStitch<'_> {
+    fn dim(&self) -> usize {
+        self.dim
+    }
+
+    fn push(&mut self, samples: &[f32], rows: &mut Vec<f32>) -> Result<()> {
+        if self.finished {
+            return Err(Error::Input("audio pushed after the end".into()));
+        }
+        self.audio.push(samples)?;
+        let (window, hop) = (self.config.window_frames, self.config.hop());
+        loop {
+            let start = self.windows * hop;
+            if self.audio.received() < (start + window) * SAMPLES_PER_FRAME {
+                break;
+            }
+            // A window whose audio is complete is full length offline too (only one that
+            // reaches past the end is fitted), and another window follows the one before.
+            let states = self.encode_window(start, window)?;
+            self.add_last_tail(true, usize::MAX);
+            let next = start + hop;
+            // Rows before the next window's first weighted row are final now: their
+            // weights do not depend on whether that window exists.
+            let final_rows = self.first_weighted(next);
+            self.add(start, &states, start..final_rows, true);
+            self.last = Some((start, states, final_rows));
+            self.windows += 1;
+            self.emit(final_rows, rows);
+            self.audio.drop_before(next * SAMPLES_PER_FRAME);
+        }
+        Ok(())
+    }
+
+    fn finish(&mut self, rows: &mut Vec<f32>) -> Result<()> {
+        if self.finished {
+            return Ok(());
+        }
+        self.finished = true;
+        let received = self.audio.received();
+        if received == 0 {
+            return Err(Error::Input("no audio samples".into()));
+        }
+        let frames = frames_for_samples(received);
+        let starts = self.config.window_starts(frames);
+        self.add_last_tail(self.windows < starts.len(), frames);
+        for (k, &start) in starts.iter().enumerate().skip(self.windows) {
+            let len = self.config.window_len(start, frames);
+            let states = self.encode_window(start, len)?;
+            self.add(
+                start,
+                &states,
+                start..(start + len).min(frames),
+                k + 1 < starts.len(),
+            );
+        }
+        self.windows = starts.len();
+        self.emit(frames, rows);
+        Ok(())
+    }
+
+    fn lookahead_rows(&self) -> usize {
+        // The first window's rows wait for the whole window.
+        self.config.window_frames
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

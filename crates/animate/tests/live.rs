@@ -139,16 +139,6 @@ fn live_sessions_refuse_what_cannot_be_live() {
     assert!(err.contains("not finite"), "{err}");
 }
 
-/// Whether the Whisper base weights are installed (`hava setup`).
-fn whisper_installed() -> bool {
-    hava_features::setup::resolve_cache_dir(None)
-        .ok()
-        .and_then(|dir| {
-            hava_features::setup::installed(&hava_features::setup::whisper_base_dir(&dir))
-        })
-        .is_some()
-}
-
 /// The inner-lip gap (vertices 13 / 14, mm) of each frame of `face` (468 x 3 per frame).
 fn lip_gap_mm(face: &[f32]) -> Vec<f64> {
     face.chunks_exact(468 * 3)
@@ -175,7 +165,7 @@ fn correlation(a: &[f64], b: &[f64]) -> f64 {
 /// that definition is from the model's own (30 s windows fitted to the clip) is printed.
 #[test]
 fn the_default_model_live_equals_offline_with_short_windows() {
-    if !whisper_installed() {
+    if !hava_features::setup::whisper_base_installed() {
         hava_testkit::skip("Whisper base weights not installed: run `hava setup`");
         return;
     }

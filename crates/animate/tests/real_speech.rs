@@ -40,16 +40,6 @@ fn default_model() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/models/default.safetensors")
 }
 
-/// Whether the Whisper base weights are installed (`hava setup`).
-fn whisper_installed() -> bool {
-    hava_features::setup::resolve_cache_dir(None)
-        .ok()
-        .and_then(|dir| {
-            hava_features::setup::installed(&hava_features::setup::whisper_base_dir(&dir))
-        })
-        .is_some()
-}
-
 /// Mean-square energy of the 16 kHz speech per output frame, smoothed over ~100 ms
 /// (a moving average of 7 frames), as an RMS envelope.
 fn speech_envelope(samples: &[f32], frames: usize) -> Vec<f64> {
@@ -264,7 +254,7 @@ fn real_speech_drives_the_default_face() {
         hava_testkit::skip(&format!("{} is absent", default_model().display()));
         return;
     }
-    if !whisper_installed() {
+    if !hava_features::setup::whisper_base_installed() {
         hava_testkit::skip("Whisper base weights not installed: run `hava setup`");
         return;
     }

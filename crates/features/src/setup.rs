@@ -70,6 +70,15 @@ pub fn whisper_base_dir(cache_dir: &Path) -> PathBuf {
     cache_dir.join(WHISPER_BASE_DIR)
 }
 
+/// Whether `hava setup` has installed the Whisper base weights in the default cache folder
+/// (the `HAVA_CACHE_DIR` / XDG rule of [`resolve_cache_dir`]).
+pub fn whisper_base_installed() -> bool {
+    resolve_cache_dir(None)
+        .ok()
+        .and_then(|dir| installed(&whisper_base_dir(&dir)))
+        .is_some()
+}
+
 /// What setup insists on: package versions and the joined file's identity.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Pins {

@@ -17,7 +17,7 @@ mod wav;
 pub use compare::{Float, max_abs_diff, max_abs_diff_f64};
 #[cfg(feature = "model")]
 pub use model::tiny_config;
-pub use wav::{write_wav, write_wav_i16};
+pub use wav::{synthetic_speech, write_wav, write_wav_i16};
 
 /// The workspace root.
 pub fn repo() -> PathBuf {

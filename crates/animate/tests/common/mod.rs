@@ -22,26 +22,9 @@ pub fn flame_sample() -> PathBuf {
 /// A 16-bit PCM mono wav.
 pub use hava_testkit::write_wav;
 
-/// Speech-like audio: a gliding harmonic voice with syllable-rate loudness changes and a
-/// little seeded noise, so features and poses vary over time.
+/// Speech-like audio at 16 kHz ([`hava_testkit::synthetic_speech`]).
 pub fn synthetic_speech(seconds: f64, seed: u64) -> Vec<f32> {
-    let n = (seconds * f64::from(SR)) as usize;
-    let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-    let mut phase = 0.0f64;
-    (0..n)
-        .map(|i| {
-            let t = i as f64 / f64::from(SR);
-            let f0 = 120.0 + 40.0 * (2.0 * std::f64::consts::PI * 0.7 * t).sin();
-            phase += 2.0 * std::f64::consts::PI * f0 / f64::from(SR);
-            let envelope = 0.5 + 0.5 * (2.0 * std::f64::consts::PI * 4.0 * t).sin();
-            let voice: f64 = (1..6).map(|h| (phase * h as f64).sin() / h as f64).sum();
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            let noise = ((s >> 40) as f64 / (1u64 << 24) as f64) * 2.0 - 1.0;
-            (0.25 * envelope * voice + 0.01 * noise) as f32
-        })
-        .collect()
+    hava_testkit::synthetic_speech(seconds, SR, seed)
 }
 
 /// A wav of synthetic speech in `dir`.

@@ -169,27 +169,7 @@ pub fn s16le(samples: &[f32]) -> Vec<u8> {
         .collect()
 }
 
-/// Speech-like audio at `rate` (a gliding harmonic voice with syllable-rate loudness and
-/// seeded noise), as hava-animate's tests make it.
-pub fn synthetic_speech(seconds: f64, rate: u32, seed: u64) -> Vec<f32> {
-    let n = (seconds * f64::from(rate)) as usize;
-    let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-    let mut phase = 0.0f64;
-    (0..n)
-        .map(|i| {
-            let t = i as f64 / f64::from(rate);
-            let f0 = 120.0 + 40.0 * (2.0 * std::f64::consts::PI * 0.7 * t).sin();
-            phase += 2.0 * std::f64::consts::PI * f0 / f64::from(rate);
-            let envelope = 0.5 + 0.5 * (2.0 * std::f64::consts::PI * 4.0 * t).sin();
-            let voice: f64 = (1..6).map(|h| (phase * h as f64).sin() / h as f64).sum();
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            let noise = ((s >> 40) as f64 / (1u64 << 24) as f64) * 2.0 - 1.0;
-            (0.25 * envelope * voice + 0.01 * noise) as f32
-        })
-        .collect()
-}
+pub use hava_testkit::synthetic_speech;
 
 /// Seeded chunk sizes of 20..=100 ms at `rate`, covering `n` samples.
 pub fn random_chunks(n: usize, rate: u32, seed: u64) -> Vec<std::ops::Range<usize>> {

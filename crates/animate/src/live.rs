@@ -228,27 +228,23 @@ impl Live<'_> {
         self.advance(sinks)
     }
 
-    /// Model frames whose audio has arrived (all of them once finished).
-    fn model_frames(&self) -> usize {
+    /// Frames at `fps` whose audio has arrived (once finished, the clip's timeline: at
+    /// least one).
+    fn frames_at(&self, fps: f64) -> usize {
         if self.finished {
-            Timeline::new(self.received, self.model_fps).frames
+            Timeline::new(self.received, fps).frames
         } else {
-            frames_in(self.received, self.model_fps)
-        }
-    }
-
-    /// Output frames whose audio has arrived.
-    fn output_frames(&self) -> usize {
-        if self.finished {
-            Timeline::new(self.received, self.fps).frames
-        } else {
-            frames_in(self.received, self.fps)
+            (self.received as f64 * fps / f64::from(SPEECH_SAMPLE_RATE)).floor() as usize
         }
     }
 
     /// Runs PsM over every model frame whose input is final.
     fn advance_pose(&mut self) -> Result<()> {
-        let (model_frames, finished, r) = (self.model_frames(), self.finished, self.model_fps);
+        let (model_frames, finished, r) = (
+            self.frames_at(self.model_fps),
+            self.finished,
+            self.model_fps,
+        );
         let chunk = self.animator.options().chunk_frames;
         let Some(pose) = &mut self.pose else {
             return Ok(());
@@ -307,12 +303,9 @@ impl Live<'_> {
         if model_frames == 0 || c + (window - 1.0) - half > last {
             return false;
         }
-        let lo = (c - half).clamp(0.0, last);
-        let hi = (c + half).clamp(0.0, last);
-        if !self
-            .features
-            .covers(lo / self.model_fps, hi / self.model_fps)
-        {
+        // The rows stage1_windows prepares reach to the window's clamped end.
+        let hi = (c + half).clamp(0.0, last) / self.model_fps;
+        if !self.features.covers(hi, hi) {
             return false;
         }
         match &self.pose {
@@ -325,8 +318,8 @@ impl Live<'_> {
     /// Sends every output frame that is final, a chunk at a time.
     fn advance(&mut self, sinks: &mut [&mut dyn FrameSink]) -> Result<usize> {
         self.advance_pose()?;
-        let model_frames = self.model_frames();
-        let frames = self.output_frames();
+        let model_frames = self.frames_at(self.model_fps);
+        let frames = self.frames_at(self.fps);
         let chunk = self.animator.options().chunk_frames;
         let window = self.animator.config().features.window;
         let model = Timeline {
@@ -390,9 +383,8 @@ impl Live<'_> {
                 .first
                 .get_or_insert_with(|| Rotation::from_rotvec(rotvec));
             // PoseTrack::scaled, frame by frame.
-            let relative = first.inverse().compose(&Rotation::from_rotvec(rotvec));
-            self.poses
-                .push(first.compose(&relative.powf(pose.scale)).to_rotvec());
+            let scaled = first.slerp(&Rotation::from_rotvec(rotvec), pose.scale);
+            self.poses.push(scaled.to_rotvec());
         }
         Ok(())
     }
@@ -412,11 +404,6 @@ impl Live<'_> {
     pub fn max_lag_s(&self) -> f64 {
         self.max_lag_s
     }
-}
-
-/// Whole frames at `fps` in `samples` samples of 16 kHz audio (0 for none).
-fn frames_in(samples: usize, fps: f64) -> usize {
-    (samples as f64 * fps / f64::from(SPEECH_SAMPLE_RATE)).floor() as usize
 }
 
 // One animator serves every session of a server, each on its own thread.

@@ -95,8 +95,10 @@ impl<'a> FeatureStream<'a> {
             let setting = |key: &str| settings.get(key).and_then(serde_json::Value::as_u64);
             let margin = match (plan.context_s, backend.backend()) {
                 (Some(s), _) => (s * fps).ceil() as usize,
-                // Frame k's FFT window reaches n_fft / 2 samples either side of k * hop.
-                (None, "log-mel") => setting("n_fft").unwrap_or(512) as usize / (2 * hop) + 2,
+                (None, "log-mel") => hava_features::live::fft_margin_rows(
+                    setting("n_fft").unwrap_or(512) as usize,
+                    hop,
+                ),
                 (None, _) => (2.0 * fps).ceil() as usize,
             };
             let mut segment = ((plan.segment_s * fps).ceil() as usize).max(1);

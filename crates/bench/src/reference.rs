@@ -13,6 +13,40 @@ use crate::mesh::Template;
 /// xorshift values in [-1, 1), deterministic in `seed` (hava-rng's).
 pub use hava_rng::xorshift_symmetric as pseudo_random;
 
+/// Saves at `path` a checkpoint of `cfg` for `template` (stage 1, and PsM with `with_psm`)
+/// whose weights come from the seeded initialiser and are then redrawn
+/// ([`redraw_weights`]), so PsM's zero-initialised output layer moves the head: the seeded
+/// models tests animate with.
+pub fn save_seeded_checkpoint(
+    path: &std::path::Path,
+    template: &hava_mesh::Mesh,
+    cfg: &ModelConfig,
+    seed: u64,
+    with_psm: bool,
+    provenance: serde_json::Value,
+) -> Result<()> {
+    let csr = template.neighbours()?;
+    let varmap = VarMap::new();
+    let vb = hava_model::init::seeded_var_builder(&varmap, seed, &Device::Cpu);
+    Stage1::new(cfg, &csr.offsets, &csr.indices, vb.clone())?;
+    if with_psm {
+        Psm::new(cfg, vb.pp("psm"))?;
+    }
+    redraw_weights(&varmap, seed)?;
+    let meta = hava_model::checkpoint::CheckpointMeta {
+        config: cfg.clone(),
+        vertex_count: template.num_vertices(),
+        topology_hash: template.topology_hash(),
+        provenance,
+    };
+    hava_model::checkpoint::save(
+        path,
+        &meta,
+        &hava_model::checkpoint::varmap_tensors(&varmap),
+    )?;
+    Ok(())
+}
+
 /// Redraws every variable uniformly with a fan-in scale (`sqrt(3 / fan_in)`, so unit
 /// gain), biases at 0.1, and GraphConv layers scaled so 8 residual layers stay O(1).
 pub fn redraw_weights(varmap: &VarMap, seed: u64) -> Result<()> {

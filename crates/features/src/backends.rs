@@ -238,9 +238,8 @@ impl SpeechFeatures for LogMel {
         if !c.center {
             return Ok(None);
         }
-        // Frame j's FFT window reaches n_fft / 2 samples either side of j * hop; 100 ms of
-        // rows per extraction.
-        let margin = c.n_fft / (2 * c.hop_length) + 2;
+        // 100 ms of rows per extraction.
+        let margin = crate::live::fft_margin_rows(c.n_fft, c.hop_length);
         let segment = (SAMPLE_RATE as usize / 10).div_ceil(c.hop_length);
         Ok(Some(Box::new(MarginLive::new(
             self,

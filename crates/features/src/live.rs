@@ -25,6 +25,13 @@ pub trait LiveFeatures: Send {
     fn lookahead_rows(&self) -> usize;
 }
 
+/// Rows of context either side that make a segment's log-mel rows the one-pass rows: row
+/// `j`'s FFT window reaches `n_fft / 2` samples either side of `j * hop`, plus two rows of
+/// slack.
+pub fn fft_margin_rows(n_fft: usize, hop: usize) -> usize {
+    n_fft / (2 * hop) + 2
+}
+
 /// Rejects non-finite samples as the offline extractors do.
 pub(crate) fn check_finite(samples: &[f32], offset: usize) -> Result<()> {
     match samples.iter().position(|s| !s.is_finite()) {
@@ -100,9 +107,9 @@ impl<'b> MarginLive<'b> {
         }
     }
 
-    /// Rows `self.done..` of the extraction over samples from `first` frames on
-    /// (to the end of what was received when `to_end`, else `first..stop` frames), `take`
-    /// rows of them (all remaining when `None`).
+    /// Extracts from `margin` rows before `self.done` to `stop_frame` (to the end of what
+    /// was received when `None`) and hands out its rows from `self.done` on: `take` of
+    /// them (all when `None`).
     fn extract_rows(
         &mut self,
         stop_frame: Option<usize>,

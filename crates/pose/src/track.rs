@@ -177,9 +177,9 @@ impl PoseTrack {
         let Some(first) = self.rotvecs.first() else {
             return Ok(self.clone());
         };
+        // p_0 (p_0^-1 p_i)^factor is the slerp from p_0 to p_i, at any factor.
         let p0 = Rotation::from_rotvec(*first);
-        let inv_p0 = p0.inverse();
-        Ok(self.map_rotations(|r| p0.compose(&inv_p0.compose(&r).powf(factor))))
+        Ok(self.map_rotations(|r| p0.slerp(&r, factor)))
     }
 
     /// Composes a constant rotation after every frame's pose: `p_i' = offset * p_i` (the

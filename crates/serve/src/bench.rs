@@ -195,22 +195,18 @@ async fn one_session(
     }
     let start = tokio::time::Instant::now();
     let sender = tokio::spawn(async move {
-        let rate = hava_audio::SPEECH_SAMPLE_RATE as usize;
-        let mut rng = hava_rng::SplitMix64::new(seed);
-        let mut at = 0;
-        while at < samples.len() {
-            let end = (at + (20 + rng.below(81) as usize) * rate / 1000).min(samples.len());
+        let rate = hava_audio::SPEECH_SAMPLE_RATE;
+        for chunk in random_chunks(samples.len(), rate, seed) {
             // A chunk leaves when its last sample's time is reached: real time.
-            tokio::time::sleep_until(start + Duration::from_secs_f64(end as f64 / rate as f64))
-                .await;
-            let bytes: Vec<u8> = samples[at..end]
+            let due = Duration::from_secs_f64(chunk.end as f64 / f64::from(rate));
+            tokio::time::sleep_until(start + due).await;
+            let bytes: Vec<u8> = samples[chunk]
                 .iter()
                 .flat_map(|v| v.to_le_bytes())
                 .collect();
             if tx.send(Message::Binary(bytes.into())).await.is_err() {
                 return;
             }
-            at = end;
         }
         let _ = tx.send(Message::Text(r#"{"type":"end"}"#.into())).await;
     });
@@ -237,4 +233,19 @@ async fn one_session(
     }
     let _ = sender.await;
     Ok(latencies)
+}
+
+/// Seeded chunks of 20..=100 ms of audio at `rate` covering `n` samples: how the loopback
+/// client (and the tests) cut a clip.
+pub fn random_chunks(n: usize, rate: u32, seed: u64) -> Vec<std::ops::Range<usize>> {
+    let mut rng = hava_rng::SplitMix64::new(seed);
+    let mut at = 0;
+    let mut out = Vec::new();
+    while at < n {
+        let ms = 20 + rng.below(81) as usize;
+        let end = (at + ms * rate as usize / 1000).min(n);
+        out.push(at..end);
+        at = end;
+    }
+    out
 }

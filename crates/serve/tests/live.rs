@@ -12,8 +12,7 @@ use std::time::Duration;
 
 use common::*;
 use hava_animate::{AnimateOptions, Finished, Frame, FrameSink, Output, Speech};
-use hava_model::checkpoint::{CheckpointMeta, save, varmap_tensors};
-use hava_model::{Device, Psm, Stage1, VarMap};
+use hava_serve::bench::random_chunks;
 use hava_serve::protocol::decode_binary_frame;
 use hava_serve::{AnimatorEngine, Engine, ServeOptions};
 
@@ -25,20 +24,16 @@ fn default_face() -> PathBuf {
 /// hava-animate's tests make it).
 fn make_checkpoint(path: &Path) {
     let template = hava_mesh::Mesh::load(default_face()).unwrap();
-    let cfg = hava_testkit::tiny_config("");
-    let csr = template.neighbours().unwrap();
-    let varmap = VarMap::new();
-    let vb = hava_model::init::seeded_var_builder(&varmap, 7, &Device::Cpu);
-    Stage1::new(&cfg, &csr.offsets, &csr.indices, vb.clone()).unwrap();
-    Psm::new(&cfg, vb.pp("psm")).unwrap();
-    hava_bench::reference::redraw_weights(&varmap, 7).unwrap();
-    let meta = CheckpointMeta {
-        config: cfg,
-        vertex_count: template.num_vertices(),
-        topology_hash: template.topology_hash(),
-        provenance: serde_json::json!({"tool": "hava-serve tests", "mesh_fps": 60.0}),
-    };
-    save(path, &meta, &varmap_tensors(&varmap)).unwrap();
+    let provenance = serde_json::json!({"tool": "hava-serve tests", "mesh_fps": 60.0});
+    hava_bench::reference::save_seeded_checkpoint(
+        path,
+        &template,
+        &hava_testkit::tiny_config(""),
+        7,
+        true,
+        provenance,
+    )
+    .unwrap();
 }
 
 /// The options every test's server and offline run use.

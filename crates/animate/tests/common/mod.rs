@@ -6,8 +6,7 @@
 use std::path::{Path, PathBuf};
 
 use hava_mesh::Mesh;
-use hava_model::checkpoint::{CheckpointMeta, save, varmap_tensors};
-use hava_model::{Device, ModelConfig, Psm, Stage1, Tensor, VarMap};
+use hava_model::{Device, ModelConfig, Tensor};
 
 pub const SR: u32 = hava_audio::SPEECH_SAMPLE_RATE;
 
@@ -51,21 +50,9 @@ pub fn default_width_config() -> ModelConfig {
 /// A checkpoint with seeded random weights (every weight redrawn at a scale where it
 /// matters, so PsM's zero-initialised output layer moves the head) for `template`.
 pub fn make_checkpoint(path: &Path, template: &Mesh, cfg: &ModelConfig, seed: u64, with_psm: bool) {
-    let csr = template.neighbours().unwrap();
-    let varmap = VarMap::new();
-    let vb = hava_model::init::seeded_var_builder(&varmap, seed, &Device::Cpu);
-    Stage1::new(cfg, &csr.offsets, &csr.indices, vb.clone()).unwrap();
-    if with_psm {
-        Psm::new(cfg, vb.pp("psm")).unwrap();
-    }
-    hava_bench::reference::redraw_weights(&varmap, seed).unwrap();
-    let meta = CheckpointMeta {
-        config: cfg.clone(),
-        vertex_count: template.num_vertices(),
-        topology_hash: template.topology_hash(),
-        provenance: serde_json::json!({"tool": "hava-animate tests", "mesh_fps": 60.0}),
-    };
-    save(path, &meta, &varmap_tensors(&varmap)).unwrap();
+    let provenance = serde_json::json!({"tool": "hava-animate tests", "mesh_fps": 60.0});
+    hava_bench::reference::save_seeded_checkpoint(path, template, cfg, seed, with_psm, provenance)
+        .unwrap();
 }
 
 /// One-pass reference: stage-1 vertices `(T, N, 3)` and PsM rotation vectors `(T, 3)` of the

@@ -70,9 +70,7 @@ pub struct ServeArgs {
 }
 
 pub fn run(args: &ServeArgs) -> Result<()> {
-    if matches!(args.pose, PoseSource::File(_)) {
-        bail!("--pose: a pose file cannot drive a live session (use auto or none)");
-    }
+    // A pose file is refused by the animator's first live session, at start.
     if args.max_sessions == 0 || args.max_sessions > 4096 {
         bail!("--max-sessions {}: must be in 1..=4096", args.max_sessions);
     }

@@ -171,23 +171,6 @@ pub fn s16le(samples: &[f32]) -> Vec<u8> {
 
 pub use hava_testkit::synthetic_speech;
 
-/// Seeded chunk sizes of 20..=100 ms at `rate`, covering `n` samples.
-pub fn random_chunks(n: usize, rate: u32, seed: u64) -> Vec<std::ops::Range<usize>> {
-    let mut s = seed | 1;
-    let mut at = 0;
-    let mut out = Vec::new();
-    while at < n {
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        let ms = 20 + (s % 81) as usize;
-        let end = (at + ms * rate as usize / 1000).min(n);
-        out.push(at..end);
-        at = end;
-    }
-    out
-}
-
 /// A stand-in engine: frame `i` is final once the audio reaches `i / fps + LOOKAHEAD_S`;
 /// its values are functions of `i` (ARKit weights `i / 1000`, pose `[i / 1000, 0, 0]`, the
 /// template's 468 vertices at `i`). Frame count at the end: `floor(seconds * fps)`, at

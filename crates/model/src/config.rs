@@ -233,6 +233,14 @@ pub struct Stage1TrainConfig {
     /// down to `lr * lr_final_ratio` at the last step).
     pub lr_schedule: LrSchedule,
     pub lr_final_ratio: f64,
+    /// hava's option, off (0) in the paper: Gaussian noise added to every speech-feature
+    /// row of a training batch, its std this many times the dimension's std over the
+    /// training frames. Held-out voices' features differ from the training voices' by more
+    /// than the network, fitting 34 voices closely, has seen.
+    pub input_noise: f64,
+    /// hava's option, off (0): one Gaussian offset per batch added to all its rows (std this
+    /// many times each dimension's std), as a voice's shift of the whole utterance would be.
+    pub input_shift: f64,
 }
 
 impl Default for Stage1TrainConfig {
@@ -247,6 +255,8 @@ impl Default for Stage1TrainConfig {
             normalise_input: false,
             lr_schedule: LrSchedule::Constant,
             lr_final_ratio: 0.05,
+            input_noise: 0.0,
+            input_shift: 0.0,
         }
     }
 }
@@ -496,6 +506,16 @@ impl ModelConfig {
                 "train.stage1.mouth_weight = {}: must be finite and > 0 (1: off)",
                 t1.mouth_weight
             ));
+        }
+        for (name, v) in [
+            ("input_noise", t1.input_noise),
+            ("input_shift", t1.input_shift),
+        ] {
+            if !(v.is_finite() && (0.0..=10.0).contains(&v)) {
+                return Err(format!(
+                    "train.stage1.{name} = {v}: must be in 0..=10 (0: off)"
+                ));
+            }
         }
         if !(t1.lr_final_ratio.is_finite() && t1.lr_final_ratio > 0.0 && t1.lr_final_ratio <= 1.0) {
             return Err(format!(

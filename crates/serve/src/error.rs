@@ -11,6 +11,9 @@ pub enum ServeError {
     /// An option is out of range.
     #[error("invalid option: {0}")]
     Option(String),
+    /// Installing the viewer's three.js failed.
+    #[error("viewer setup: {0}")]
+    Setup(String),
     /// Binding or serving the socket failed.
     #[error("{what}: {source}")]
     Io {

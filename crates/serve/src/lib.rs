@@ -8,7 +8,8 @@
 //!   async runtime only moves bytes; its queues are bounded both ways.
 //! - [`protocol`] is the message layer (header, chunks, frames) without sockets;
 //!   other input rates reach 16 kHz through `hava_audio::resample::StreamResampler`.
-//! - [`bench`] is `hava bench --serve`'s loopback client.
+//! - [`bench`] is `hava bench --serve`'s loopback client; [`viewer_setup`] installs the
+//!   viewer's three.js (`hava setup --viewer`).
 
 pub mod bench;
 mod engine;
@@ -16,6 +17,7 @@ mod error;
 pub mod protocol;
 mod server;
 mod session;
+pub mod viewer_setup;
 
 pub use engine::{AnimatorEngine, Engine, EngineError, EngineInfo, EngineSession, serve_options};
 pub use error::{Result, ServeError};

@@ -231,7 +231,8 @@ async fn three_file(
             .and_then(Path::parent)
             .map_or_else(|| root.display().to_string(), |p| p.display().to_string());
         return not_found(format!(
-            "three.js is not installed at {}: run `npm install three@{THREE_VERSION} --prefix {prefix}` \
+            "three.js is not installed at {}: run `hava setup --viewer` or \
+             `npm install three@{THREE_VERSION} --prefix {prefix}` \
              (or pass --three DIR naming a node_modules/three folder)",
             root.display()
         ));

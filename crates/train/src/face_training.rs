@@ -18,7 +18,10 @@ use hava_progress::Progress;
 use serde_json::json;
 
 use crate::error::{Result, TrainError};
-use crate::inputs::{RowStore, aligned_rows, insert_input_statistics, stage1_backend};
+use crate::inputs::{
+    RowPerturbation, RowStore, aligned_rows, input_statistics, insert_input_statistics,
+    stage1_backend,
+};
 use crate::options::{Losses, RunSummary, TrainOptions};
 use crate::plan::{Span, sequential_chunks, stage1_epoch};
 use crate::run::{Loop, Split, Sums, Task, cache_dir, split_dataset, tensor, with_frames};
@@ -114,6 +117,52 @@ pub(crate) struct Stage1Task<'a> {
     seed: u64,
     mm_per_unit: f64,
     device: Device,
+    augment: Option<InputAugment>,
+}
+
+/// `train.stage1.input_noise` / `input_shift`: training batches' feature rows perturbed in
+/// units of each dimension's std over the training frames. Drawn from the seed and the
+/// optimiser's step count, so a resumed run draws what the uninterrupted one did.
+pub(crate) struct InputAugment {
+    pub noise: f64,
+    pub shift: f64,
+    pub std: Vec<f32>,
+}
+
+impl InputAugment {
+    pub(crate) fn new(noise: f64, shift: f64, std: Vec<f32>) -> Option<Self> {
+        (noise > 0.0 || shift > 0.0).then_some(Self { noise, shift, std })
+    }
+
+    /// The perturbation of step `step`: the same shift for every row, noise per frame.
+    pub(crate) fn perturbation(&self, seed: u64, step: u64) -> impl FnMut(usize, &mut [f32]) {
+        let mut shift_rng = hava_rng::SplitMix64::derive(seed, "stage1-input-shift", step);
+        let shift: Vec<f32> = self
+            .std
+            .iter()
+            .map(|&s| (self.shift * s as f64 * shift_rng.normal()) as f32)
+            .collect();
+        let scale: Vec<f32> = self
+            .std
+            .iter()
+            .map(|&s| (self.noise * s as f64) as f32)
+            .collect();
+        let noise = self.noise;
+        move |frame, row| {
+            // Frames index below 2^24 per sequence (over 93 hours at 50 fps).
+            let mut rng = hava_rng::SplitMix64::derive(
+                seed,
+                "stage1-input-noise",
+                (step << 24) | (frame as u64 & 0xff_ffff),
+            );
+            for ((x, &o), &s) in row.iter_mut().zip(&shift).zip(&scale) {
+                *x += o;
+                if noise > 0.0 {
+                    *x += s * rng.normal() as f32;
+                }
+            }
+        }
+    }
 }
 
 /// `diff (B, N, 3)` times the per-vertex weights `(1, N, 1)`: `|w d| = w |d|` for the
@@ -150,11 +199,21 @@ pub(crate) fn loss_parts(
 }
 
 impl Stage1Task<'_> {
-    fn features(&self, span: &Span) -> Result<Tensor> {
+    /// The span's feature windows, perturbed as step `step` of training draws when given.
+    fn features(&self, span: &Span, step: Option<u64>) -> Result<Tensor> {
         let frames = self.dataset.info(span.seq)?.frames;
-        let values = self
-            .inputs
-            .windows(span.seq, frames, span.start, span.len, self.window)?;
+        let mut perturbation = match (&self.augment, step) {
+            (Some(augment), Some(step)) => Some(augment.perturbation(self.seed, step)),
+            _ => None,
+        };
+        let values = self.inputs.windows(
+            span.seq,
+            frames,
+            span.start,
+            span.len,
+            self.window,
+            perturbation.as_mut().map(|p| p as &mut RowPerturbation),
+        )?;
         tensor(
             values,
             &[span.len, self.window, self.inputs.dim()],
@@ -188,6 +247,7 @@ impl Stage1Task<'_> {
         let end = span.start + span.len;
         let (mut rec_sum, mut vel_sum) = (0f64, 0f64);
         let mut grads = adam.grad_sum();
+        let step = adam.step_count();
         let mut own = span.start;
         while own < end {
             let own_end = (own + micro).min(end);
@@ -199,7 +259,7 @@ impl Stage1Task<'_> {
             };
             let pred = self
                 .model
-                .forward(&self.features(&part)?, self.template(span.seq)?)?;
+                .forward(&self.features(&part, Some(step))?, self.template(span.seq)?)?;
             let diff = weighted((pred - self.target(&part)?)?, self.vertex_weights.as_ref())?;
             let rec = diff
                 .narrow(0, own - first, own_end - own)?
@@ -294,7 +354,7 @@ impl Task for Stage1Task<'_> {
         if let Some(m) = self.micro_batch.filter(|&m| m < span.len) {
             return self.accumulated_step(span, m.max(1), adam);
         }
-        let features = self.features(span)?;
+        let features = self.features(span, Some(adam.step_count()))?;
         let target = self.target(span)?;
         let pred = self.model.forward(&features, self.template(span.seq)?)?;
         let (total, reconstruction, velocity) = loss_parts(
@@ -319,7 +379,7 @@ impl Task for Stage1Task<'_> {
 
     fn validate(&self) -> Result<Losses> {
         self.evaluate(&|span| {
-            let features = self.features(span)?;
+            let features = self.features(span, None)?;
             Ok(self.model.forward(&features, self.template(span.seq)?)?)
         })
     }
@@ -414,6 +474,7 @@ fn task<'a>(
     let all: Vec<usize> = split.train.iter().chain(&split.val).copied().collect();
     let vertex_weights = mouth_weights(options, cfg, dataset, &all, model.vertex_count())?;
     Ok(Stage1Task {
+        augment: None,
         dataset,
         vertex_weights,
         vertices: model.vertex_count(),
@@ -487,15 +548,14 @@ fn mouth_weights(
 pub fn train(options: &TrainOptions, seed: u64, progress: &dyn Progress) -> Result<RunSummary> {
     let p = prepare(options, seed, progress)?;
     let varmap = VarMap::new();
-    if p.cfg.train.stage1.normalise_input {
-        insert_input_statistics(
-            &varmap,
-            "",
-            &p.inputs,
-            &p.dataset,
-            &p.split.train,
-            &options.device,
-        )?;
+    let t1 = &p.cfg.train.stage1;
+    let statistics = if t1.normalise_input || t1.input_noise > 0.0 || t1.input_shift > 0.0 {
+        Some(input_statistics(&p.inputs, &p.dataset, &p.split.train)?)
+    } else {
+        None
+    };
+    if let Some(stats) = statistics.as_ref().filter(|_| t1.normalise_input) {
+        insert_input_statistics(&varmap, "", stats.clone(), &options.device)?;
     }
     let vb = seeded_var_builder(&varmap, seed, &options.device);
     let (offsets, indices) = (&p.topology.csr.offsets, &p.topology.csr.indices);
@@ -508,6 +568,10 @@ pub fn train(options: &TrainOptions, seed: u64, progress: &dyn Progress) -> Resu
     let provenance_extra = json!({"topology": p.topology.source, "features": p.backend_settings,
         "inputs_on_disk": p.inputs.on_disk(), "fused_graph_conv": fused});
     let mut task = task(&p.dataset, &p.split, &p.cfg, p.inputs, model, seed, options)?;
+    if let Some((_, std)) = statistics {
+        let t1 = &p.cfg.train.stage1;
+        task.augment = InputAugment::new(t1.input_noise, t1.input_shift, std);
+    }
     let train_frames = task.train.iter().map(|t| t.1).sum();
     let lp = Loop {
         options,
@@ -579,5 +643,42 @@ mod tests {
             total.to_scalar::<f32>().unwrap(),
             rec.to_scalar::<f32>().unwrap()
         );
+    }
+
+    #[test]
+    fn input_augment_is_seeded_per_step_and_frame_and_scaled_by_each_std() {
+        assert!(InputAugment::new(0.0, 0.0, vec![1.0; 4]).is_none());
+        let std = vec![1.0f32, 2.0, 0.0, 4.0];
+        let draw = |a: &InputAugment, seed, step, frame| {
+            let mut row = vec![10f32; 4];
+            a.perturbation(seed, step)(frame, &mut row);
+            row.iter().map(|x| x - 10.0).collect::<Vec<_>>()
+        };
+        let noise = InputAugment::new(0.5, 0.0, std.clone()).unwrap();
+        // The same (seed, step, frame) draws the same; any other draws differently.
+        assert_eq!(draw(&noise, 1, 7, 3), draw(&noise, 1, 7, 3));
+        assert_ne!(draw(&noise, 1, 7, 3), draw(&noise, 1, 7, 4));
+        assert_ne!(draw(&noise, 1, 7, 3), draw(&noise, 1, 8, 3));
+        assert_ne!(draw(&noise, 1, 7, 3), draw(&noise, 2, 7, 3));
+        // A dimension of zero spread is never moved; the others by 0.5 of their std.
+        let (n, mut sq) = (4000, [0f64; 4]);
+        for frame in 0..n {
+            for (s, d) in sq.iter_mut().zip(draw(&noise, 1, 0, frame)) {
+                *s += f64::from(d * d);
+            }
+        }
+        for (d, s) in std.iter().enumerate() {
+            let got = (sq[d] / n as f64).sqrt();
+            let want = 0.5 * f64::from(*s);
+            assert!(
+                (got - want).abs() <= 0.05 * want.max(1e-9),
+                "dim {d}: {got} vs {want}"
+            );
+        }
+        // The shift is one offset per step, the same for every frame.
+        let shift = InputAugment::new(0.0, 1.0, std).unwrap();
+        assert_eq!(draw(&shift, 1, 5, 0), draw(&shift, 1, 5, 99));
+        assert_ne!(draw(&shift, 1, 5, 0), draw(&shift, 1, 6, 0));
+        assert_eq!(draw(&shift, 1, 5, 0)[2], 0.0);
     }
 }

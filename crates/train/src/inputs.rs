@@ -21,6 +21,9 @@ use crate::error::{Result, TrainError};
 
 /// The stage-1 feature backend for `cfg` on dataset `data` (see
 /// [`hava_features::open_for_dataset`]).
+/// Changes a feature row in place, given its frame index (training's input augmentation).
+pub type RowPerturbation<'a> = dyn FnMut(usize, &mut [f32]) + 'a;
+
 pub fn stage1_backend(
     cfg: &ModelConfig,
     data: &Path,
@@ -190,6 +193,9 @@ impl RowStore {
     /// `window` rows centred on it (rows `i - window/2 .. i - window/2 + window`, zeros
     /// beyond the sequence, as `hava_audio::align::centred_windows` cuts them), packed
     /// `len x window x dim`.
+    ///
+    /// With `perturb`, each row the windows read passes once through `perturb(frame, row)`
+    /// first, so a frame in several windows changes the same way.
     pub fn windows(
         &self,
         seq: usize,
@@ -197,6 +203,7 @@ impl RowStore {
         start: usize,
         len: usize,
         window: usize,
+        mut perturb: Option<&mut RowPerturbation>,
     ) -> Result<Vec<f32>> {
         let half = window / 2;
         let dim = self.dim;
@@ -205,6 +212,11 @@ impl RowStore {
         let end = (start + len + window - half).min(frames).max(first);
         let mut rows = vec![0f32; (end - first) * dim];
         self.read(seq, first..end, &mut rows)?;
+        if let Some(perturb) = perturb.as_mut().filter(|_| dim > 0) {
+            for (i, row) in rows.chunks_exact_mut(dim).enumerate() {
+                perturb(first + i, row);
+            }
+        }
         let mut out = vec![0f32; len * window * dim];
         for i in 0..len {
             let frame = start + i;
@@ -238,15 +250,13 @@ fn checked(m: FrameMatrix, frames: usize, dim: usize, key: &str) -> Result<Frame
 /// `store` into `varmap` as `{prefix}input_norm.*` (`psm.` for the PsM's log-mel, `` for
 /// stage 1's speech features), so the model normalises its input (see `hava_model::norm`)
 /// and the checkpoint carries the statistics inference needs.
-pub(crate) fn insert_input_statistics(
-    varmap: &candle_nn::VarMap,
-    prefix: &str,
+/// Per-dimension mean and std of the rows of the `train` sequences.
+pub(crate) fn input_statistics(
     store: &RowStore,
     dataset: &Dataset,
     train: &[usize],
-    device: &candle_core::Device,
-) -> Result<()> {
-    use hava_model::norm::{INPUT_MEAN, INPUT_STD, InputStatistics};
+) -> Result<(Vec<f32>, Vec<f32>)> {
+    use hava_model::norm::InputStatistics;
     let m = store.dim();
     // One sequence at a time: rows kept on disk (over the memory budget) stay there.
     let mut stats = InputStatistics::new(m);
@@ -256,9 +266,20 @@ pub(crate) fn insert_input_statistics(
         store.read(seq, 0..frames, &mut rows)?;
         stats.add(&rows);
     }
-    let (mean, std) = stats
+    stats
         .finish()
-        .ok_or_else(|| TrainError::Options("no training frames for the input statistics".into()))?;
+        .ok_or_else(|| TrainError::Options("no training frames for the input statistics".into()))
+}
+
+/// Stores the training rows' statistics as the model's `input_norm.*` variables.
+pub(crate) fn insert_input_statistics(
+    varmap: &candle_nn::VarMap,
+    prefix: &str,
+    (mean, std): (Vec<f32>, Vec<f32>),
+    device: &candle_core::Device,
+) -> Result<()> {
+    use hava_model::norm::{INPUT_MEAN, INPUT_STD};
+    let m = mean.len();
     let mut data = varmap.data().lock().unwrap_or_else(|e| e.into_inner());
     for (name, v) in [(INPUT_MEAN, mean), (INPUT_STD, std)] {
         let t = candle_core::Tensor::from_vec(v, m, device)?;
@@ -287,7 +308,7 @@ mod tests {
         };
         for start in 0..frames {
             for len in 1..=frames - start {
-                let got = store.windows(0, frames, start, len, window).unwrap();
+                let got = store.windows(0, frames, start, len, window, None).unwrap();
                 for i in 0..len {
                     let w = &got[i * window * dim..(i + 1) * window * dim];
                     assert_eq!(
@@ -296,6 +317,57 @@ mod tests {
                         "start {start} len {len}"
                     );
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn perturbed_windows_change_each_frame_once_and_the_same_in_every_window() {
+        let (frames, dim, window) = (9usize, 3usize, 4usize);
+        let values: Vec<f32> = (0..frames * dim).map(|v| v as f32).collect();
+        let store = RowStore {
+            dim,
+            rows: BTreeMap::from([(
+                0,
+                Rows::Memory(FrameMatrix::from_vec(frames, dim, values.clone()).unwrap()),
+            )]),
+        };
+        // The reference: every row moved by 1000 x its frame, then cut into windows.
+        let moved: Vec<f32> = values
+            .iter()
+            .enumerate()
+            .map(|(i, v)| v + 1000.0 * (i / dim) as f32)
+            .collect();
+        let reference = hava_audio::align::centred_windows(
+            &FrameMatrix::from_vec(frames, dim, moved).unwrap(),
+            window,
+        )
+        .unwrap();
+        for (start, len) in [(0, 9), (2, 3), (5, 4)] {
+            let mut calls = Vec::new();
+            let got = store
+                .windows(
+                    0,
+                    frames,
+                    start,
+                    len,
+                    window,
+                    Some(&mut |frame, row: &mut [f32]| {
+                        calls.push(frame);
+                        row.iter_mut().for_each(|x| *x += 1000.0 * frame as f32);
+                    }),
+                )
+                .unwrap();
+            let mut unique = calls.clone();
+            unique.dedup();
+            assert_eq!(calls, unique, "each row is perturbed once");
+            for i in 0..len {
+                let w = &got[i * window * dim..(i + 1) * window * dim];
+                assert_eq!(
+                    w,
+                    reference[start + i].as_slice(),
+                    "start {start} frame {i}"
+                );
             }
         }
     }

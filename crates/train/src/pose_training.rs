@@ -21,7 +21,9 @@ use hava_progress::Progress;
 use serde_json::json;
 
 use crate::error::{Result, TrainError};
-use crate::inputs::{RowStore, aligned_rows, insert_input_statistics, psm_mel_backend};
+use crate::inputs::{
+    RowStore, aligned_rows, input_statistics, insert_input_statistics, psm_mel_backend,
+};
 use crate::options::{Losses, RunSummary, TrainOptions};
 use crate::plan::{Span, stage2_epoch, stage2_validation};
 use crate::run::{Loop, Split, Sums, Task, cache_dir, split_dataset, tensor, with_frames};
@@ -256,9 +258,7 @@ pub fn train(options: &TrainOptions, seed: u64, progress: &dyn Progress) -> Resu
     insert_input_statistics(
         &varmap,
         "psm.",
-        &p.inputs.mels,
-        &p.dataset,
-        &p.split.train,
+        input_statistics(&p.inputs.mels, &p.dataset, &p.split.train)?,
         &options.device,
     )?;
     let vb = seeded_var_builder(&varmap, seed, &options.device);

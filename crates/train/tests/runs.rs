@@ -50,10 +50,20 @@ fn epoch_records(run: &Path) -> Vec<serde_json::Value> {
 }
 
 fn check_resume_reproduces(stage: Stage, with_pose: bool, epochs: usize) {
+    check_resume_reproduces_with(stage, with_pose, epochs, |_| {});
+}
+
+fn check_resume_reproduces_with(
+    stage: Stage,
+    with_pose: bool,
+    epochs: usize,
+    configure: impl Fn(&mut hava_model::ModelConfig),
+) {
     let dir = tempfile::tempdir().unwrap();
     let (data, topology) = dataset(dir.path(), with_pose);
     let straight_dir = dir.path().join("straight");
     let mut o = options(stage, &data, &straight_dir, &topology, LR);
+    configure(&mut o.config);
     o.epochs = Some(epochs);
     o.save_every = 7;
     let straight = run(&o, &quiet()).unwrap();
@@ -93,6 +103,39 @@ fn check_resume_reproduces(stage: Stage, with_pose: bool, epochs: usize) {
 #[test]
 fn stage1_stop_and_resume_gives_identical_weights() {
     check_resume_reproduces(Stage::Stage1, false, 2);
+}
+
+#[test]
+fn stage1_with_input_augmentation_resumes_to_identical_weights() {
+    // The noise is drawn from the seed and the step count, so a resumed run draws the same.
+    check_resume_reproduces_with(Stage::Stage1, false, 2, |c| {
+        c.train.stage1.input_noise = 0.3;
+        c.train.stage1.input_shift = 0.3;
+    });
+}
+
+#[test]
+fn input_augmentation_changes_the_training_but_not_the_validation() {
+    let dir = tempfile::tempdir().unwrap();
+    let (data, topology) = dataset(dir.path(), false);
+    let train = |name: &str, noise: f64| {
+        let mut o = options(Stage::Stage1, &data, &dir.path().join(name), &topology, LR);
+        o.config.train.stage1.input_noise = noise;
+        o.epochs = Some(1);
+        run(&o, &quiet()).unwrap();
+        (weights(&dir.path().join(name).join("last.safetensors")), o)
+    };
+    let (plain, o) = train("plain", 0.0);
+    let (noisy, _) = train("noisy", 0.5);
+    assert_ne!(plain, noisy, "input_noise must change what is learnt");
+    // Validation reads the features as they are: the same checkpoint scores the same
+    // whether the options ask for noise or not.
+    let ck = dir.path().join("plain/last.safetensors");
+    let mut with_noise = o.clone();
+    with_noise.config.train.stage1.input_noise = 0.5;
+    let a = evaluate(&o, &ck, &quiet()).unwrap();
+    let b = evaluate(&with_noise, &ck, &quiet()).unwrap();
+    assert_eq!(a.total, b.total);
 }
 
 #[test]
@@ -351,6 +394,10 @@ fn micro_batches_give_the_whole_batchs_update() {
         LR,
     );
     whole.epochs = Some(1);
+    // With the input augmentation on: each part must draw its frames' noise as the whole
+    // batch does.
+    whole.config.train.stage1.input_noise = 0.3;
+    whole.config.train.stage1.input_shift = 0.3;
     let mut parts = whole.clone();
     parts.out = dir.path().join("parts");
     parts.micro_batch = Some(5);

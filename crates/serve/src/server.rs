@@ -65,9 +65,11 @@ pub struct ServeOptions {
 pub fn default_three_dir() -> PathBuf {
     match std::env::var_os("HAVA_BROWSER_TOOLS").filter(|v| !v.is_empty()) {
         Some(prefix) => PathBuf::from(prefix).join("node_modules/three"),
-        None => hava_features::setup::resolve_cache_dir(None)
-            .unwrap_or_else(|_| PathBuf::from(".cache/hava"))
-            .join("viewer/node_modules/three"),
+        None => crate::viewer_setup::ViewerSetup::in_cache(
+            &hava_features::setup::resolve_cache_dir(None)
+                .unwrap_or_else(|_| PathBuf::from(".cache/hava")),
+        )
+        .three_dir(),
     }
 }
 

@@ -7,6 +7,9 @@ use std::process::Command;
 use crate::error::{Result, ServeError};
 use crate::server::THREE_VERSION;
 
+/// Where npm puts the package under its prefix.
+const THREE_IN_PREFIX: &str = "node_modules/three";
+
 /// How three.js is installed.
 #[derive(Debug, Clone)]
 pub struct ViewerSetup {
@@ -28,6 +31,11 @@ impl ViewerSetup {
             force: false,
         }
     }
+
+    /// The `node_modules/three` folder the install gives (what `--three` names).
+    pub fn three_dir(&self) -> PathBuf {
+        self.prefix.join(THREE_IN_PREFIX)
+    }
 }
 
 /// What [`install_three`] found or did; the path is the `node_modules/three` folder.
@@ -45,7 +53,7 @@ const VIEWER_IMPORTS: [&str; 2] = [
 
 /// The three.js version installed under `prefix`, if its package is complete.
 fn installed_version(prefix: &Path) -> Option<String> {
-    let dir = prefix.join("node_modules/three");
+    let dir = prefix.join(THREE_IN_PREFIX);
     if !VIEWER_IMPORTS.iter().all(|f| dir.join(f).is_file()) {
         return None;
     }
@@ -58,7 +66,7 @@ fn installed_version(prefix: &Path) -> Option<String> {
 /// in a sibling folder that replaces the prefix only once the package is complete, so a
 /// failed or killed install leaves the earlier one as it was.
 pub fn install_three(setup: &ViewerSetup) -> Result<ThreeInstall> {
-    let dir = setup.prefix.join("node_modules/three");
+    let dir = setup.three_dir();
     if !setup.force && installed_version(&setup.prefix).as_deref() == Some(THREE_VERSION) {
         return Ok(ThreeInstall::AlreadyInstalled(dir));
     }
@@ -91,10 +99,14 @@ pub fn install_three(setup: &ViewerSetup) -> Result<ThreeInstall> {
         let _ = std::fs::remove_dir_all(&work);
         return Err(e);
     }
+    // The old install moves aside before the new one takes its name, so no moment leaves
+    // the prefix half-deleted.
+    let old = parent.join(format!(".{name}.old-{}", std::process::id()));
     if setup.prefix.exists() {
-        std::fs::remove_dir_all(&setup.prefix).map_err(file_error(&setup.prefix))?;
+        std::fs::rename(&setup.prefix, &old).map_err(file_error(&setup.prefix))?;
     }
     std::fs::rename(&work, &setup.prefix).map_err(file_error(&setup.prefix))?;
+    let _ = std::fs::remove_dir_all(&old);
     Ok(ThreeInstall::Installed(dir))
 }
 
@@ -200,7 +212,10 @@ mod tests {
         let left: Vec<_> = std::fs::read_dir(tmp.path())
             .unwrap()
             .filter_map(|e| e.ok())
-            .filter(|e| e.file_name().to_string_lossy().contains("installing"))
+            .filter(|e| {
+                let name = e.file_name().to_string_lossy().into_owned();
+                name.contains("installing") || name.contains(".old-")
+            })
             .collect();
         assert!(left.is_empty());
     }

@@ -124,30 +124,35 @@ pub(crate) struct Stage1Task<'a> {
 /// units of each dimension's std over the training frames. Drawn from the seed and the
 /// optimiser's step count, so a resumed run draws what the uninterrupted one did.
 pub(crate) struct InputAugment {
-    pub noise: f64,
-    pub shift: f64,
-    pub std: Vec<f32>,
+    /// Per dimension: the noise's std (`input_noise` x the dimension's std), the shift's.
+    noise_std: Vec<f32>,
+    shift_std: Vec<f64>,
+    noisy: bool,
 }
 
 impl InputAugment {
+    /// Whether the options ask for any perturbation (both 0: off).
+    pub(crate) fn wanted(noise: f64, shift: f64) -> bool {
+        noise > 0.0 || shift > 0.0
+    }
+
     pub(crate) fn new(noise: f64, shift: f64, std: Vec<f32>) -> Option<Self> {
-        (noise > 0.0 || shift > 0.0).then_some(Self { noise, shift, std })
+        Self::wanted(noise, shift).then(|| Self {
+            noise_std: std.iter().map(|&s| (noise * s as f64) as f32).collect(),
+            shift_std: std.iter().map(|&s| shift * s as f64).collect(),
+            noisy: noise > 0.0,
+        })
     }
 
     /// The perturbation of step `step`: the same shift for every row, noise per frame.
-    pub(crate) fn perturbation(&self, seed: u64, step: u64) -> impl FnMut(usize, &mut [f32]) {
+    pub(crate) fn perturbation(&self, seed: u64, step: u64) -> impl FnMut(usize, &mut [f32]) + '_ {
         let mut shift_rng = hava_rng::SplitMix64::derive(seed, "stage1-input-shift", step);
         let shift: Vec<f32> = self
-            .std
+            .shift_std
             .iter()
-            .map(|&s| (self.shift * s as f64 * shift_rng.normal()) as f32)
+            .map(|&s| (s * shift_rng.normal()) as f32)
             .collect();
-        let scale: Vec<f32> = self
-            .std
-            .iter()
-            .map(|&s| (self.noise * s as f64) as f32)
-            .collect();
-        let noise = self.noise;
+        let (noise_std, noisy) = (&self.noise_std, self.noisy);
         move |frame, row| {
             // Frames index below 2^24 per sequence (over 93 hours at 50 fps).
             let mut rng = hava_rng::SplitMix64::derive(
@@ -155,9 +160,9 @@ impl InputAugment {
                 "stage1-input-noise",
                 (step << 24) | (frame as u64 & 0xff_ffff),
             );
-            for ((x, &o), &s) in row.iter_mut().zip(&shift).zip(&scale) {
+            for ((x, &o), &s) in row.iter_mut().zip(&shift).zip(noise_std) {
                 *x += o;
-                if noise > 0.0 {
+                if noisy {
                     *x += s * rng.normal() as f32;
                 }
             }
@@ -549,7 +554,7 @@ pub fn train(options: &TrainOptions, seed: u64, progress: &dyn Progress) -> Resu
     let p = prepare(options, seed, progress)?;
     let varmap = VarMap::new();
     let t1 = &p.cfg.train.stage1;
-    let statistics = if t1.normalise_input || t1.input_noise > 0.0 || t1.input_shift > 0.0 {
+    let statistics = if t1.normalise_input || InputAugment::wanted(t1.input_noise, t1.input_shift) {
         Some(input_statistics(&p.inputs, &p.dataset, &p.split.train)?)
     } else {
         None
@@ -569,7 +574,6 @@ pub fn train(options: &TrainOptions, seed: u64, progress: &dyn Progress) -> Resu
         "inputs_on_disk": p.inputs.on_disk(), "fused_graph_conv": fused});
     let mut task = task(&p.dataset, &p.split, &p.cfg, p.inputs, model, seed, options)?;
     if let Some((_, std)) = statistics {
-        let t1 = &p.cfg.train.stage1;
         task.augment = InputAugment::new(t1.input_noise, t1.input_shift, std);
     }
     let train_frames = task.train.iter().map(|t| t.1).sum();

@@ -19,11 +19,11 @@ use hava_progress::Progress;
 
 use crate::error::{Result, TrainError};
 
-/// The stage-1 feature backend for `cfg` on dataset `data` (see
-/// [`hava_features::open_for_dataset`]).
 /// Changes a feature row in place, given its frame index (training's input augmentation).
 pub type RowPerturbation<'a> = dyn FnMut(usize, &mut [f32]) + 'a;
 
+/// The stage-1 feature backend for `cfg` on dataset `data` (see
+/// [`hava_features::open_for_dataset`]).
 pub fn stage1_backend(
     cfg: &ModelConfig,
     data: &Path,
@@ -246,11 +246,7 @@ fn checked(m: FrameMatrix, frames: usize, dim: usize, key: &str) -> Result<Frame
     Ok(m)
 }
 
-/// Puts the per-channel mean and standard deviation of the training sequences' rows of
-/// `store` into `varmap` as `{prefix}input_norm.*` (`psm.` for the PsM's log-mel, `` for
-/// stage 1's speech features), so the model normalises its input (see `hava_model::norm`)
-/// and the checkpoint carries the statistics inference needs.
-/// Per-dimension mean and std of the rows of the `train` sequences.
+/// Per-dimension mean and std of the rows of the `train` sequences in `store`.
 pub(crate) fn input_statistics(
     store: &RowStore,
     dataset: &Dataset,
@@ -271,7 +267,10 @@ pub(crate) fn input_statistics(
         .ok_or_else(|| TrainError::Options("no training frames for the input statistics".into()))
 }
 
-/// Stores the training rows' statistics as the model's `input_norm.*` variables.
+/// Puts the per-channel mean and standard deviation of the training rows
+/// ([`input_statistics`]) into `varmap` as `{prefix}input_norm.*` (`psm.` for the PsM's
+/// log-mel, `` for stage 1's speech features), so the model normalises its input (see
+/// `hava_model::norm`) and the checkpoint carries the statistics inference needs.
 pub(crate) fn insert_input_statistics(
     varmap: &candle_nn::VarMap,
     prefix: &str,
@@ -322,7 +321,7 @@ mod tests {
     }
 
     #[test]
-    fn perturbed_windows_change_each_frame_once_and_the_same_in_every_window() {
+    fn windows_perturb_each_frame_once_and_the_same_in_every_window() {
         let (frames, dim, window) = (9usize, 3usize, 4usize);
         let values: Vec<f32> = (0..frames * dim).map(|v| v as f32).collect();
         let store = RowStore {

@@ -53,6 +53,35 @@ fn the_default_plan_draws_each_subjects_sentences_from_its_language() {
 }
 
 #[test]
+fn a_corpus_folder_replaces_the_built_in_sentences() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("en.txt"),
+        "# my own lines\nThe first one.\n\nThe second one.\n",
+    )
+    .unwrap();
+    let mut o = options(Path::new("unused"));
+    o.voices = vec!["en-us".into()];
+    o.sentences = 2;
+    o.corpus_dir = Some(dir.path().to_path_buf());
+    let plan = plan_subjects(&o).unwrap();
+    let mut read = plan[0].sentences.clone();
+    read.sort();
+    assert_eq!(read, ["The first one.", "The second one."]);
+
+    // A language the folder lacks is an error naming the file, not the built-in corpus.
+    o.voices = vec!["fr-fr".into()];
+    let err = plan_subjects(&o).unwrap_err().to_string();
+    assert!(err.contains("fr.txt"), "{err}");
+    std::fs::write(dir.path().join("fr.txt"), "# only a comment\n").unwrap();
+    let err = plan_subjects(&o).unwrap_err().to_string();
+    assert!(
+        err.contains("fr.txt") && err.contains("no sentences"),
+        "{err}"
+    );
+}
+
+#[test]
 fn bad_plans_are_refused_before_anything_is_written() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");

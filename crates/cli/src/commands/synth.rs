@@ -46,6 +46,10 @@ pub struct SynthArgs {
     /// saved in arkit_npy/; default-face templates).
     #[arg(long, default_value = "rig")]
     pub head: String,
+    /// Folder of sentence lists replacing the built-in ones: LANG.txt for each voice's
+    /// language (en.txt, fr.txt), one sentence a line, `#` starting a comment.
+    #[arg(long)]
+    pub corpus_dir: Option<PathBuf>,
 }
 
 pub fn run(args: &SynthArgs) -> Result<()> {
@@ -57,6 +61,7 @@ pub fn run(args: &SynthArgs) -> Result<()> {
     options.fps = args.fps;
     options.seed = args.seed;
     options.viseme_lead_s = args.viseme_lead_ms / 1000.0;
+    options.corpus_dir = args.corpus_dir.clone();
     options.ict_head = match args.head.as_str() {
         "rig" => None,
         "ict" => Some(hava::animate::template::default_head_path()?),

@@ -76,17 +76,19 @@ pub(crate) fn file_sinks<'a>(
             }));
         }
     }
+    let mut head_glb = None;
     if has(Format::Glb) {
         let path = dir.join(format!("{stem}.glb"));
         match ict {
-            Some(ict) => exports.push(Box::new(HeadGlb {
-                head: ict.head,
-                lips: animator.lips(),
-                weights: Vec::new(),
-                fps: options.fps,
-                path,
-                audio_name: audio_name.clone(),
-            })),
+            Some(ict) => {
+                head_glb = Some(HeadGlb {
+                    head: ict.head,
+                    lips: animator.lips(),
+                    fps: options.fps,
+                    path,
+                    audio_name: audio_name.clone(),
+                })
+            }
             None => exports.push(Box::new(TemplateGlb {
                 mesh: shown,
                 metres_per_unit: animator
@@ -100,15 +102,20 @@ pub(crate) fn file_sinks<'a>(
             })),
         }
     }
-    if let Some((head, solver)) = animator.arkit()
-        && has(Format::Arkit)
-    {
-        exports.push(Box::new(ArkitFiles {
+    let arkit_files = animator
+        .arkit()
+        .filter(|_| has(Format::Arkit))
+        .map(|(head, solver)| ArkitFiles {
             head,
             solver,
-            weights: Vec::new(),
             fps: options.fps,
             dir: dir.to_path_buf(),
+        });
+    if head_glb.is_some() || arkit_files.is_some() {
+        exports.push(Box::new(ArkitExports {
+            weights: Vec::new(),
+            head_glb,
+            arkit_files,
         }));
     }
     Ok((streams, exports))
@@ -402,10 +409,31 @@ impl FrameSink for TemplateGlb<'_> {
     }
 }
 
-/// The frames' ARKit weights, collected for the exports made from the whole sequence.
-fn collect_weights(weights: &mut Vec<[f32; ARKIT_COUNT]>, frame: &Frame) {
-    if let Some(w) = frame.arkit {
-        weights.push(*w);
+/// The exports made from the whole sequence of ARKit weights (the ICT head's GLB, the
+/// ARKit files): the frames' weights collected once for both.
+struct ArkitExports<'a> {
+    weights: Vec<[f32; ARKIT_COUNT]>,
+    head_glb: Option<HeadGlb<'a>>,
+    arkit_files: Option<ArkitFiles<'a>>,
+}
+
+impl FrameSink for ArkitExports<'_> {
+    fn frame(&mut self, frame: &Frame) -> Result<()> {
+        if let Some(w) = frame.arkit {
+            self.weights.push(*w);
+        }
+        Ok(())
+    }
+
+    fn finish(self: Box<Self>, finished: &mut Finished) -> Result<Vec<Output>> {
+        let mut outputs = Vec::new();
+        if let Some(glb) = self.head_glb {
+            outputs.push(glb.write(&self.weights, finished)?);
+        }
+        if let Some(files) = self.arkit_files {
+            outputs.extend(files.write(self.weights, finished)?);
+        }
+        Ok(outputs)
     }
 }
 
@@ -413,38 +441,32 @@ fn collect_weights(weights: &mut Vec<[f32; ARKIT_COUNT]>, frame: &Frame) {
 struct HeadGlb<'a> {
     head: &'a BlendshapeHead,
     lips: &'a [usize],
-    weights: Vec<[f32; ARKIT_COUNT]>,
     fps: f64,
     path: PathBuf,
     audio_name: String,
 }
 
-impl FrameSink for HeadGlb<'_> {
-    fn frame(&mut self, frame: &Frame) -> Result<()> {
-        collect_weights(&mut self.weights, frame);
-        Ok(())
-    }
-
-    fn finish(self: Box<Self>, finished: &mut Finished) -> Result<Vec<Output>> {
+impl HeadGlb<'_> {
+    fn write(self, weights: &[[f32; ARKIT_COUNT]], finished: &mut Finished) -> Result<Output> {
         finished.progress.phase("writing glb");
         let audio = Some(self.audio_name.as_str()).filter(|a| !a.is_empty());
         let bytes = write_head_glb(
             self.head,
             self.lips,
-            &self.weights,
+            weights,
             self.fps,
             finished.head_pose,
             audio,
             &self.path,
         )?;
-        Ok(vec![Output::new(
+        Ok(Output::new(
             Format::Glb,
             self.path,
             &format!(
                 "the ICT head with the 52 ARKit-named morph targets, animated ({:.1} MB)",
                 bytes as f64 / 1e6
             ),
-        )])
+        ))
     }
 }
 
@@ -452,23 +474,21 @@ impl FrameSink for HeadGlb<'_> {
 struct ArkitFiles<'a> {
     head: &'a BlendshapeHead,
     solver: &'a ArkitSolver,
-    weights: Vec<[f32; ARKIT_COUNT]>,
     fps: f64,
     dir: PathBuf,
 }
 
-impl FrameSink for ArkitFiles<'_> {
-    fn frame(&mut self, frame: &Frame) -> Result<()> {
-        collect_weights(&mut self.weights, frame);
-        Ok(())
-    }
-
-    fn finish(self: Box<Self>, finished: &mut Finished) -> Result<Vec<Output>> {
+impl ArkitFiles<'_> {
+    fn write(
+        self,
+        weights: Vec<[f32; ARKIT_COUNT]>,
+        finished: &mut Finished,
+    ) -> Result<Vec<Output>> {
         finished.progress.phase("writing arkit");
         write_arkit(ArkitJob {
             head: self.head,
             solver: self.solver,
-            weights: self.weights,
+            weights,
             pose: finished.head_pose,
             fps: self.fps,
             dir: &self.dir,

@@ -174,67 +174,78 @@ fn project(columns: &[Vec<f64>], y: &[f64]) -> Vec<f64> {
         .collect()
 }
 
-impl ArkitSolver {
-    /// Prepares the solver for animations of `template` (the head's landmark topology,
-    /// 468 vertices, metres) with the blendshape `head`'s expression basis.
-    pub fn fit(
+/// Refuses solver options and templates the fit cannot use.
+fn check_fit_inputs(
+    head: &BlendshapeHead,
+    template: &[[f32; 3]],
+    options: &SolverOptions,
+) -> Result<()> {
+    for (name, value) in [
+        ("l2", options.l2),
+        ("temporal", options.temporal),
+        ("identity_l2", options.identity_l2),
+        ("lip_weight", options.lip_weight),
+    ] {
+        if !(value.is_finite() && value >= 0.0) {
+            return Err(ArkitError::Invalid(format!(
+                "solver option {name} {value}: must be a finite number >= 0"
+            )));
+        }
+    }
+    let m = head.landmarks.triangles.len();
+    if template.len() != m {
+        return Err(ArkitError::Invalid(format!(
+            "the template has {} vertices; the head's landmarks are {m}",
+            template.len()
+        )));
+    }
+    if let Some(i) = template
+        .iter()
+        .position(|p| p.iter().any(|x| !x.is_finite()))
+    {
+        return Err(ArkitError::Invalid(format!(
+            "template vertex {i} is not finite"
+        )));
+    }
+    Ok(())
+}
+
+/// The head laid onto the template: the similarity and identity coefficients that bring
+/// its landmarks closest, and what follows from them in the template's frame (mm).
+struct IdentityFit {
+    head_to_template: [[f64; 4]; 4],
+    /// Each ARKit shape's displacement of the landmarks, flattened.
+    basis: Vec<Vec<f64>>,
+    /// The head's up axis.
+    up_axis: [f64; 3],
+    /// The head's bare neutral landmarks.
+    neutral: Vec<f64>,
+    /// The neutral with the fitted identity.
+    rest: Vec<f64>,
+}
+
+impl IdentityFit {
+    /// Alternates: the similarity from the head's current identity shape to the template,
+    /// then the identity coefficients (ridge) that bring it closest. The similarity fitted
+    /// to the bare neutral would be biased by the identity. Expressions take no part: they
+    /// would soak up whatever the 40 modes cannot express (wide eyes, jaw sideways).
+    /// The lips' opening is expression, not identity: the inner lips sit the fit out.
+    fn new(
         head: &BlendshapeHead,
         template: &[[f32; 3]],
-        options: SolverOptions,
-    ) -> Result<Self> {
-        for (name, value) in [
-            ("l2", options.l2),
-            ("temporal", options.temporal),
-            ("identity_l2", options.identity_l2),
-            ("lip_weight", options.lip_weight),
-        ] {
-            if !(value.is_finite() && value >= 0.0) {
-                return Err(ArkitError::Invalid(format!(
-                    "solver option {name} {value}: must be a finite number >= 0"
-                )));
-            }
-        }
-        let m = head.landmarks.triangles.len();
-        if template.len() != m {
-            return Err(ArkitError::Invalid(format!(
-                "the template has {} vertices; the head's landmarks are {m}",
-                template.len()
-            )));
-        }
-        if let Some(i) = template
-            .iter()
-            .position(|p| p.iter().any(|x| !x.is_finite()))
-        {
-            return Err(ArkitError::Invalid(format!(
-                "template vertex {i} is not finite"
-            )));
-        }
-        // In the head's frame: its neutral landmarks, each identity mode's and each ARKit
-        // shape's displacement of them (metres).
-        let neutral = head.landmarks(&head.mesh.vertices);
-        let mut columns = Vec::new();
-        let mut head_basis = Vec::new();
-        for (a, delta) in arkit_deltas(head).iter().enumerate() {
-            if let Some(delta) = delta {
-                columns.push(a);
-                head_basis.push(to_f64(&head.landmarks(delta)));
-            }
-        }
+        head_basis: &[Vec<[f64; 3]>],
+        template_mm: &[f64],
+        options: &SolverOptions,
+    ) -> Result<IdentityFit> {
+        let m = template.len();
+        let neutral = to_f64(&head.landmarks(&head.mesh.vertices));
         let identity_basis: Vec<Vec<[f64; 3]>> = head
             .identities
             .iter()
             .map(|mode| to_f64(&head.landmarks(mode)))
             .collect();
-        let neutral = to_f64(&neutral);
         let template_m = to_f64(template);
-        let template_mm = flatten_mm(template);
-        let (n_id, n_ex) = (identity_basis.len(), head_basis.len());
-
-        // Alternate: the similarity from the head's current identity shape to the template,
-        // then the identity coefficients (ridge) that bring it closest. The similarity fitted
-        // to the bare neutral would be biased by the identity. Expressions take no part: they
-        // would soak up whatever the 40 modes cannot express (wide eyes, jaw sideways).
-        // The lips' opening is expression, not identity: the inner lips sit the fit out.
+        let n_id = identity_basis.len();
         let mut fit_weight = vec![1.0; m];
         for &v in &INNER_LIPS {
             fit_weight[v] = 0.0;
@@ -247,14 +258,18 @@ impl ArkitSolver {
         };
         let mut id = vec![0.0; n_id];
         let mut shape = neutral.clone();
-        let (mut identity_rest, mut basis) = (Vec::new(), Vec::new());
-        let (mut neutral_rest, mut up_axis) = (Vec::new(), [0.0; 3]);
-        let mut head_to_template = [[0.0; 4]; 4];
+        let mut fit = IdentityFit {
+            head_to_template: [[0.0; 4]; 4],
+            basis: Vec::new(),
+            up_axis: [0.0; 3],
+            neutral: Vec::new(),
+            rest: Vec::new(),
+        };
         for _ in 0..4 {
             let similarity = fit_similarity(&shape, &template_m, &fit_weight).map_err(|e| {
                 ArkitError::Invalid(format!("cannot align the head to the template: {e}"))
             })?;
-            head_to_template = similarity;
+            fit.head_to_template = similarity;
             let linear = |d: &[[f64; 3]]| -> Vec<f64> {
                 d.iter()
                     .flat_map(|p| {
@@ -269,11 +284,11 @@ impl ArkitSolver {
                 .enumerate()
                 .map(|(i, x)| x + 1000.0 * similarity[i % 3][3])
                 .collect();
-            basis = head_basis.iter().map(|d| linear(d)).collect::<Vec<_>>();
+            fit.basis = head_basis.iter().map(|d| linear(d)).collect::<Vec<_>>();
             let up = linear(&[[0.0, 1.0, 0.0]]);
             let norm = up.iter().map(|x| x * x).sum::<f64>().sqrt();
-            up_axis = [up[0] / norm, up[1] / norm, up[2] / norm];
-            neutral_rest = neutral_mm.clone();
+            fit.up_axis = [up[0] / norm, up[1] / norm, up[2] / norm];
+            fit.neutral = neutral_mm.clone();
             let identity_mm: Vec<Vec<f64>> = identity_basis.iter().map(|d| linear(d)).collect();
             let residual: Vec<f64> = template_mm
                 .iter()
@@ -293,9 +308,9 @@ impl ArkitSolver {
                 &mut id,
                 options.max_sweeps * 10,
             );
-            identity_rest = neutral_mm;
+            fit.rest = neutral_mm;
             for (c, &wi) in identity_mm.iter().zip(&id) {
-                for (r, x) in identity_rest.iter_mut().zip(c) {
+                for (r, x) in fit.rest.iter_mut().zip(c) {
                     *r += wi * x;
                 }
             }
@@ -308,15 +323,80 @@ impl ArkitSolver {
                 }
             }
         }
-        let rest_rms_mm = rms_mm(&identity_rest, &template_mm);
+        Ok(fit)
+    }
+}
+
+/// The per-frame problem's weighted basis (lips and chin counting `lip_weight` times) and
+/// its Hessian with the ridge and temporal terms on the diagonal.
+fn frame_system(
+    basis: &[Vec<f64>],
+    landmarks: usize,
+    options: &SolverOptions,
+) -> (Vec<Vec<f64>>, Vec<f64>) {
+    let n_ex = basis.len();
+    let m = landmarks;
+    let mut frame_weight = vec![1.0; m];
+    for &v in INNER_LIPS.iter().chain(&OUTER_LIPS).chain(&CHIN) {
+        frame_weight[v] = options.lip_weight;
+    }
+    let weighted_basis: Vec<Vec<f64>> = basis
+        .iter()
+        .map(|c| {
+            c.iter()
+                .enumerate()
+                .map(|(i, x)| x * frame_weight[i / 3])
+                .collect()
+        })
+        .collect();
+    let mut hessian = vec![0.0; n_ex * n_ex];
+    for i in 0..n_ex {
+        for j in i..n_ex {
+            let d: f64 = weighted_basis[i]
+                .iter()
+                .zip(&basis[j])
+                .map(|(a, b)| a * b)
+                .sum();
+            hessian[i * n_ex + j] = d;
+            hessian[j * n_ex + i] = d;
+        }
+    }
+    for i in 0..n_ex {
+        hessian[i * n_ex + i] += options.l2 + options.temporal;
+    }
+    (weighted_basis, hessian)
+}
+
+impl ArkitSolver {
+    /// Prepares the solver for animations of `template` (the head's landmark topology,
+    /// 468 vertices, metres) with the blendshape `head`'s expression basis.
+    pub fn fit(
+        head: &BlendshapeHead,
+        template: &[[f32; 3]],
+        options: SolverOptions,
+    ) -> Result<Self> {
+        check_fit_inputs(head, template, &options)?;
+        // In the head's frame: each ARKit shape's displacement of the landmarks (metres).
+        let mut columns = Vec::new();
+        let mut head_basis = Vec::new();
+        for (a, delta) in arkit_deltas(head).iter().enumerate() {
+            if let Some(delta) = delta {
+                columns.push(a);
+                head_basis.push(to_f64(&head.landmarks(delta)));
+            }
+        }
+        let template_mm = flatten_mm(template);
+        let identity = IdentityFit::new(head, template, &head_basis, &template_mm, &options)?;
+        let rest_rms_mm = rms_mm(&identity.rest, &template_mm);
+        let basis = identity.basis;
 
         // The template's mouth at rest: ICT's neutral closes the lips (its identity modes are
         // scans of closed mouths), the default face parts them. The difference in the
         // midline opening (vertices 13 and 14, along the head's up axis carried into the
         // template's frame) is the rest's jawOpen.
-        let mut rest_weights = vec![0.0; n_ex];
+        let mut rest_weights = vec![0.0; basis.len()];
         if let Some(jaw) = columns.iter().position(|&a| ARKIT_NAMES[a] == "jawOpen") {
-            let up = &up_axis;
+            let up = &identity.up_axis;
             let gap = |x: &[f64]| -> f64 {
                 (0..3)
                     .map(|k| (x[3 * UPPER_LIP + k] - x[3 * LOWER_LIP + k]) * up[k])
@@ -325,7 +405,7 @@ impl ArkitSolver {
             let gain = gap(&basis[jaw]);
             if gain > 0.0 {
                 rest_weights[jaw] =
-                    ((gap(&template_mm) - gap(&neutral_rest)) / gain).clamp(0.0, 1.0);
+                    ((gap(&template_mm) - gap(&identity.neutral)) / gain).clamp(0.0, 1.0);
             }
         }
         // Frames are solved against the template itself (not the fitted identity, whose
@@ -336,36 +416,7 @@ impl ArkitSolver {
                 *r -= wi * x;
             }
         }
-
-        let mut frame_weight = vec![1.0; m];
-        for &v in INNER_LIPS.iter().chain(&OUTER_LIPS).chain(&CHIN) {
-            frame_weight[v] = options.lip_weight;
-        }
-
-        let weighted_basis: Vec<Vec<f64>> = basis
-            .iter()
-            .map(|c| {
-                c.iter()
-                    .enumerate()
-                    .map(|(i, x)| x * frame_weight[i / 3])
-                    .collect()
-            })
-            .collect();
-        let mut frame_qp_hessian = vec![0.0; n_ex * n_ex];
-        for i in 0..n_ex {
-            for j in i..n_ex {
-                let d: f64 = weighted_basis[i]
-                    .iter()
-                    .zip(&basis[j])
-                    .map(|(a, b)| a * b)
-                    .sum();
-                frame_qp_hessian[i * n_ex + j] = d;
-                frame_qp_hessian[j * n_ex + i] = d;
-            }
-        }
-        for i in 0..n_ex {
-            frame_qp_hessian[i * n_ex + i] += options.l2 + options.temporal;
-        }
+        let (weighted_basis, frame_qp_hessian) = frame_system(&basis, template.len(), &options);
         Ok(Self {
             options,
             columns,
@@ -375,7 +426,7 @@ impl ArkitSolver {
             rest,
             rest_weights,
             rest_rms_mm,
-            head_to_template,
+            head_to_template: identity.head_to_template,
         })
     }
 

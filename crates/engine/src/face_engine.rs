@@ -182,6 +182,161 @@ pub struct Stage1Engine {
     isa: Isa,
 }
 
+impl Alm {
+    /// The local module's convolutions and dense layers (the last one `n * c_local` wide).
+    fn load(cfg: &ModelConfig, weights: &NamedWeights, n: usize) -> Result<Alm> {
+        let a = &cfg.alm;
+        let mut convs = Vec::with_capacity(a.conv_layers);
+        let mut ch = cfg.features.dim;
+        for k in 0..a.conv_layers {
+            convs.push(Conv::load(
+                weights,
+                &format!("alm.conv{k}"),
+                (ch, a.conv_channels, a.kernel),
+                a.stride,
+                0,
+            )?);
+            ch = a.conv_channels;
+        }
+        let conv_out_len = cfg.alm_conv_out_len().unwrap_or(1);
+        let mut width = ch * conv_out_len;
+        let mut fcs = Vec::with_capacity(a.linear_layers);
+        for k in 0..a.linear_layers {
+            let out = if k + 1 == a.linear_layers {
+                n * a.c_local
+            } else {
+                a.hidden
+            };
+            fcs.push(Dense::load(weights, &format!("alm.fc{k}"), width, out)?);
+            width = out;
+        }
+        Ok(Alm {
+            convs,
+            conv_out_len,
+            fcs,
+        })
+    }
+}
+
+impl Agm {
+    /// The global module, with `columns` its part of layer 0's weights as stacked
+    /// `(parts S, H)` (`[W0^T; W1^T]` rows for its S columns), laid out `(S, parts H)`.
+    fn load(
+        cfg: &ModelConfig,
+        weights: &NamedWeights,
+        columns: &[f32],
+        edges: bool,
+    ) -> Result<Agm> {
+        let g = &cfg.agm;
+        let h = cfg.fsm.hidden;
+        let mut convs = Vec::with_capacity(g.conv_filters.len());
+        let mut ch = cfg.features.dim;
+        for (k, &filters) in g.conv_filters.iter().enumerate() {
+            convs.push(Conv::load(
+                weights,
+                &format!("agm.conv{k}"),
+                (ch, filters, g.kernel),
+                g.stride,
+                cfg.agm_padding(),
+            )?);
+            ch = filters;
+        }
+        let conv_out_len = cfg.agm_conv_out_len().unwrap_or(1);
+        let fc0 = Dense::load(weights, "agm.fc0", ch * conv_out_len, g.hidden)?;
+        let fc1 = Dense::load(weights, "agm.fc1", g.hidden, g.out)?;
+        // (2S, H) stacked -> (S, 2H): row c = [W0[:, c] | W1[:, c]].
+        let s = g.out;
+        let parts = if edges { 2 } else { 1 };
+        let mut to_layer0 = vec![0f32; s * parts * h];
+        for p in 0..parts {
+            for c in 0..s {
+                to_layer0[c * parts * h + p * h..c * parts * h + (p + 1) * h]
+                    .copy_from_slice(&columns[(p * s + c) * h..(p * s + c + 1) * h]);
+            }
+        }
+        Ok(Agm {
+            convs,
+            conv_out_len,
+            fc0,
+            fc1,
+            to_layer0,
+        })
+    }
+}
+
+impl GcnLayer {
+    /// Layers 1.. of the graph network, each residual folded into its W0.
+    fn load_hidden(cfg: &ModelConfig, weights: &NamedWeights) -> Result<Vec<GcnLayer>> {
+        let h = cfg.fsm.hidden;
+        let edges = cfg.variant.has_edges();
+        let mut layers = Vec::with_capacity(cfg.fsm.layers.saturating_sub(1));
+        for k in 1..cfg.fsm.layers {
+            let p = format!("fsm.gcn{k}");
+            let mut w = transpose(&weights.get(&format!("{p}.w0.weight"), &[h, h])?, h, h);
+            // The residual x + W0 x is (W0 + I) x.
+            for i in 0..h {
+                w[i * h + i] += 1.0;
+            }
+            let b0 = weights.get(&format!("{p}.w0.bias"), &[h])?;
+            let b1 = if edges {
+                w.extend(transpose(
+                    &weights.get(&format!("{p}.w1.weight"), &[h, h])?,
+                    h,
+                    h,
+                ));
+                Some(weights.get(&format!("{p}.w1.bias"), &[h])?)
+            } else {
+                None
+            };
+            layers.push(GcnLayer { w, b0, b1 });
+        }
+        Ok(layers)
+    }
+}
+
+/// The MLM part of layer 0, the same every frame: `[m | S m]` `(N, parts Dm)` (the Fourier
+/// embedding and its neighbour sum) times `columns`, its stacked `(parts Dm, H)` weights.
+fn mlm_to_layer0(cfg: &ModelConfig, csr: &Graph, columns: &[f32]) -> Result<Vec<f32>> {
+    let n = csr.vertex_count();
+    let h = cfg.fsm.hidden;
+    let dm = cfg.mlm_dim();
+    let edges = cfg.variant.has_edges();
+    let mlm =
+        hava_model::mlm::fourier_embedding(n, cfg.mlm.frequencies, &candle_core::Device::Cpu)?
+            .flatten_all()?
+            .to_vec1::<f32>()?;
+    let parts = if edges { 2 } else { 1 };
+    let mut mlm_wide = vec![0f32; n * parts * dm];
+    for i in 0..n {
+        mlm_wide[i * parts * dm..i * parts * dm + dm].copy_from_slice(&mlm[i * dm..(i + 1) * dm]);
+    }
+    if edges {
+        csr.neighbour_sum_in_place(&mut mlm_wide, 2 * dm, dm);
+    }
+    let mut layer0 = vec![0f32; n * h];
+    matmul(
+        &mut layer0,
+        h,
+        MatRef::dense(&mlm_wide, n, parts * dm),
+        MatRef::dense(columns, parts * dm, h),
+        false,
+        rayon::current_num_threads(),
+    );
+    Ok(layer0)
+}
+
+/// The output layer with `fsm.output_scale` folded in once.
+fn output_layer(cfg: &ModelConfig, weights: &NamedWeights) -> Result<Dense> {
+    let mut out = Dense::load(weights, "fsm.out", cfg.fsm.hidden, 3)?;
+    // fsm.output_scale folded into the output layer once.
+    let scale = cfg.fsm.output_scale as f32;
+    out.wt
+        .iter_mut()
+        .chain(out.bias.iter_mut())
+        .for_each(|v| *v *= scale);
+    Ok(out)
+}
+
 fn check_supported(cfg: &ModelConfig) -> Result<()> {
     cfg.validate().map_err(EngineError::Config)
 }
@@ -203,36 +358,7 @@ impl Stage1Engine {
         let edges = cfg.variant.has_edges();
 
         let alm = if cfg.variant.has_alm() {
-            let a = &cfg.alm;
-            let mut convs = Vec::with_capacity(a.conv_layers);
-            let mut ch = d;
-            for k in 0..a.conv_layers {
-                convs.push(Conv::load(
-                    weights,
-                    &format!("alm.conv{k}"),
-                    (ch, a.conv_channels, a.kernel),
-                    a.stride,
-                    0,
-                )?);
-                ch = a.conv_channels;
-            }
-            let conv_out_len = cfg.alm_conv_out_len().unwrap_or(1);
-            let mut width = ch * conv_out_len;
-            let mut fcs = Vec::with_capacity(a.linear_layers);
-            for k in 0..a.linear_layers {
-                let out = if k + 1 == a.linear_layers {
-                    n * a.c_local
-                } else {
-                    a.hidden
-                };
-                fcs.push(Dense::load(weights, &format!("alm.fc{k}"), width, out)?);
-                width = out;
-            }
-            Some(Alm {
-                convs,
-                conv_out_len,
-                fcs,
-            })
+            Some(Alm::load(cfg, weights, n)?)
         } else {
             None
         };
@@ -267,69 +393,14 @@ impl Stage1Engine {
             None
         };
         let agm = if cfg.variant.has_agm() {
-            let g = &cfg.agm;
-            let mut convs = Vec::with_capacity(g.conv_filters.len());
-            let mut ch = d;
-            for (k, &filters) in g.conv_filters.iter().enumerate() {
-                convs.push(Conv::load(
-                    weights,
-                    &format!("agm.conv{k}"),
-                    (ch, filters, g.kernel),
-                    g.stride,
-                    cfg.agm_padding(),
-                )?);
-                ch = filters;
-            }
-            let conv_out_len = cfg.agm_conv_out_len().unwrap_or(1);
-            let fc0 = Dense::load(weights, "agm.fc0", ch * conv_out_len, g.hidden)?;
-            let fc1 = Dense::load(weights, "agm.fc1", g.hidden, g.out)?;
-            // (2S, H) stacked -> (S, 2H): row c = [W0[:, c] | W1[:, c]].
-            let s = g.out;
-            let st = stacked(col, s);
-            let parts = if edges { 2 } else { 1 };
-            let mut to_layer0 = vec![0f32; s * parts * h];
-            for p in 0..parts {
-                for c in 0..s {
-                    to_layer0[c * parts * h + p * h..c * parts * h + (p + 1) * h]
-                        .copy_from_slice(&st[(p * s + c) * h..(p * s + c + 1) * h]);
-                }
-            }
-            col += s;
-            Some(Agm {
-                convs,
-                conv_out_len,
-                fc0,
-                fc1,
-                to_layer0,
-            })
+            let columns = stacked(col, cfg.agm.out);
+            col += cfg.agm.out;
+            Some(Agm::load(cfg, weights, &columns, edges)?)
         } else {
             None
         };
 
-        // The MLM part: [m | S m] (N, 2 Dm) times the stacked columns, plus the biases.
-        let dm = cfg.mlm_dim();
-        let mlm =
-            hava_model::mlm::fourier_embedding(n, cfg.mlm.frequencies, &candle_core::Device::Cpu)?
-                .flatten_all()?
-                .to_vec1::<f32>()?;
-        let parts = if edges { 2 } else { 1 };
-        let mut mlm_wide = vec![0f32; n * parts * dm];
-        for i in 0..n {
-            mlm_wide[i * parts * dm..i * parts * dm + dm]
-                .copy_from_slice(&mlm[i * dm..(i + 1) * dm]);
-        }
-        if edges {
-            csr.neighbour_sum_in_place(&mut mlm_wide, 2 * dm, dm);
-        }
-        let mut layer0_constant = vec![0f32; n * h];
-        matmul(
-            &mut layer0_constant,
-            h,
-            MatRef::dense(&mlm_wide, n, parts * dm),
-            MatRef::dense(&stacked(col, dm), parts * dm, h),
-            false,
-            rayon::current_num_threads(),
-        );
+        let mut layer0_constant = mlm_to_layer0(cfg, &csr, &stacked(col, cfg.mlm_dim()))?;
         for (i, &deg) in csr.degrees().iter().enumerate() {
             let row = &mut layer0_constant[i * h..(i + 1) * h];
             for (o, v) in row.iter_mut().enumerate() {
@@ -337,34 +408,8 @@ impl Stage1Engine {
             }
         }
 
-        let mut layers = Vec::with_capacity(cfg.fsm.layers.saturating_sub(1));
-        for k in 1..cfg.fsm.layers {
-            let p = format!("fsm.gcn{k}");
-            let mut w = transpose(&weights.get(&format!("{p}.w0.weight"), &[h, h])?, h, h);
-            // The residual x + W0 x is (W0 + I) x.
-            for i in 0..h {
-                w[i * h + i] += 1.0;
-            }
-            let b0 = weights.get(&format!("{p}.w0.bias"), &[h])?;
-            let b1 = if edges {
-                w.extend(transpose(
-                    &weights.get(&format!("{p}.w1.weight"), &[h, h])?,
-                    h,
-                    h,
-                ));
-                Some(weights.get(&format!("{p}.w1.bias"), &[h])?)
-            } else {
-                None
-            };
-            layers.push(GcnLayer { w, b0, b1 });
-        }
-        let mut out = Dense::load(weights, "fsm.out", h, 3)?;
-        // fsm.output_scale folded into the output layer once.
-        let scale = cfg.fsm.output_scale as f32;
-        out.wt
-            .iter_mut()
-            .chain(out.bias.iter_mut())
-            .for_each(|v| *v *= scale);
+        let layers = GcnLayer::load_hidden(cfg, weights)?;
+        let out = output_layer(cfg, weights)?;
         Ok(Self {
             cfg: cfg.clone(),
             csr,

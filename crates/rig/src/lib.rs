@@ -469,210 +469,33 @@ impl Rig {
     pub fn resolve(&self, template: &[[f32; 3]], regions: &Regions) -> Result<ResolvedRig> {
         let s = &self.spec;
         let n = template.len();
-        let err = |m: String| RigError::rig(&self.path, m);
+        let on = Resolver {
+            rig: self,
+            template,
+            regions,
+        };
         if let Some(expected) = s.vertices
             && expected != n
         {
-            return Err(err(format!(
+            return Err(on.err(format!(
                 "rig is for meshes of {expected} vertices, the template has {n}"
             )));
         }
-        let region = |name: &str| {
-            regions.get(name).ok_or_else(|| {
-                err(format!(
-                    "region {name:?} is not in the regions file (it has: {})",
-                    regions.names().collect::<Vec<_>>().join(", ")
-                ))
-            })
-        };
-        let pos = |v: u32| template[v as usize].map(f64::from);
-        let mm = s.units_per_mm;
         let mut points = BTreeMap::new();
         for (name, p) in &s.points {
-            let chosen = [
-                p.centroid.is_some(),
-                p.extreme.is_some(),
-                p.vertex.is_some(),
-                p.at.is_some(),
-            ]
-            .iter()
-            .filter(|&&b| b)
-            .count();
-            if chosen != 1 {
-                return Err(err(format!(
-                    "point {name:?} needs exactly one of centroid, extreme, vertex, at"
-                )));
-            }
-            let mut at = if let Some(names) = &p.centroid {
-                let mut set: Vec<u32> = Vec::new();
-                for r in names {
-                    set.extend_from_slice(region(r)?);
-                }
-                set.sort_unstable();
-                set.dedup();
-                if set.is_empty() {
-                    return Err(err(format!("point {name:?}: its regions are empty")));
-                }
-                let mut sum = [0.0; 3];
-                for &v in &set {
-                    let q = pos(v);
-                    for c in 0..3 {
-                        sum[c] += q[c];
-                    }
-                }
-                sum.map(|x| x / set.len() as f64)
-            } else if let Some(r) = &p.extreme {
-                let dir = p.direction.and_then(normalize).ok_or_else(|| {
-                    err(format!(
-                        "point {name:?}: extreme needs a non-zero direction"
-                    ))
-                })?;
-                let best = region(r)?
-                    .iter()
-                    .copied()
-                    .max_by(|&a, &b| dot(pos(a), dir).total_cmp(&dot(pos(b), dir)))
-                    .ok_or_else(|| err(format!("point {name:?}: region {r:?} is empty")))?;
-                pos(best)
-            } else if let Some(v) = p.vertex {
-                if v as usize >= n {
-                    return Err(err(format!(
-                        "point {name:?}: vertex {v} is out of range for {n} vertices"
-                    )));
-                }
-                pos(v)
-            } else {
-                p.at.expect("one of the four is set")
-            };
-            if let Some(o) = p.offset_mm {
-                for c in 0..3 {
-                    at[c] += o[c] * mm;
-                }
-            }
-            points.insert(name.clone(), at);
+            points.insert(name.clone(), on.point(name, p)?);
         }
         let mut groups = BTreeMap::new();
         for (name, g) in &s.groups {
-            let mut member = vec![g.all; n];
-            for r in &g.regions {
-                for &v in region(r)? {
-                    member[v as usize] = true;
-                }
-            }
-            for &v in &g.indices {
-                if v as usize >= n {
-                    return Err(err(format!(
-                        "group {name:?}: vertex {v} is out of range for {n} vertices"
-                    )));
-                }
-                member[v as usize] = true;
-            }
-            for r in &g.exclude {
-                for &v in region(r)? {
-                    member[v as usize] = false;
-                }
-            }
-            let mut group = Group::default();
-            for (v, _) in member.iter().enumerate().filter(|(_, m)| **m) {
-                let p = template[v].map(f64::from);
-                let mut w = 1.0f64;
-                for f in &g.falloff {
-                    w *= match f {
-                        Falloff::Plane {
-                            point,
-                            normal,
-                            from_mm,
-                            to_mm,
-                        } => {
-                            let nrm = normalize(*normal).ok_or_else(|| {
-                                err(format!("group {name:?}: plane normal must be non-zero"))
-                            })?;
-                            let c = points[point];
-                            let d = dot([p[0] - c[0], p[1] - c[1], p[2] - c[2]], nrm) / mm;
-                            if from_mm == to_mm {
-                                f64::from(u8::from(d >= *to_mm))
-                            } else {
-                                smoothstep((d - from_mm) / (to_mm - from_mm))
-                            }
-                        }
-                        Falloff::Sphere {
-                            point,
-                            from_mm,
-                            to_mm,
-                        } => {
-                            let c = points[point];
-                            let d = ((p[0] - c[0]).powi(2)
-                                + (p[1] - c[1]).powi(2)
-                                + (p[2] - c[2]).powi(2))
-                            .sqrt()
-                                / mm;
-                            if to_mm <= from_mm {
-                                f64::from(u8::from(d <= *from_mm))
-                            } else {
-                                1.0 - smoothstep((d - from_mm) / (to_mm - from_mm))
-                            }
-                        }
-                    };
-                }
-                if w > 1e-4 {
-                    group.vertices.push(v as u32);
-                    group.weights.push(w as f32);
-                }
-            }
-            if group.vertices.is_empty() {
-                return Err(err(format!(
-                    "group {name:?} resolves to no vertices on this template (check its regions and falloffs)"
-                )));
-            }
-            groups.insert(name.clone(), group);
+            groups.insert(name.clone(), on.group(name, g, &points)?);
         }
         let up = normalize(s.up).expect("checked on load");
         let forward = normalize(s.forward).expect("checked on load");
         let right = normalize(cross(up, forward))
-            .ok_or_else(|| err("up and forward must not be parallel".into()))?;
+            .ok_or_else(|| on.err("up and forward must not be parallel".into()))?;
         let mut landmarks = BTreeMap::new();
         for (name, l) in &s.landmarks {
-            let vertex = match (l.vertex, &l.nearest) {
-                (Some(v), _) if (v as usize) < n => v,
-                (Some(v), _) => {
-                    return Err(err(format!(
-                        "landmark {name:?}: vertex {v} is out of range for {n} vertices"
-                    )));
-                }
-                (None, Some(p)) => {
-                    let c = points[p];
-                    let candidates: Vec<u32> = match &l.group {
-                        Some(g) => {
-                            let g = &groups[g];
-                            g.vertices
-                                .iter()
-                                .zip(&g.weights)
-                                .filter(|(_, w)| **w >= 0.5)
-                                .map(|(v, _)| *v)
-                                .collect()
-                        }
-                        None => (0..n as u32).collect(),
-                    };
-                    let dist = |v: u32| {
-                        let q = pos(v);
-                        let d = [q[0] - c[0], q[1] - c[1], q[2] - c[2]];
-                        let depth = if l.in_plane { dot(d, forward) } else { 0.0 };
-                        dot(d, d) - depth * depth
-                    };
-                    candidates
-                        .into_iter()
-                        .min_by(|&a, &b| dist(a).total_cmp(&dist(b)))
-                        .ok_or_else(|| {
-                            err(format!(
-                                "landmark {name:?}: its group has no vertex of weight >= 0.5"
-                            ))
-                        })?
-                }
-                (None, None) => {
-                    return Err(err(format!(
-                        "landmark {name:?} needs exactly one of vertex, nearest"
-                    )));
-                }
-            };
+            let vertex = on.landmark(name, l, &points, &groups, forward)?;
             landmarks.insert(name.clone(), vertex);
         }
         Ok(ResolvedRig {
@@ -685,6 +508,242 @@ impl Rig {
             right,
             landmarks,
         })
+    }
+}
+
+/// A rig's points, groups and landmarks being found on one template.
+struct Resolver<'a> {
+    rig: &'a Rig,
+    template: &'a [[f32; 3]],
+    regions: &'a Regions,
+}
+
+impl Resolver<'_> {
+    fn err(&self, message: String) -> RigError {
+        RigError::rig(&self.rig.path, message)
+    }
+
+    fn region(&self, name: &str) -> Result<&[u32]> {
+        self.regions.get(name).ok_or_else(|| {
+            self.err(format!(
+                "region {name:?} is not in the regions file (it has: {})",
+                self.regions.names().collect::<Vec<_>>().join(", ")
+            ))
+        })
+    }
+
+    fn pos(&self, v: u32) -> [f64; 3] {
+        self.template[v as usize].map(f64::from)
+    }
+
+    /// A point: a centroid of regions, a region's extreme vertex along a direction, a
+    /// vertex or a position, then its offset.
+    fn point(&self, name: &str, p: &PointSpec) -> Result<[f64; 3]> {
+        let n = self.template.len();
+        let chosen = [
+            p.centroid.is_some(),
+            p.extreme.is_some(),
+            p.vertex.is_some(),
+            p.at.is_some(),
+        ]
+        .iter()
+        .filter(|&&b| b)
+        .count();
+        if chosen != 1 {
+            return Err(self.err(format!(
+                "point {name:?} needs exactly one of centroid, extreme, vertex, at"
+            )));
+        }
+        let mut at = if let Some(names) = &p.centroid {
+            let mut set: Vec<u32> = Vec::new();
+            for r in names {
+                set.extend_from_slice(self.region(r)?);
+            }
+            set.sort_unstable();
+            set.dedup();
+            if set.is_empty() {
+                return Err(self.err(format!("point {name:?}: its regions are empty")));
+            }
+            let mut sum = [0.0; 3];
+            for &v in &set {
+                let q = self.pos(v);
+                for c in 0..3 {
+                    sum[c] += q[c];
+                }
+            }
+            sum.map(|x| x / set.len() as f64)
+        } else if let Some(r) = &p.extreme {
+            let dir = p.direction.and_then(normalize).ok_or_else(|| {
+                self.err(format!(
+                    "point {name:?}: extreme needs a non-zero direction"
+                ))
+            })?;
+            let best = self
+                .region(r)?
+                .iter()
+                .copied()
+                .max_by(|&a, &b| dot(self.pos(a), dir).total_cmp(&dot(self.pos(b), dir)))
+                .ok_or_else(|| self.err(format!("point {name:?}: region {r:?} is empty")))?;
+            self.pos(best)
+        } else if let Some(v) = p.vertex {
+            if v as usize >= n {
+                return Err(self.err(format!(
+                    "point {name:?}: vertex {v} is out of range for {n} vertices"
+                )));
+            }
+            self.pos(v)
+        } else {
+            p.at.expect("one of the four is set")
+        };
+        if let Some(o) = p.offset_mm {
+            for c in 0..3 {
+                at[c] += o[c] * self.rig.spec.units_per_mm;
+            }
+        }
+        Ok(at)
+    }
+
+    /// A group: its member vertices (regions, indices, exclusions) weighted by its falloffs.
+    fn group(
+        &self,
+        name: &str,
+        g: &GroupSpec,
+        points: &BTreeMap<String, [f64; 3]>,
+    ) -> Result<Group> {
+        let n = self.template.len();
+        let mut member = vec![g.all; n];
+        for r in &g.regions {
+            for &v in self.region(r)? {
+                member[v as usize] = true;
+            }
+        }
+        for &v in &g.indices {
+            if v as usize >= n {
+                return Err(self.err(format!(
+                    "group {name:?}: vertex {v} is out of range for {n} vertices"
+                )));
+            }
+            member[v as usize] = true;
+        }
+        for r in &g.exclude {
+            for &v in self.region(r)? {
+                member[v as usize] = false;
+            }
+        }
+        let mut group = Group::default();
+        for (v, _) in member.iter().enumerate().filter(|(_, m)| **m) {
+            let p = self.pos(v as u32);
+            let mut w = 1.0f64;
+            for f in &g.falloff {
+                w *= self.falloff(name, f, p, points)?;
+            }
+            if w > 1e-4 {
+                group.vertices.push(v as u32);
+                group.weights.push(w as f32);
+            }
+        }
+        if group.vertices.is_empty() {
+            return Err(self.err(format!(
+                "group {name:?} resolves to no vertices on this template (check its regions and falloffs)"
+            )));
+        }
+        Ok(group)
+    }
+
+    /// The weight a falloff of group `name` gives the position `p`.
+    fn falloff(
+        &self,
+        name: &str,
+        f: &Falloff,
+        p: [f64; 3],
+        points: &BTreeMap<String, [f64; 3]>,
+    ) -> Result<f64> {
+        let mm = self.rig.spec.units_per_mm;
+        Ok(match f {
+            Falloff::Plane {
+                point,
+                normal,
+                from_mm,
+                to_mm,
+            } => {
+                let nrm = normalize(*normal).ok_or_else(|| {
+                    self.err(format!("group {name:?}: plane normal must be non-zero"))
+                })?;
+                let c = points[point];
+                let d = dot([p[0] - c[0], p[1] - c[1], p[2] - c[2]], nrm) / mm;
+                if from_mm == to_mm {
+                    f64::from(u8::from(d >= *to_mm))
+                } else {
+                    smoothstep((d - from_mm) / (to_mm - from_mm))
+                }
+            }
+            Falloff::Sphere {
+                point,
+                from_mm,
+                to_mm,
+            } => {
+                let c = points[point];
+                let d = ((p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - c[2]).powi(2))
+                    .sqrt()
+                    / mm;
+                if to_mm <= from_mm {
+                    f64::from(u8::from(d <= *from_mm))
+                } else {
+                    1.0 - smoothstep((d - from_mm) / (to_mm - from_mm))
+                }
+            }
+        })
+    }
+
+    /// A landmark's vertex: given, or the one nearest a point (within a group's core, in the
+    /// plane across `forward` when `in_plane`).
+    fn landmark(
+        &self,
+        name: &str,
+        l: &LandmarkSpec,
+        points: &BTreeMap<String, [f64; 3]>,
+        groups: &BTreeMap<String, Group>,
+        forward: [f64; 3],
+    ) -> Result<u32> {
+        let n = self.template.len();
+        match (l.vertex, &l.nearest) {
+            (Some(v), _) if (v as usize) < n => Ok(v),
+            (Some(v), _) => Err(self.err(format!(
+                "landmark {name:?}: vertex {v} is out of range for {n} vertices"
+            ))),
+            (None, Some(p)) => {
+                let c = points[p];
+                let candidates: Vec<u32> = match &l.group {
+                    Some(g) => {
+                        let g = &groups[g];
+                        g.vertices
+                            .iter()
+                            .zip(&g.weights)
+                            .filter(|(_, w)| **w >= 0.5)
+                            .map(|(v, _)| *v)
+                            .collect()
+                    }
+                    None => (0..n as u32).collect(),
+                };
+                let dist = |v: u32| {
+                    let q = self.pos(v);
+                    let d = [q[0] - c[0], q[1] - c[1], q[2] - c[2]];
+                    let depth = if l.in_plane { dot(d, forward) } else { 0.0 };
+                    dot(d, d) - depth * depth
+                };
+                candidates
+                    .into_iter()
+                    .min_by(|&a, &b| dist(a).total_cmp(&dist(b)))
+                    .ok_or_else(|| {
+                        self.err(format!(
+                            "landmark {name:?}: its group has no vertex of weight >= 0.5"
+                        ))
+                    })
+            }
+            (None, None) => Err(self.err(format!(
+                "landmark {name:?} needs exactly one of vertex, nearest"
+            ))),
+        }
     }
 }
 

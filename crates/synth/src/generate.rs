@@ -319,6 +319,28 @@ impl Setup {
         Ok((template, deformer))
     }
 
+    /// Subject `index`'s template, resolved rig and, with a blendshape head, its style:
+    /// one of the head's identities ([`IctFaces::subject`]) or the rig's ([`Setup::subject`]).
+    pub fn subject_of(
+        &self,
+        ict: Option<&IctFaces>,
+        seed: u64,
+        index: usize,
+        identity_mm: f64,
+    ) -> Result<(Vec<[f32; 3]>, Deformer, Option<Style>)> {
+        match ict {
+            Some(faces) => {
+                let (template, style) = faces.subject(seed, index)?;
+                let deformer = self.carried(&template)?;
+                Ok((template, deformer, Some(style)))
+            }
+            None => {
+                let (template, deformer) = self.subject(seed, index, identity_mm)?;
+                Ok((template, deformer, None))
+            }
+        }
+    }
+
     /// The rig resolved on the base head and carried onto `template` (a subject's shape).
     pub fn carried(&self, template: &[[f32; 3]]) -> Result<Deformer> {
         let resolved: ResolvedRig = self
@@ -508,6 +530,101 @@ pub fn generate(options: &SynthOptions, progress: &dyn Progress) -> Result<Synth
     generate_plan(options, &plan, progress)
 }
 
+/// The corpus's folders (`arkit_npy/` with a blendshape head).
+fn create_folders(out: &Path, arkit: bool) -> Result<()> {
+    let folders: &[&str] = if arkit {
+        &["wav", "vertices_npy", "poses_npy", "phonemes", "arkit_npy"]
+    } else {
+        &["wav", "vertices_npy", "poses_npy", "phonemes"]
+    };
+    for sub in folders {
+        let dir = out.join(sub);
+        std::fs::create_dir_all(&dir).map_err(|e| SynthError::io(&dir, e))?;
+    }
+    Ok(())
+}
+
+/// The subject's voice for one sentence: its rate and pitch varied a little (seeded by the
+/// sentence), as a speaker's are.
+fn sentence_voice(voice: &Voice, rng: &mut SplitMix64) -> Voice {
+    Voice {
+        rate_wpm: ((f64::from(voice.rate_wpm) * rng.range(0.92, 1.08)) as u32).clamp(80, 450),
+        pitch: (voice.pitch as i64 + rng.range(-4.0, 4.0) as i64).clamp(0, 99) as u32,
+        ..voice.clone()
+    }
+}
+
+/// The files of one sequence: its speech, motion, ARKit weights (with a blendshape head),
+/// head pose and phoneme timings.
+fn write_sequence(
+    out: &Path,
+    id: &str,
+    text: &str,
+    voice: &Voice,
+    utterance: &Utterance,
+    anim: &Animation,
+) -> Result<()> {
+    let frames = anim.frames();
+    write_wav(
+        &out.join("wav").join(format!("{id}.wav")),
+        &utterance.samples,
+        utterance.sample_rate,
+    )?;
+    hava_io::npy::write_f32(
+        out.join("vertices_npy").join(format!("{id}.npy")),
+        &[frames, anim.num_vertices * 3],
+        anim.vertices.as_flattened(),
+    )?;
+    if let Some(weights) = &anim.arkit {
+        hava_io::npy::write_f32(
+            out.join("arkit_npy").join(format!("{id}.npy")),
+            &[frames, ARKIT_COUNT],
+            weights.as_flattened(),
+        )?;
+    }
+    let pose: Vec<f32> = anim.pose.rotvecs_f32().as_flattened().to_vec();
+    hava_io::npy::write_f32(
+        out.join("poses_npy").join(format!("{id}.npy")),
+        &[frames, 3],
+        &pose,
+    )?;
+    let record = PhonemeFile {
+        text,
+        voice,
+        sample_rate: utterance.sample_rate,
+        fps: anim.fps,
+        phonemes: utterance
+            .phonemes
+            .iter()
+            .map(|p| PhonemeRecord {
+                name: &p.name,
+                start_s: p.start_s,
+                end_s: p.end_s,
+                class: viseme::classify(&p.name),
+            })
+            .collect(),
+        word_starts_s: &utterance.word_starts_s,
+    };
+    write_json(&out.join("phonemes").join(format!("{id}.json")), &record)
+}
+
+/// Checks the numbers of the options a plan is generated with.
+fn check_numbers(options: &SynthOptions) -> Result<()> {
+    if !(options.viseme_lead_s.is_finite() && options.viseme_lead_s.abs() <= 0.5) {
+        return Err(SynthError::InvalidOptions(format!(
+            "viseme lead {} s must be within +-0.5 s",
+            options.viseme_lead_s
+        )));
+    }
+    if !(options.identity_mm.is_finite() && options.identity_mm >= 0.0) {
+        return Err(SynthError::InvalidOptions(format!(
+            "identity_mm {} must be >= 0",
+            options.identity_mm
+        )));
+    }
+    Ok(())
+}
+
 /// Checks a plan before anything is synthesised.
 fn check_plan(plan: &[SubjectPlan]) -> Result<()> {
     if plan.is_empty() {
@@ -548,18 +665,7 @@ pub fn generate_plan(
 ) -> Result<SynthSummary> {
     let started = Instant::now();
     check_plan(plan)?;
-    if !(options.viseme_lead_s.is_finite() && options.viseme_lead_s.abs() <= 0.5) {
-        return Err(SynthError::InvalidOptions(format!(
-            "viseme lead {} s must be within +-0.5 s",
-            options.viseme_lead_s
-        )));
-    }
-    if !(options.identity_mm.is_finite() && options.identity_mm >= 0.0) {
-        return Err(SynthError::InvalidOptions(format!(
-            "identity_mm {} must be >= 0",
-            options.identity_mm
-        )));
-    }
+    check_numbers(options)?;
     let sample_rate = espeak::sample_rate()?;
     let setup = Setup::load(&options.template, &options.rig, options.regions.as_deref())?;
     let ict = match &options.ict_head {
@@ -571,15 +677,7 @@ pub fn generate_plan(
         None => None,
     };
     let out = &options.out_dir;
-    let folders: &[&str] = if ict.is_some() {
-        &["wav", "vertices_npy", "poses_npy", "phonemes", "arkit_npy"]
-    } else {
-        &["wav", "vertices_npy", "poses_npy", "phonemes"]
-    };
-    for sub in folders {
-        let dir = out.join(sub);
-        std::fs::create_dir_all(&dir).map_err(|e| SynthError::io(&dir, e))?;
-    }
+    create_folders(out, ict.is_some())?;
     let total: usize = plan.iter().map(|s| s.sentences.len()).sum();
     let mut done = 0usize;
     let mut subjects = Vec::new();
@@ -589,18 +687,8 @@ pub fn generate_plan(
         let name = &subject.name;
         let voice = &subject.voice;
         let index = subject.identity_index;
-        let (template, deformer, style) = match &ict {
-            Some(faces) => {
-                let (template, style) = faces.subject(options.seed, index)?;
-                let deformer = setup.carried(&template)?;
-                (template, deformer, Some(style))
-            }
-            None => {
-                let (template, deformer) =
-                    setup.subject(options.seed, index, options.identity_mm)?;
-                (template, deformer, None)
-            }
-        };
+        let (template, deformer, style) =
+            setup.subject_of(ict.as_ref(), options.seed, index, options.identity_mm)?;
         let face = match (&ict, style) {
             (Some(faces), Some(style)) => Face::Ict(faces, style),
             _ => Face::Rig(&deformer),
@@ -614,12 +702,7 @@ pub fn generate_plan(
         for (s, text) in subject.sentences.iter().enumerate() {
             let id = format!("{name}_sentence{:02}", s + 1);
             let mut rng = SplitMix64::derive(options.seed, &id, 0);
-            let this_voice = Voice {
-                rate_wpm: ((f64::from(voice.rate_wpm) * rng.range(0.92, 1.08)) as u32)
-                    .clamp(80, 450),
-                pitch: (voice.pitch as i64 + rng.range(-4.0, 4.0) as i64).clamp(0, 99) as u32,
-                ..voice.clone()
-            };
+            let this_voice = sentence_voice(voice, &mut rng);
             let t0 = Instant::now();
             let utterance = espeak::synthesize(text, &this_voice)?;
             speech_seconds += t0.elapsed().as_secs_f64();
@@ -633,47 +716,7 @@ pub fn generate_plan(
                 options.viseme_lead_s,
             )?;
             let frames = anim.frames();
-            write_wav(
-                &out.join("wav").join(format!("{id}.wav")),
-                &utterance.samples,
-                utterance.sample_rate,
-            )?;
-            hava_io::npy::write_f32(
-                out.join("vertices_npy").join(format!("{id}.npy")),
-                &[frames, template.len() * 3],
-                anim.vertices.as_flattened(),
-            )?;
-            if let Some(weights) = &anim.arkit {
-                hava_io::npy::write_f32(
-                    out.join("arkit_npy").join(format!("{id}.npy")),
-                    &[frames, ARKIT_COUNT],
-                    weights.as_flattened(),
-                )?;
-            }
-            let pose: Vec<f32> = anim.pose.rotvecs_f32().as_flattened().to_vec();
-            hava_io::npy::write_f32(
-                out.join("poses_npy").join(format!("{id}.npy")),
-                &[frames, 3],
-                &pose,
-            )?;
-            let record = PhonemeFile {
-                text,
-                voice: &this_voice,
-                sample_rate: utterance.sample_rate,
-                fps: options.fps,
-                phonemes: utterance
-                    .phonemes
-                    .iter()
-                    .map(|p| PhonemeRecord {
-                        name: &p.name,
-                        start_s: p.start_s,
-                        end_s: p.end_s,
-                        class: viseme::classify(&p.name),
-                    })
-                    .collect(),
-                word_starts_s: &utterance.word_starts_s,
-            };
-            write_json(&out.join("phonemes").join(format!("{id}.json")), &record)?;
+            write_sequence(out, &id, text, &this_voice, &utterance, &anim)?;
             frames_total += frames;
             audio_total += utterance.duration_s();
             sequences.push(SequenceInfo {

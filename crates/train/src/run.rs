@@ -275,215 +275,46 @@ impl Loop<'_> {
 
     /// Runs (or resumes) the loop to the end or to `stop_after`.
     pub fn run<T: Task>(self, task: &mut T, progress: &dyn Progress) -> Result<RunSummary> {
-        let out = &self.options.out;
-        let stage = self.options.stage;
-        let state_path = out.join(STATE_FILE);
-        let metrics_path = out.join(METRICS_FILE);
-        let best_path = out.join(BEST_FILE);
-        let last_path = out.join(LAST_FILE);
-        let plot_path = out.join(PLOT_FILE);
-        let config_key = resumable_config(&self.cfg);
-
+        let files = RunFiles::in_folder(&self.options.out);
         let mut adam = Adam::new(&self.varmap, AdamParams::with_lr(self.lr))?;
         let baseline = task.baseline()?;
-        let (mut pos, mut log) = if self.options.resume {
-            let saved = load_state(&state_path, &self.options.device)?;
-            let p = saved.position;
-            let resume_err = |message: String| TrainError::Resume {
-                path: state_path.clone(),
-                message,
-            };
-            if p.stage != stage.name() {
-                return Err(resume_err(format!(
-                    "the run in this folder is {}, not {}",
-                    p.stage,
-                    stage.name()
-                )));
-            }
-            if p.config != config_key {
-                return Err(resume_err(
-                    "the model or training config differs from the one the run started with \
-                     (only the epoch count may change on resume)"
-                        .into(),
-                ));
-            }
-            match copy_weights(&self.varmap, |name| saved.weights.get(name))? {
-                Ok(()) => {}
-                Err(WeightMismatch::Missing(name)) => {
-                    return Err(resume_err(format!("weights lack '{name}'")));
-                }
-                Err(WeightMismatch::Shape {
-                    name,
-                    stored,
-                    model,
-                }) => {
-                    return Err(resume_err(format!(
-                        "'{name}' is {stored:?}, the model's is {model:?}"
-                    )));
-                }
-            }
-            adam.load_state(&saved.optimizer, p.adam_step)
-                .map_err(|e| resume_err(e.to_string()))?;
-            let mut log = MetricsLog::reopen(&metrics_path, p.metrics_lines)?;
-            log.append(
-                &json!({"kind": "resume", "stage": stage.name(), "step": p.step,
-                "epoch": p.epoch, "batch": p.batch, "time_s": p.elapsed_s}),
-            )?;
-            (p, log)
+        let (pos, log) = if self.options.resume {
+            self.resume(&files, &mut adam)?
         } else {
-            std::fs::create_dir_all(out)
-                .map_err(|e| TrainError::io(out, "cannot create run folder", e))?;
-            if state_path.exists() {
-                return Err(TrainError::Options(format!(
-                    "{} already holds a run: pass --resume to continue it, or choose another folder",
-                    out.display()
-                )));
-            }
-            if let Some(init) = &self.options.init {
-                self.init_weights(init)?;
-            }
-            let cfg_path = out.join("config.toml");
-            std::fs::write(&cfg_path, self.cfg.to_toml_string())
-                .map_err(|e| TrainError::io(&cfg_path, "cannot write run config", e))?;
-            let mut log = MetricsLog::create(&metrics_path)?;
-            log.append(&json!({"kind": "start", "provenance": self.provenance(),
-                "train_sequences": self.split.train.len(), "val_sequences": self.split.val.len(),
-                "train_frames": self.train_frames, "baseline_val": losses_json(&baseline)}))?;
-            let p = Position {
-                stage: stage.name().into(),
-                seed: self.seed,
-                config: config_key.clone(),
-                epoch: 0,
-                batch: 0,
-                step: 0,
-                adam_step: 0,
-                best_val: None,
-                best_epoch: None,
-                last_val: None,
-                epoch_accum: Accum::default(),
-                log_accum: Accum::default(),
-                elapsed_s: 0.0,
-                metrics_lines: log.lines(),
-            };
-            (p, log)
+            self.start(&files, &baseline)?
         };
-
-        let session = Instant::now();
-        let elapsed_before = pos.elapsed_s;
-        let now = |pos_elapsed: f64| pos_elapsed + session.elapsed().as_secs_f64();
-        let (mut step_seconds, mut step_frames) = (0f64, 0u64);
+        let clock = Clock {
+            session: Instant::now(),
+            elapsed_before: pos.elapsed_s,
+            step_seconds: 0.0,
+            step_frames: 0,
+        };
+        let mut state = RunState {
+            pos,
+            log,
+            adam,
+            clock,
+        };
         let mut finished = true;
-        let save = |pos: &mut Position, log: &MetricsLog, adam: &Adam| -> Result<()> {
-            pos.adam_step = adam.step_count();
-            pos.metrics_lines = log.lines();
-            pos.elapsed_s = now(elapsed_before);
-            save_state(
-                &state_path,
-                pos,
-                &checkpoint::varmap_tensors(&self.varmap),
-                &adam.state_tensors(),
-            )
-        };
-
-        'epochs: while pos.epoch < self.epochs {
-            let epoch = pos.epoch;
-            let plan = task.plan(epoch);
+        while state.pos.epoch < self.epochs {
+            let plan = task.plan(state.pos.epoch);
             progress.phase(&format!(
                 "{} epoch {}/{}",
-                stage.name(),
-                epoch + 1,
+                self.options.stage.name(),
+                state.pos.epoch + 1,
                 self.epochs
             ));
-            for (k, batch) in plan.iter().enumerate().skip(pos.batch as usize) {
-                if self.options.stop_after.is_some_and(|n| pos.step >= n) {
-                    pos.batch = k as u64;
-                    save(&mut pos, &log, &adam)?;
-                    progress.note(&format!("stopped at step {}", pos.step));
-                    finished = false;
-                    break 'epochs;
-                }
-                let frames = task.frames(batch);
-                // From the planned position alone, so a resumed run takes the same rates.
-                let (schedule, final_ratio) = self.lr_schedule;
-                let planned = epoch * plan.len() as u64 + k as u64;
-                let total = self.epochs * plan.len() as u64;
-                adam.set_learning_rate(schedule.at(self.lr, final_ratio, planned, total));
-                let t0 = Instant::now();
-                let losses = task.step(batch, &mut adam)?;
-                step_seconds += t0.elapsed().as_secs_f64();
-                step_frames += frames as u64;
-                pos.step += 1;
-                if !losses.total.is_finite() {
-                    return Err(TrainError::Diverged {
-                        step: pos.step,
-                        loss: losses.total as f32,
-                    });
-                }
-                pos.epoch_accum.add(losses.total, &losses.parts, frames);
-                pos.log_accum.add(losses.total, &losses.parts, frames);
-                let fps = step_frames as f64 / step_seconds.max(1e-9);
-                progress.step(
-                    k as u64 + 1,
-                    plan.len() as u64,
-                    &format!("loss {:.5} | {fps:.1} frames/s", losses.total),
-                );
-                if pos.step % self.options.log_every.max(1) == 0 {
-                    log.append(&json!({"kind": "step", "stage": stage.name(), "step": pos.step,
-                        "epoch": epoch, "batch": k + 1, "train": losses_json(&pos.log_accum.mean()),
-                        "lr": adam.params().lr, "frames_per_s": fps, "time_s": now(elapsed_before)}))?;
-                    pos.log_accum = Accum::default();
-                }
-                if pos.step % self.options.save_every.max(1) == 0 && k + 1 < plan.len() {
-                    pos.batch = k as u64 + 1;
-                    save(&mut pos, &log, &adam)?;
-                }
+            if !self.train_epoch(task, &plan, &files, &mut state, progress)? {
+                finished = false;
+                break;
             }
-
-            let val = task.validate()?;
-            let improved = pos.best_val.as_ref().is_none_or(|b| val.total < b.total);
-            log.append(
-                &json!({"kind": "epoch", "stage": stage.name(), "epoch": epoch,
-                "step": pos.step, "train": losses_json(&pos.epoch_accum.mean()),
-                "val": losses_json(&val), "best": improved, "lr": adam.params().lr,
-                "time_s": now(elapsed_before)}),
-            )?;
-            let summary = format!(
-                "{} epoch {}/{}: train {:.6}, val {:.6}{}",
-                stage.name(),
-                epoch + 1,
-                self.epochs,
-                pos.epoch_accum.mean().total,
-                val.total,
-                if improved { " (best)" } else { "" }
-            );
-            // A note, which the CLI prints once; at debug level, so logs get it even when
-            // the progress is silent without the CLI printing it twice.
-            progress.note(&summary);
-            tracing::debug!("{summary}");
-            let info = json!({"epoch": epoch, "step": pos.step, "val": losses_json(&val)});
-            if improved {
-                self.save_checkpoint(&best_path, info.clone())?;
-                pos.best_val = Some(val.clone());
-                pos.best_epoch = Some(epoch);
-            }
-            self.save_checkpoint(&last_path, info)?;
-            pos.last_val = Some(val);
-            pos.epoch += 1;
-            pos.batch = 0;
-            pos.epoch_accum = Accum::default();
-            save(&mut pos, &log, &adam)?;
-            if let Err(e) = plot_losses(
-                &plot_path,
-                &log.records()?,
-                &format!("hava {}", stage.name()),
-            ) {
-                tracing::warn!("{e}");
-            }
+            self.end_epoch(task, &files, &mut state, progress)?;
         }
+        let RunState { pos, clock, .. } = state;
 
         Ok(RunSummary {
-            stage,
-            run_dir: out.clone(),
+            stage: self.options.stage,
+            run_dir: self.options.out.clone(),
             finished,
             steps: pos.step,
             epochs_completed: pos.epoch,
@@ -497,12 +328,289 @@ impl Loop<'_> {
             best_val: pos.best_val,
             best_epoch: pos.best_epoch,
             last_val: pos.last_val,
-            frames_per_second: step_frames as f64 / step_seconds.max(1e-9),
-            best_checkpoint: best_path,
-            last_checkpoint: last_path,
-            metrics: metrics_path,
-            loss_plot: plot_path.is_file().then_some(plot_path),
+            frames_per_second: clock.frames_per_second(),
+            loss_plot: files.plot.is_file().then_some(files.plot),
+            best_checkpoint: files.best,
+            last_checkpoint: files.last,
+            metrics: files.metrics,
         })
+    }
+
+    /// The position, weights and optimiser of the run in the folder, after checking that it
+    /// is this stage with this config.
+    fn resume(&self, files: &RunFiles, adam: &mut Adam) -> Result<(Position, MetricsLog)> {
+        let stage = self.options.stage;
+        let saved = load_state(&files.state, &self.options.device)?;
+        let p = saved.position;
+        let resume_err = |message: String| TrainError::Resume {
+            path: files.state.clone(),
+            message,
+        };
+        if p.stage != stage.name() {
+            return Err(resume_err(format!(
+                "the run in this folder is {}, not {}",
+                p.stage,
+                stage.name()
+            )));
+        }
+        if p.config != resumable_config(&self.cfg) {
+            return Err(resume_err(
+                "the model or training config differs from the one the run started with \
+                 (only the epoch count may change on resume)"
+                    .into(),
+            ));
+        }
+        match copy_weights(&self.varmap, |name| saved.weights.get(name))? {
+            Ok(()) => {}
+            Err(WeightMismatch::Missing(name)) => {
+                return Err(resume_err(format!("weights lack '{name}'")));
+            }
+            Err(WeightMismatch::Shape {
+                name,
+                stored,
+                model,
+            }) => {
+                return Err(resume_err(format!(
+                    "'{name}' is {stored:?}, the model's is {model:?}"
+                )));
+            }
+        }
+        adam.load_state(&saved.optimizer, p.adam_step)
+            .map_err(|e| resume_err(e.to_string()))?;
+        let mut log = MetricsLog::reopen(&files.metrics, p.metrics_lines)?;
+        log.append(
+            &json!({"kind": "resume", "stage": stage.name(), "step": p.step,
+            "epoch": p.epoch, "batch": p.batch, "time_s": p.elapsed_s}),
+        )?;
+        Ok((p, log))
+    }
+
+    /// A new run in an empty folder: the warm start, the config and the metrics' first line.
+    fn start(&self, files: &RunFiles, baseline: &Losses) -> Result<(Position, MetricsLog)> {
+        let out = &self.options.out;
+        std::fs::create_dir_all(out)
+            .map_err(|e| TrainError::io(out, "cannot create run folder", e))?;
+        if files.state.exists() {
+            return Err(TrainError::Options(format!(
+                "{} already holds a run: pass --resume to continue it, or choose another folder",
+                out.display()
+            )));
+        }
+        if let Some(init) = &self.options.init {
+            self.init_weights(init)?;
+        }
+        let cfg_path = out.join("config.toml");
+        std::fs::write(&cfg_path, self.cfg.to_toml_string())
+            .map_err(|e| TrainError::io(&cfg_path, "cannot write run config", e))?;
+        let mut log = MetricsLog::create(&files.metrics)?;
+        log.append(&json!({"kind": "start", "provenance": self.provenance(),
+            "train_sequences": self.split.train.len(), "val_sequences": self.split.val.len(),
+            "train_frames": self.train_frames, "baseline_val": losses_json(baseline)}))?;
+        let p = Position {
+            stage: self.options.stage.name().into(),
+            seed: self.seed,
+            config: resumable_config(&self.cfg),
+            epoch: 0,
+            batch: 0,
+            step: 0,
+            adam_step: 0,
+            best_val: None,
+            best_epoch: None,
+            last_val: None,
+            epoch_accum: Accum::default(),
+            log_accum: Accum::default(),
+            elapsed_s: 0.0,
+            metrics_lines: log.lines(),
+        };
+        Ok((p, log))
+    }
+
+    /// Saves the resume state at `pos`.
+    fn save(&self, files: &RunFiles, state: &mut RunState) -> Result<()> {
+        let RunState {
+            pos,
+            log,
+            adam,
+            clock,
+        } = state;
+        pos.adam_step = adam.step_count();
+        pos.metrics_lines = log.lines();
+        pos.elapsed_s = clock.elapsed_s();
+        save_state(
+            &files.state,
+            pos,
+            &checkpoint::varmap_tensors(&self.varmap),
+            &adam.state_tensors(),
+        )
+    }
+
+    /// The batches of `pos.epoch` from `pos.batch` on; false when `stop_after` stopped it
+    /// (the state saved at that batch).
+    fn train_epoch<T: Task>(
+        &self,
+        task: &mut T,
+        plan: &[T::Batch],
+        files: &RunFiles,
+        state: &mut RunState,
+        progress: &dyn Progress,
+    ) -> Result<bool> {
+        let epoch = state.pos.epoch;
+        let stage = self.options.stage.name();
+        for (k, batch) in plan.iter().enumerate().skip(state.pos.batch as usize) {
+            if self.options.stop_after.is_some_and(|n| state.pos.step >= n) {
+                state.pos.batch = k as u64;
+                self.save(files, state)?;
+                progress.note(&format!("stopped at step {}", state.pos.step));
+                return Ok(false);
+            }
+            let frames = task.frames(batch);
+            // From the planned position alone, so a resumed run takes the same rates.
+            let (schedule, final_ratio) = self.lr_schedule;
+            let planned = epoch * plan.len() as u64 + k as u64;
+            let total = self.epochs * plan.len() as u64;
+            state
+                .adam
+                .set_learning_rate(schedule.at(self.lr, final_ratio, planned, total));
+            let t0 = Instant::now();
+            let losses = task.step(batch, &mut state.adam)?;
+            state.clock.step_seconds += t0.elapsed().as_secs_f64();
+            state.clock.step_frames += frames as u64;
+            state.pos.step += 1;
+            if !losses.total.is_finite() {
+                return Err(TrainError::Diverged {
+                    step: state.pos.step,
+                    loss: losses.total as f32,
+                });
+            }
+            state
+                .pos
+                .epoch_accum
+                .add(losses.total, &losses.parts, frames);
+            state.pos.log_accum.add(losses.total, &losses.parts, frames);
+            let fps = state.clock.frames_per_second();
+            progress.step(
+                k as u64 + 1,
+                plan.len() as u64,
+                &format!("loss {:.5} | {fps:.1} frames/s", losses.total),
+            );
+            if state.pos.step.is_multiple_of(self.options.log_every.max(1)) {
+                state.log.append(&json!({"kind": "step", "stage": stage, "step": state.pos.step,
+                    "epoch": epoch, "batch": k + 1, "train": losses_json(&state.pos.log_accum.mean()),
+                    "lr": state.adam.params().lr, "frames_per_s": fps, "time_s": state.clock.elapsed_s()}))?;
+                state.pos.log_accum = Accum::default();
+            }
+            if state
+                .pos
+                .step
+                .is_multiple_of(self.options.save_every.max(1))
+                && k + 1 < plan.len()
+            {
+                state.pos.batch = k as u64 + 1;
+                self.save(files, state)?;
+            }
+        }
+        Ok(true)
+    }
+
+    /// Validation, the epoch's metrics line and note, the best and last checkpoints, the
+    /// resume state and the loss plot.
+    fn end_epoch<T: Task>(
+        &self,
+        task: &T,
+        files: &RunFiles,
+        state: &mut RunState,
+        progress: &dyn Progress,
+    ) -> Result<()> {
+        let stage = self.options.stage.name();
+        let epoch = state.pos.epoch;
+        let val = task.validate()?;
+        let improved = state
+            .pos
+            .best_val
+            .as_ref()
+            .is_none_or(|b| val.total < b.total);
+        state
+            .log
+            .append(&json!({"kind": "epoch", "stage": stage, "epoch": epoch,
+            "step": state.pos.step, "train": losses_json(&state.pos.epoch_accum.mean()),
+            "val": losses_json(&val), "best": improved, "lr": state.adam.params().lr,
+            "time_s": state.clock.elapsed_s()}))?;
+        let summary = format!(
+            "{stage} epoch {}/{}: train {:.6}, val {:.6}{}",
+            epoch + 1,
+            self.epochs,
+            state.pos.epoch_accum.mean().total,
+            val.total,
+            if improved { " (best)" } else { "" }
+        );
+        // A note, which the CLI prints once; at debug level, so logs get it even when
+        // the progress is silent without the CLI printing it twice.
+        progress.note(&summary);
+        tracing::debug!("{summary}");
+        let info = json!({"epoch": epoch, "step": state.pos.step, "val": losses_json(&val)});
+        if improved {
+            self.save_checkpoint(&files.best, info.clone())?;
+            state.pos.best_val = Some(val.clone());
+            state.pos.best_epoch = Some(epoch);
+        }
+        self.save_checkpoint(&files.last, info)?;
+        state.pos.last_val = Some(val);
+        state.pos.epoch += 1;
+        state.pos.batch = 0;
+        state.pos.epoch_accum = Accum::default();
+        self.save(files, state)?;
+        if let Err(e) = plot_losses(&files.plot, &state.log.records()?, &format!("hava {stage}")) {
+            tracing::warn!("{e}");
+        }
+        Ok(())
+    }
+}
+
+/// What the loop moves forward: the position, the metrics log, the optimiser, the clock.
+struct RunState {
+    pos: Position,
+    log: MetricsLog,
+    adam: Adam,
+    clock: Clock,
+}
+
+/// The files a run keeps in its folder.
+struct RunFiles {
+    state: PathBuf,
+    metrics: PathBuf,
+    best: PathBuf,
+    last: PathBuf,
+    plot: PathBuf,
+}
+
+impl RunFiles {
+    fn in_folder(out: &Path) -> RunFiles {
+        RunFiles {
+            state: out.join(STATE_FILE),
+            metrics: out.join(METRICS_FILE),
+            best: out.join(BEST_FILE),
+            last: out.join(LAST_FILE),
+            plot: out.join(PLOT_FILE),
+        }
+    }
+}
+
+/// Time spent: the run's before this session plus this session's, and the steps' own
+/// (for throughput).
+struct Clock {
+    session: Instant,
+    elapsed_before: f64,
+    step_seconds: f64,
+    step_frames: u64,
+}
+
+impl Clock {
+    fn elapsed_s(&self) -> f64 {
+        self.elapsed_before + self.session.elapsed().as_secs_f64()
+    }
+
+    fn frames_per_second(&self) -> f64 {
+        self.step_frames as f64 / self.step_seconds.max(1e-9)
     }
 }
 

@@ -44,6 +44,7 @@ enum Command {
     /// Evaluate checkpoints and baselines with the paper's metrics.
     Eval(commands::eval::EvalArgs),
     /// Compare a model's lips with real people's: track talking-head videos, animate their speech.
+    #[cfg(feature = "track")]
     EvalVideo(commands::eval_video::EvalVideoArgs),
     /// Reproduce the paper's experiments end to end (synth: on the synthetic corpus).
     Experiment(commands::experiment::ExperimentArgs),
@@ -54,6 +55,7 @@ enum Command {
     /// ARKit-52 weights from tracked or animated face motion (compared with MediaPipe's scores).
     Arkit(commands::arkit::ArkitArgs),
     /// Track faces in talking-head video: landmarks, head pose, blendshapes (MediaPipe in-process).
+    #[cfg(feature = "track")]
     Track(commands::track::TrackArgs),
     /// Transcribe speech with Whisper base (checks the speech model).
     Transcribe(commands::transcribe::TranscribeArgs),
@@ -97,10 +99,12 @@ fn main() -> ExitCode {
         Command::AugmentPose(args) => commands::augment::run(&args),
         Command::Features(args) => commands::features::run(&args),
         Command::Eval(args) => commands::eval::run(&args),
+        #[cfg(feature = "track")]
         Command::EvalVideo(args) => commands::eval_video::run(&args),
         Command::Experiment(args) => commands::experiment::run(&args),
         Command::Model(args) => commands::model::run(&args),
         Command::Bench(args) => commands::bench::run(&args),
+        #[cfg(feature = "track")]
         Command::Track(args) => commands::track::run(&args),
         Command::Arkit(args) => commands::arkit::run(&args),
         Command::Transcribe(args) => commands::transcribe::run(&args),

@@ -34,5 +34,6 @@ pub use hava_render as render;
 pub use hava_rig as rig;
 pub use hava_rng as rng;
 pub use hava_synth as synth;
+#[cfg(feature = "track")]
 pub use hava_track as track;
 pub use hava_train as train;

@@ -62,8 +62,15 @@ struct Motion {
     fps: f64,
     frames: Vec<Vec<[f32; 3]>>,
     template: Vec<[f32; 3]>,
-    /// MediaPipe's scores per frame (hava-track's NAMES order), when the input has them.
-    scores: Option<Vec<Vec<f32>>>,
+    /// MediaPipe's scores per frame, when the input has them.
+    scores: Option<Scores>,
+}
+
+/// MediaPipe's blendshape scores: a row per frame, in the order of `names` (as the track
+/// folder's `track.json` lists them).
+struct Scores {
+    names: Vec<String>,
+    rows: Vec<Vec<f32>>,
 }
 
 fn read_frames(path: &Path, scale: f32) -> Result<Vec<Vec<[f32; 3]>>> {
@@ -118,7 +125,16 @@ fn load(input: &Path, args: &ArkitArgs) -> Result<Motion> {
         let scores_path = input.join("blendshapes.npy");
         let scores = if scores_path.is_file() {
             let array = NpyArray::read(&scores_path)?;
-            let names = hava::track::blendshapes::NAMES;
+            let names: Vec<String> = meta["blendshape_names"]
+                .as_array()
+                .and_then(|names| {
+                    names
+                        .iter()
+                        .map(|n| n.as_str().map(str::to_string))
+                        .collect::<Option<Vec<String>>>()
+                })
+                .filter(|names| !names.is_empty())
+                .with_context(|| format!("{}: no blendshape_names", json_path.display()))?;
             if array.shape() != [frames.len(), names.len()] {
                 bail!(
                     "{}: shape {:?}, expected [{}, {}]",
@@ -129,12 +145,11 @@ fn load(input: &Path, args: &ArkitArgs) -> Result<Motion> {
                 );
             }
             let values = array.to_f32_vec()?;
-            Some(
-                values
-                    .chunks_exact(names.len())
-                    .map(<[f32]>::to_vec)
-                    .collect(),
-            )
+            let rows = values
+                .chunks_exact(names.len())
+                .map(<[f32]>::to_vec)
+                .collect();
+            Some(Scores { names, rows })
         } else {
             None
         };
@@ -210,13 +225,10 @@ pub fn run(args: &ArkitArgs) -> Result<()> {
         if let Some(scores) = &motion.scores {
             for (k, name) in COMPARED.iter().enumerate() {
                 let a = arkit_index(name).expect("compared shapes are ARKit names");
-                let Some(m) = hava::track::blendshapes::NAMES
-                    .iter()
-                    .position(|n| n == name)
-                else {
+                let Some(m) = scores.names.iter().position(|n| n == name) else {
                     continue;
                 };
-                for (w, row) in track.weights.iter().zip(scores) {
+                for (w, row) in track.weights.iter().zip(&scores.rows) {
                     pooled[k].0.push(f64::from(w[a]));
                     pooled[k].1.push(f64::from(row[m]));
                 }

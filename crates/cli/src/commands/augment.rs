@@ -3,10 +3,13 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, bail};
+#[cfg(feature = "track")]
+use anyhow::Context;
+use anyhow::{Result, bail};
 use clap::Args;
 use hava::augment::{AugmentOptions, PoseFormat};
 use hava::pose::EulerConvention;
+#[cfg(feature = "track")]
 use hava::track::{FaceModels, output};
 
 use crate::progress;
@@ -47,8 +50,10 @@ pub struct AugmentArgs {
     pub keep_going: bool,
 }
 
+#[cfg(feature = "track")]
 const VIDEO_EXTENSIONS: [&str; 6] = ["mp4", "mov", "mkv", "avi", "webm", "m4v"];
 
+#[cfg(feature = "track")]
 /// The video files in `dir`, sorted; an error when there are none.
 pub fn videos_in(dir: &Path) -> Result<Vec<PathBuf>> {
     let mut videos: Vec<PathBuf> = std::fs::read_dir(dir)
@@ -73,6 +78,7 @@ pub fn videos_in(dir: &Path) -> Result<Vec<PathBuf>> {
 
 /// Tracks every video in `dir` into `out/video_tracks/<stem>/` and copies the pose
 /// matrices to `out/video_poses/<stem>.npy`; returns that folder and the videos' frame rate.
+#[cfg(feature = "track")]
 fn track_videos(dir: &Path, out: &Path) -> Result<(PathBuf, f64)> {
     let videos = videos_in(dir)?;
     let models = FaceModels::load(&super::track::default_models_dir()?)?;
@@ -102,6 +108,14 @@ fn track_videos(dir: &Path, out: &Path) -> Result<(PathBuf, f64)> {
     }
     bar.finish_and_clear();
     Ok((poses, fps.expect("at least one video")))
+}
+
+#[cfg(not(feature = "track"))]
+fn track_videos(dir: &Path, _out: &Path) -> Result<(PathBuf, f64)> {
+    bail!(
+        "{}: this hava was built without video tracking (cargo feature `track`); pass --poses, or rebuild with the default features",
+        dir.display()
+    )
 }
 
 pub fn run(args: &AugmentArgs) -> Result<()> {

@@ -21,6 +21,7 @@ pub enum DataCommand {
     /// Make a training dataset (FaceFormer layout) from talking-head videos named
     /// SPEAKER_SENTENCE.mp4: soundtracks, tracked faces without head pose, head poses,
     /// per-speaker neutral templates.
+    #[cfg(feature = "track")]
     FromVideo(FromVideoArgs),
     /// Join FaceFormer-layout datasets (disjoint subjects, one frame rate) into a new folder:
     /// files hard-linked, templates united, precomputed features kept.
@@ -37,6 +38,7 @@ pub struct MergeArgs {
     pub out: PathBuf,
 }
 
+#[cfg(feature = "track")]
 #[derive(Args)]
 pub struct FromVideoArgs {
     /// Folder of videos (mp4, mov, mkv, avi, webm, m4v), or video files.
@@ -63,6 +65,7 @@ pub fn run(args: &DataArgs) -> Result<()> {
     match &args.command {
         DataCommand::Check(check) => run_check(check),
         DataCommand::Synth(synth) => super::synth::run(synth),
+        #[cfg(feature = "track")]
         DataCommand::FromVideo(args) => run_from_video(args),
         DataCommand::Merge(args) => run_merge(args),
     }
@@ -81,6 +84,7 @@ fn run_merge(args: &MergeArgs) -> Result<()> {
     Ok(())
 }
 
+#[cfg(feature = "track")]
 fn run_from_video(args: &FromVideoArgs) -> Result<()> {
     let mut videos = Vec::new();
     for path in &args.videos {

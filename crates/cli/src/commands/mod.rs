@@ -6,6 +6,7 @@ pub mod augment;
 pub mod bench;
 pub mod data;
 pub mod eval;
+#[cfg(feature = "track")]
 pub mod eval_video;
 pub mod experiment;
 pub mod features;
@@ -14,6 +15,7 @@ pub mod model;
 pub mod serve;
 pub mod setup;
 pub mod synth;
+#[cfg(feature = "track")]
 pub mod track;
 pub mod train;
 pub mod transcribe;

@@ -4,7 +4,7 @@
 The corpus's truth is the rig's motion for espeak-ng's phonemes. This script measures that
 truth itself against real people: for each video clip whose words are known, the clip's
 sentence is synthesised (`hava data synth --corpus-dir`, the default model's corpus
-settings: `--head ict`, the 100 ms lead) by several espeak-ng voices, each utterance is
+settings: `--head ict` (or `--head rig`), the 100 ms lead) by several espeak-ng voices, each utterance is
 time-aligned to the real soundtrack by dynamic time warping (librosa's DTW on per-utterance
 normalised MFCCs and their deltas), and its lip gap and mouth width, so warped, are
 compared with the lips `hava eval-video` tracked on the video, with eval-video's
@@ -169,6 +169,8 @@ def main():
     ap.add_argument("--text", action="append", default=[], help="CLIP=SENTENCE")
     ap.add_argument("--viseme-lead-ms", type=float, default=100.0,
                     help="the corpus's lead (the default model's corpus: 100)")
+    ap.add_argument("--head", default="ict", choices=["ict", "rig"],
+                    help="the corpus's faces (hava data synth --head; the default model's: ict)")
     ap.add_argument("--video-dir", type=pathlib.Path,
                     help="an earlier run's OUT/video to reuse (tracking takes minutes)")
     args = ap.parse_args()
@@ -191,7 +193,7 @@ def main():
         text_dir.mkdir(exist_ok=True)
         (text_dir / "en.txt").write_text("\n".join(sentences.values()) + "\n")
         subprocess.run(
-            [hava(), "data", "synth", "--head", "ict",
+            [hava(), "data", "synth", "--head", args.head,
              "--template", str(FACE / "canonical_face.obj"), "--rig", str(FACE / "rig.toml"),
              "--out", str(tts), "--sentences", str(len(sentences)), "--voices", ",".join(voices),
              "--corpus-dir", str(text_dir), "--viseme-lead-ms", str(args.viseme_lead_ms),

@@ -29,6 +29,7 @@ a leading "Speaker:" label dropped) or from --text CLIP=SENTENCE.
 
 import argparse
 import csv
+import functools
 import json
 import os
 import pathlib
@@ -57,12 +58,20 @@ def hava():
     return os.environ.get("HAVA_BIN", "hava")
 
 
-def mouth_series(points, iod=None):
+def signed_gap(points):
+    """The inner lips' signed gap of frames of points [T, N, 3], along the up axis."""
+    return (points[:, UPPER] - points[:, LOWER]) @ UP
+
+
+def median_iod(points):
+    return np.median(np.linalg.norm(points[:, LEFT_EYE] - points[:, RIGHT_EYE], axis=1))
+
+
+def mouth_series(points):
     """(gap, width) of frames of points [T, N, 3], relative to their medians, in IODs."""
-    gap = (points[:, UPPER] - points[:, LOWER]) @ UP
+    gap = signed_gap(points)
     width = np.linalg.norm(points[:, LEFT_CORNER] - points[:, RIGHT_CORNER], axis=1)
-    if iod is None:
-        iod = np.median(np.linalg.norm(points[:, LEFT_EYE] - points[:, RIGHT_EYE], axis=1))
+    iod = median_iod(points)
     return (gap - np.median(gap)) / iod, (width - np.median(width)) / iod
 
 
@@ -80,11 +89,10 @@ def loudness_scaled_gap(points, z, k):
     """The lip gap of frames `points` with its opening above the p5 level scaled by
     (1 + k z): targets that open more on loud (stressed) syllables. Relative to its median,
     in IODs, as mouth_series."""
-    gap = (points[:, UPPER] - points[:, LOWER]) @ UP
+    gap = signed_gap(points)
     floor = np.percentile(gap, 5)
     gap = floor + (gap - floor) * np.clip(1 + k * z, 0.2, 3.0)
-    iod = np.median(np.linalg.norm(points[:, LEFT_EYE] - points[:, RIGHT_EYE], axis=1))
-    return (gap - np.median(gap)) / iod
+    return (gap - np.median(gap)) / median_iod(points)
 
 
 def agreement(video, predicted):
@@ -113,8 +121,10 @@ def agreement(video, predicted):
     }
 
 
+@functools.lru_cache(maxsize=None)
 def features(wav):
-    """Per-utterance normalised MFCCs and deltas, one column per 10 ms."""
+    """Per-utterance normalised MFCCs and deltas, one column per 10 ms (each file read once:
+    a soundtrack meets every voice)."""
     y, _ = librosa.load(wav, sr=SR, mono=True)
     mfcc = librosa.feature.mfcc(y=y, sr=SR, n_mfcc=13, n_fft=400, hop_length=HOP, n_mels=40)
     x = np.vstack([mfcc, librosa.feature.delta(mfcc)])

@@ -335,8 +335,7 @@ fn frame_system(
     options: &SolverOptions,
 ) -> (Vec<Vec<f64>>, Vec<f64>) {
     let n_ex = basis.len();
-    let m = landmarks;
-    let mut frame_weight = vec![1.0; m];
+    let mut frame_weight = vec![1.0; landmarks];
     for &v in INNER_LIPS.iter().chain(&OUTER_LIPS).chain(&CHIN) {
         frame_weight[v] = options.lip_weight;
     }

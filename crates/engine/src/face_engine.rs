@@ -221,12 +221,7 @@ impl Alm {
 impl Agm {
     /// The global module, with `columns` its part of layer 0's weights as stacked
     /// `(parts S, H)` (`[W0^T; W1^T]` rows for its S columns), laid out `(S, parts H)`.
-    fn load(
-        cfg: &ModelConfig,
-        weights: &NamedWeights,
-        columns: &[f32],
-        edges: bool,
-    ) -> Result<Agm> {
+    fn load(cfg: &ModelConfig, weights: &NamedWeights, columns: &[f32]) -> Result<Agm> {
         let g = &cfg.agm;
         let h = cfg.fsm.hidden;
         let mut convs = Vec::with_capacity(g.conv_filters.len());
@@ -246,7 +241,7 @@ impl Agm {
         let fc1 = Dense::load(weights, "agm.fc1", g.hidden, g.out)?;
         // (2S, H) stacked -> (S, 2H): row c = [W0[:, c] | W1[:, c]].
         let s = g.out;
-        let parts = if edges { 2 } else { 1 };
+        let parts = if cfg.variant.has_edges() { 2 } else { 1 };
         let mut to_layer0 = vec![0f32; s * parts * h];
         for p in 0..parts {
             for c in 0..s {
@@ -395,7 +390,7 @@ impl Stage1Engine {
         let agm = if cfg.variant.has_agm() {
             let columns = stacked(col, cfg.agm.out);
             col += cfg.agm.out;
-            Some(Agm::load(cfg, weights, &columns, edges)?)
+            Some(Agm::load(cfg, weights, &columns)?)
         } else {
             None
         };

@@ -53,8 +53,8 @@ pub struct AugmentArgs {
 #[cfg(feature = "track")]
 const VIDEO_EXTENSIONS: [&str; 6] = ["mp4", "mov", "mkv", "avi", "webm", "m4v"];
 
-#[cfg(feature = "track")]
 /// The video files in `dir`, sorted; an error when there are none.
+#[cfg(feature = "track")]
 pub fn videos_in(dir: &Path) -> Result<Vec<PathBuf>> {
     let mut videos: Vec<PathBuf> = std::fs::read_dir(dir)
         .with_context(|| format!("{}: cannot list the videos", dir.display()))?

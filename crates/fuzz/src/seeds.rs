@@ -285,5 +285,141 @@ pub fn all() -> Result<Vec<Seed>, String> {
         bytes: tiny_arkit_track()?,
     });
     seeds.extend(serve_messages());
+    seeds.extend(video_frames()?);
+    seeds.extend(video_probes());
     Ok(seeds)
+}
+
+/// The default face rendered as the tracker sees a video frame (two sizes, both modes), so
+/// the fuzzer starts from frames where a face is found and the landmark model runs.
+fn video_frames() -> Result<Vec<Seed>, String> {
+    use hava_render::{CameraOptions, RenderOptions, Renderer};
+    let face = hava_mesh::Mesh::load(repo().join("assets/face/canonical_face.obj"))
+        .map_err(|e| e.to_string())?;
+    let mut seeds = Vec::new();
+    for (width, height) in [(96u32, 96u32), (160, 120)] {
+        let options = RenderOptions {
+            width,
+            height,
+            camera: CameraOptions {
+                fov_y_deg: 63.0,
+                margin: 0.3,
+                ..CameraOptions::default()
+            },
+            ..RenderOptions::default()
+        };
+        let image = Renderer::new(&face, options)
+            .and_then(|r| r.render(&face.vertices))
+            .map_err(|e| e.to_string())?;
+        let side = |n: u32| u8::try_from(n - 16).map_err(|_| format!("side {n} too large"));
+        for mode in [0u8, 1] {
+            let mut bytes = vec![mode, side(width)?, side(height)?];
+            bytes.extend(
+                image
+                    .as_bytes()
+                    .chunks_exact(4)
+                    .flat_map(|p| [p[0], p[1], p[2]]),
+            );
+            seeds.push(Seed {
+                target: "video_frames",
+                name: format!("seed-{mode}-face-{width}x{height}.rgb"),
+                bytes,
+            });
+        }
+    }
+    Ok(seeds)
+}
+
+/// ffprobe's answers (`-show_streams -show_format -of json`, as hava_track::video::probe
+/// asks) for short clips ffmpeg makes from its test sources: a video with sound, one
+/// without, a still image, sound alone. Nothing when ffmpeg or ffprobe is missing (said).
+fn video_probes() -> Vec<Seed> {
+    let clips: [(&str, &[&str]); 4] = [
+        (
+            "av.mp4",
+            &[
+                "-f",
+                "lavfi",
+                "-i",
+                "testsrc=size=64x48:rate=25",
+                "-f",
+                "lavfi",
+                "-i",
+                "sine=frequency=440",
+                "-t",
+                "0.4",
+                "-pix_fmt",
+                "yuv420p",
+                "-shortest",
+            ],
+        ),
+        (
+            "video.mkv",
+            &[
+                "-f",
+                "lavfi",
+                "-i",
+                "testsrc=size=32x32:rate=30000/1001",
+                "-t",
+                "0.2",
+            ],
+        ),
+        (
+            "still.png",
+            &[
+                "-f",
+                "lavfi",
+                "-i",
+                "testsrc=size=16x16:rate=1",
+                "-frames:v",
+                "1",
+            ],
+        ),
+        (
+            "tone.wav",
+            &["-f", "lavfi", "-i", "sine=frequency=440:duration=0.1"],
+        ),
+    ];
+    let mut seeds = Vec::new();
+    for (name, args) in clips {
+        let clip = scratch_dir().join(name);
+        let made = std::process::Command::new("ffmpeg")
+            .args(["-v", "error", "-y", "-nostdin"])
+            .args(args)
+            .arg(&clip)
+            .status()
+            .is_ok_and(|s| s.success());
+        let answer = made
+            .then(|| {
+                std::process::Command::new("ffprobe")
+                    .args([
+                        "-v",
+                        "error",
+                        "-show_streams",
+                        "-show_format",
+                        "-of",
+                        "json",
+                    ])
+                    .arg(&clip)
+                    .output()
+                    .ok()
+                    .filter(|o| o.status.success())
+            })
+            .flatten();
+        match answer {
+            // The scratch folder's name holds this process's id: keep the seed the same
+            // from run to run.
+            Some(out) => seeds.push(Seed {
+                target: "video_probe",
+                name: format!("seed-{name}.json"),
+                bytes: String::from_utf8_lossy(&out.stdout)
+                    .replace(&*scratch_dir().to_string_lossy(), "clips")
+                    .into_bytes(),
+            }),
+            None => eprintln!(
+                "seeds: video_probe: SKIPPED {name}: ffmpeg/ffprobe could not make or read it"
+            ),
+        }
+    }
+    seeds
 }

@@ -171,6 +171,22 @@ pub(crate) const ALL: &[Target] = &[
         memory: MemoryBound::new(64, 16),
         max_len: 64 << 10,
     },
+    Target {
+        name: "video_probe",
+        about: "ffprobe's JSON answer for a video (sizes, rates, frame counts from the file's headers) through hava_track::video::parse_probe",
+        fuzz: video_probe,
+        memory: MemoryBound::new(64, 4),
+        max_len: 64 << 10,
+    },
+    Target {
+        name: "video_frames",
+        about: "decoded RGB frames of any size and content through the face tracker (detector, landmarks, blendshapes, head pose), video and image mode",
+        fuzz: video_frames,
+        // The models are loaded once (the first input pays for them) and each frame's
+        // tensors are a few MiB whatever the pixels.
+        memory: MemoryBound::new(16, 160),
+        max_len: VIDEO_FRAME_MAX_BYTES,
+    },
 ];
 
 fn audio(data: &[u8]) {
@@ -548,6 +564,94 @@ fn serve_messages(data: &[u8]) {
         _ => {
             if let Some(frame) = protocol::decode_binary_frame(bytes) {
                 assert!(frame.arkit.len() + frame.pose.len() + frame.vertices.len() <= bytes.len());
+            }
+        }
+    }
+}
+
+fn video_probe(data: &[u8]) {
+    let path = Path::new("input.mp4");
+    checked(hava_track::video::parse_probe(path, data), path, |info| {
+        assert!(
+            (1..=8192).contains(&info.width) && (1..=8192).contains(&info.height),
+            "frame size {}x{}",
+            info.width,
+            info.height
+        );
+        assert!(
+            info.fps.is_finite() && info.fps > 0.0 && info.fps < 1000.0,
+            "fps {}",
+            info.fps
+        );
+    });
+}
+
+/// Frames for `video_frames`: a selector byte (image or video mode), a width and a height
+/// byte (16..=271 pixels each), then the pixels (RGB24, the input repeated to fill a frame).
+pub const VIDEO_FRAME_MAX_BYTES: usize = 3 + 271 * 271 * 3;
+
+/// The side a size byte of `video_frames` stands for.
+pub fn video_frame_side(byte: u8) -> u32 {
+    16 + u32::from(byte)
+}
+
+/// `video_frames`' input as the tracker's frame and whether it tracks (video mode); `None`
+/// for an input too short to hold a pixel.
+pub fn video_frame(data: &[u8]) -> Option<(hava_track::RgbFrame, bool)> {
+    let (tracking, rest) = selector(data, &[false, true])?;
+    let [w, h, pixels @ ..] = rest else {
+        return None;
+    };
+    if pixels.is_empty() {
+        return None;
+    }
+    let (width, height) = (video_frame_side(*w), video_frame_side(*h));
+    let size = width as usize * height as usize * 3;
+    let rgb: Vec<u8> = pixels.iter().copied().cycle().take(size).collect();
+    let frame = hava_track::RgbFrame::new(width, height, rgb).expect("a frame of its own size");
+    Some((frame, tracking))
+}
+
+/// The face models `video_frames` runs (loaded once).
+pub fn face_models() -> &'static hava_track::FaceModels {
+    static MODELS: OnceLock<hava_track::FaceModels> = OnceLock::new();
+    MODELS.get_or_init(|| {
+        hava_track::FaceModels::load(&crate::seeds::repo().join("assets/mediapipe"))
+            .expect("the MediaPipe models in assets/mediapipe load")
+    })
+}
+
+fn video_frames(data: &[u8]) {
+    let Some((frame, tracking)) = video_frame(data) else {
+        return;
+    };
+    let options = hava_track::TrackerOptions {
+        tracking,
+        ..hava_track::TrackerOptions::default()
+    };
+    let mut tracker = hava_track::Tracker::new(face_models(), options);
+    // Twice: the second frame follows the first's face (video mode's crop from landmarks).
+    for time_us in [0, 33_333] {
+        match tracker.process(&frame, time_us) {
+            Ok(Some(face)) => {
+                assert_eq!(face.landmarks.len(), 478, "landmark count");
+                all_finite("landmarks", face.landmarks.iter().flatten());
+                assert_eq!(face.blendshapes.len(), 52, "blendshape count");
+                all_finite("blendshape scores", &face.blendshapes);
+                all_finite("head pose", face.pose.transform.iter().flatten());
+                assert!(
+                    (0.0..=1.0).contains(&face.presence),
+                    "presence {}",
+                    face.presence
+                );
+            }
+            Ok(None) => {}
+            Err(e) => {
+                let message = e.to_string();
+                assert!(
+                    !message.trim().is_empty() && !message.contains('\n'),
+                    "tracker error {message:?}"
+                );
             }
         }
     }

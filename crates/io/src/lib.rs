@@ -6,6 +6,7 @@
 //! file it concerns ([`Error`]).
 
 pub mod atomic;
+pub mod child;
 mod error;
 pub mod npy;
 pub mod npz;

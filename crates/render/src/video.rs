@@ -6,10 +6,11 @@
 //! folder instead, and the typed [`PreviewOutcome`] says so.
 
 use std::fmt;
-use std::io::{Read, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, Command, Stdio};
-use std::thread::JoinHandle;
+
+use hava_io::child::StderrTail;
 
 use crate::atomic::temp_path_for;
 use crate::error::{RenderError, Result};
@@ -128,7 +129,7 @@ enum Sink {
     Ffmpeg {
         child: Child,
         stdin: Option<ChildStdin>,
-        stderr: Option<JoinHandle<Vec<u8>>>,
+        stderr: StderrTail,
         temp: PathBuf,
     },
     Png {
@@ -142,8 +143,7 @@ enum Sink {
 
 /// Containers the preview may be written in (chosen by the output's extension).
 const CONTAINERS: [&str; 4] = ["mp4", "m4v", "mov", "mkv"];
-/// Only the end of ffmpeg's stderr is kept: the error is there, and a runaway log must
-/// not grow without bound.
+/// How much of the end of ffmpeg's stderr is kept (see [`StderrTail`]).
 const STDERR_KEEP: usize = 16 * 1024;
 
 impl PreviewWriter {
@@ -454,22 +454,7 @@ fn spawn_ffmpeg(
         Err(e) => return Err(RenderError::io(&settings.ffmpeg, e)),
     };
     let stdin = child.stdin.take();
-    let stderr = child.stderr.take().map(|mut pipe| {
-        std::thread::spawn(move || {
-            let mut kept = Vec::new();
-            let mut buffer = [0u8; 4096];
-            while let Ok(n) = pipe.read(&mut buffer) {
-                if n == 0 {
-                    break;
-                }
-                kept.extend_from_slice(&buffer[..n]);
-                if kept.len() > 2 * STDERR_KEEP {
-                    kept.drain(..kept.len() - STDERR_KEEP);
-                }
-            }
-            kept
-        })
-    });
+    let stderr = StderrTail::drain(child.stderr.take(), STDERR_KEEP);
     Ok(Some(Sink::Ffmpeg {
         child,
         stdin,
@@ -493,27 +478,17 @@ fn png_sink(output: &Path, settings: &PreviewSettings, reason: FallbackReason) -
 
 /// Closes ffmpeg's stdin, waits for it, and returns its exit status and stderr as one
 /// line (the last few lines it printed, joined).
-fn reap(
-    mut child: Child,
-    stdin: Option<ChildStdin>,
-    stderr: Option<JoinHandle<Vec<u8>>>,
-) -> (String, String) {
+fn reap(mut child: Child, stdin: Option<ChildStdin>, stderr: StderrTail) -> (String, String) {
     drop(stdin);
     let status = match child.wait() {
         Ok(s) => s.to_string(),
         Err(e) => format!("could not wait for ffmpeg: {e}"),
     };
-    let bytes = stderr.and_then(|h| h.join().ok()).unwrap_or_default();
-    let text = String::from_utf8_lossy(&bytes);
-    let lines: Vec<&str> = text
-        .lines()
-        .map(str::trim)
-        .filter(|l| !l.is_empty())
-        .collect();
-    let message = if lines.is_empty() {
+    let message = stderr.last_lines(6);
+    let message = if message.is_empty() {
         "ffmpeg printed nothing".to_string()
     } else {
-        lines[lines.len().saturating_sub(6)..].join("; ")
+        message
     };
     (status, message)
 }
@@ -524,15 +499,12 @@ fn discard(sink: Sink) {
         Sink::Ffmpeg {
             mut child,
             stdin,
-            stderr,
+            stderr: _,
             temp,
         } => {
             drop(stdin);
             let _ = child.kill();
             let _ = child.wait();
-            if let Some(h) = stderr {
-                let _ = h.join();
-            }
             let _ = std::fs::remove_file(&temp);
         }
         Sink::Png { temp_dir, .. } => {

@@ -5,6 +5,8 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdout, Command, Stdio};
 
+use hava_io::child::StderrTail;
+
 use crate::error::{Result, TrackError};
 use crate::rect::Border;
 
@@ -78,7 +80,7 @@ pub struct VideoInfo {
     pub estimated_frames: Option<u64>,
 }
 
-fn run_probe(path: &Path, ffprobe: &Path) -> Result<serde_json::Value> {
+fn run_probe(path: &Path, ffprobe: &Path) -> Result<Vec<u8>> {
     let out = Command::new(ffprobe)
         .args([
             "-v",
@@ -104,9 +106,13 @@ fn run_probe(path: &Path, ffprobe: &Path) -> Result<serde_json::Value> {
             format!("not a readable video ({line})"),
         ));
     }
-    serde_json::from_slice(&out.stdout)
-        .map_err(|e| TrackError::video(path, format!("unreadable ffprobe answer: {e}")))
+    Ok(out.stdout)
 }
+
+/// The largest frames decoded: 8K UHD's pixel count (a frame of RGB24 is 100 MB), at most
+/// 8192 a side (portrait video too).
+const MAX_SIDE: u64 = 8192;
+const MAX_PIXELS: u64 = 7680 * 4320;
 
 /// Size, rate and streams of `path`. Errors: missing file, no video stream, a still
 /// image, a file ffprobe cannot read.
@@ -114,8 +120,22 @@ pub fn probe(path: &Path, ffprobe: &Path) -> Result<VideoInfo> {
     if !path.is_file() {
         return Err(TrackError::video(path, "no such file"));
     }
-    let info = run_probe(path, ffprobe)?;
-    let streams = info["streams"].as_array().cloned().unwrap_or_default();
+    parse_probe(path, &run_probe(path, ffprobe)?)
+}
+
+/// What ffprobe's JSON answer (`-show_streams -show_format -of json`) says of `path`: its
+/// numbers come from the file's headers, so they are checked as a stranger's input.
+pub fn parse_probe(path: &Path, answer: &[u8]) -> Result<VideoInfo> {
+    let info: serde_json::Value = serde_json::from_slice(answer).map_err(|e| {
+        TrackError::video(
+            path,
+            format!(
+                "unreadable ffprobe answer: {}",
+                hava_io::one_line(&e.to_string())
+            ),
+        )
+    })?;
+    let streams = info["streams"].as_array().map_or(&[][..], Vec::as_slice);
     let video = streams
         .iter()
         .find(|s| s["codec_type"] == "video")
@@ -125,13 +145,25 @@ pub fn probe(path: &Path, ffprobe: &Path) -> Result<VideoInfo> {
     if still {
         return Err(TrackError::video(
             path,
-            format!("is a still image ({format}), not a video"),
+            format!(
+                "is a still image ({}), not a video",
+                hava_io::one_line(format)
+            ),
         ));
     }
-    let dim = |key: &str| video[key].as_u64().filter(|&v| v > 0 && v < 1 << 15);
+    let dim = |key: &str| video[key].as_u64().filter(|&v| v > 0);
     let (Some(width), Some(height)) = (dim("width"), dim("height")) else {
         return Err(TrackError::video(path, "video stream without a frame size"));
     };
+    // A header may claim any size, and every decoded frame is held whole: 8K is the limit.
+    if width > MAX_SIDE || height > MAX_SIDE || width * height > MAX_PIXELS {
+        return Err(TrackError::video(
+            path,
+            format!(
+                "frames of {width}x{height} are larger than hava tracks (at most {MAX_SIDE} a side, {MAX_PIXELS} pixels)"
+            ),
+        ));
+    }
     let rate = |key: &str| -> Option<f64> {
         let s = video[key].as_str()?;
         let (n, d) = s.split_once('/')?;
@@ -184,6 +216,9 @@ pub struct Decoder {
     info: VideoInfo,
     child: Child,
     stdout: ChildStdout,
+    /// Drained while frames are read (a corrupt file's log would otherwise fill the pipe
+    /// and stall ffmpeg); taken when decoding ends.
+    stderr: Option<StderrTail>,
     frames: u64,
 }
 
@@ -204,11 +239,13 @@ impl Decoder {
                 )
             })?;
         let stdout = child.stdout.take().expect("stdout is piped");
+        let stderr = Some(StderrTail::drain(child.stderr.take(), 16 * 1024));
         Ok(Self {
             path: path.to_path_buf(),
             info,
             child,
             stdout,
+            stderr,
             frames: 0,
         })
     }
@@ -243,15 +280,24 @@ impl Decoder {
             .child
             .wait()
             .map_err(|e| TrackError::io(&self.path, "ffmpeg did not finish", e))?;
-        let mut stderr = String::new();
-        if let Some(mut err) = self.child.stderr.take() {
-            let _ = err.read_to_string(&mut stderr);
-        }
+        let stderr = self
+            .stderr
+            .take()
+            .map(|tail| tail.last_lines(1))
+            .unwrap_or_default();
         if !status.success() || (self.frames == 0 && filled == 0) {
-            let line = stderr.lines().last().unwrap_or("no frames decoded").trim();
+            let line = if stderr.is_empty() {
+                "no frames decoded"
+            } else {
+                &stderr
+            };
             return Err(TrackError::video(
                 &self.path,
-                format!("decoding failed after {} frames ({line})", self.frames),
+                format!(
+                    "decoding failed after {} frames ({})",
+                    self.frames,
+                    hava_io::one_line(line)
+                ),
             ));
         }
         Ok(None)

@@ -1,10 +1,13 @@
 //! Bad input gets one clear error naming the file: a missing file, a file that is not a
-//! video, audio without a video stream, a still image, a truncated video; a video without
-//! a face is an error too, never a file of invented faces. The videos are made with
+//! video, audio without a video stream, a still image, a truncated video, a corrupt video
+//! whose decoder complains at length; a video without a face is an error too, never a file
+//! of invented faces. The videos are made with
 //! ffmpeg's test sources here, so the test needs only ffmpeg.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use std::sync::mpsc;
+use std::time::Duration;
 
 use hava_track::{FaceModels, output};
 
@@ -115,4 +118,60 @@ fn bad_videos_get_one_clear_error_naming_the_file() {
     std::fs::write(p("truncated.mp4"), &bytes[..bytes.len() / 2]).unwrap();
     let e = track_error(&p("truncated.mp4"));
     assert!(e.contains("truncated.mp4"), "{e}");
+}
+
+/// ffmpeg prints a line for every damaged macroblock of a corrupt file: over half a minute
+/// of damaged video that is more than a pipe holds (64 KiB). Left unread, ffmpeg blocks on
+/// its stderr while hava waits for frames: `hava track` hung, using no CPU.
+#[test]
+fn a_corrupt_video_with_a_long_decoder_log_ends_in_an_error() {
+    if !ffmpeg_available() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let clean = dir.path().join("clean.mp4");
+    ffmpeg(
+        &[
+            "-f",
+            "lavfi",
+            "-i",
+            "testsrc2=size=320x240:rate=30",
+            "-t",
+            "30",
+            "-c:v",
+            "libx264",
+            "-pix_fmt",
+            "yuv420p",
+        ],
+        &clean,
+    );
+    // Damage bytes inside the frames' data, away from the header and the index.
+    let mut bytes = std::fs::read(&clean).unwrap();
+    let mut rng = hava_rng::SplitMix64::seeded(3);
+    let (start, end) = (bytes.len() / 10, bytes.len() - bytes.len() / 10);
+    for _ in 0..20_000 {
+        let at = start + rng.below((end - start) as u64) as usize;
+        bytes[at] = rng.below(256) as u8;
+    }
+    let corrupt = dir.path().join("corrupt.mp4");
+    std::fs::write(&corrupt, &bytes).unwrap();
+    let log = Command::new("ffmpeg")
+        .args(["-v", "error", "-nostdin", "-i"])
+        .arg(&corrupt)
+        .args(["-f", "null", "-"])
+        .output()
+        .unwrap();
+    assert!(
+        log.stderr.len() > 64 << 10,
+        "the damage should make ffmpeg print more than a pipe holds, printed {} bytes",
+        log.stderr.len()
+    );
+
+    let (send, receive) = mpsc::channel();
+    let video = corrupt.clone();
+    std::thread::spawn(move || send.send(track_error(&video)));
+    let e = receive
+        .recv_timeout(Duration::from_secs(300))
+        .expect("tracking a corrupt video did not finish in 300 s");
+    assert!(e.contains("corrupt.mp4"), "{e}");
 }

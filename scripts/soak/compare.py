@@ -10,6 +10,17 @@
                                     the same path under CLEAN: a kill left nothing partial
                                     under a final name; prints how many hidden temporaries
                                     (a killed process's) remain
+  compare.py complete FOLDER        every file under FOLDER (hidden names aside) is whole as
+                                    far as its format tells: checkpoints, JSON, JSONL, npy
+                                    arrays, PNGs; prints how many hidden temporaries remain
+  compare.py experiment CLEAN OUT   a finished `hava experiment synth` folder equals a clean
+                                    run's: every file of CLEAN is in OUT; checkpoints' tensors
+                                    bit for bit; JSON, JSONL, CSV, TOML and text equal once the
+                                    folders' own paths, the wall-clock fields (seconds,
+                                    frames_per_second, timings, command_line) and the training
+                                    logs' resume records are set aside;
+                                    PNGs byte-equal; the Markdown reports are renderings of
+                                    the JSON ones and are only required to exist
 """
 
 import json
@@ -98,7 +109,122 @@ def subset(clean, out, ignore):
     return 0
 
 
+WALL_CLOCK = {
+    "seconds", "total_seconds", "elapsed_seconds", "generation_seconds", "speech_seconds",
+    "frames_per_second", "time_s", "frames_per_s", "elapsed_s", "timings", "command_line",
+}
+
+
+def without_wall_clock(value):
+    if isinstance(value, dict):
+        return {k: without_wall_clock(v) for k, v in value.items() if k not in WALL_CLOCK}
+    if isinstance(value, list):
+        return [without_wall_clock(v) for v in value]
+    return value
+
+
+def comparable_text(path, folder):
+    with open(path, encoding="utf-8") as f:
+        text = f.read().replace(os.path.abspath(folder), "<run>")
+    if path.endswith(".json"):
+        return without_wall_clock(json.loads(text))
+    if path.endswith(".jsonl"):
+        # A training log records each resume; the records of the training itself must agree.
+        records = [json.loads(line) for line in text.splitlines() if line.strip()]
+        return [without_wall_clock(r) for r in records if r.get("kind") != "resume"]
+    return text
+
+
+def comparable_meta(meta, folder):
+    """A checkpoint's metadata with its JSON values parsed, the folder's path and the
+    wall-clock fields set aside."""
+    parsed = {}
+    for key, value in meta.items():
+        try:
+            parsed[key] = json.loads(value)
+        except (TypeError, ValueError):
+            parsed[key] = value
+    text = json.dumps(parsed).replace(os.path.abspath(folder), "<run>")
+    return without_wall_clock(json.loads(text))
+
+
+def experiment(clean, out):
+    checked = 0
+    for root, dirs, files in os.walk(clean):
+        dirs[:] = [d for d in dirs if not d.startswith(".")]
+        for name in files:
+            if name.startswith("."):
+                continue
+            a = os.path.join(root, name)
+            b = os.path.join(out, os.path.relpath(a, clean))
+            if not os.path.isfile(b):
+                print(f"{b}: missing (the clean run has it)", file=sys.stderr)
+                return 1
+            if name.endswith(".md"):
+                same = True
+            elif name.endswith(".safetensors"):
+                meta_a, tensors_a = read_safetensors(a)
+                meta_b, tensors_b = read_safetensors(b)
+                same = tensors_a == tensors_b
+                if same:
+                    same = comparable_meta(meta_a, clean) == comparable_meta(meta_b, out)
+            elif name.endswith((".json", ".jsonl", ".csv", ".toml", ".txt")):
+                same = comparable_text(a, clean) == comparable_text(b, out)
+            else:
+                with open(a, "rb") as f, open(b, "rb") as g:
+                    same = f.read() == g.read()
+            if not same:
+                print(f"{b}: differs from the clean run's {a}", file=sys.stderr)
+                return 1
+            checked += 1
+    print(f"{checked} files equal")
+    return 0
+
+
+def complete(folder):
+    hidden = 0
+    checked = 0
+    for root, dirs, files in os.walk(folder):
+        kept = [d for d in dirs if not d.startswith(".")]
+        hidden += len(dirs) - len(kept)
+        dirs[:] = kept
+        for name in files:
+            if name.startswith("."):
+                hidden += 1
+                continue
+            path = os.path.join(root, name)
+            try:
+                if name.endswith(".safetensors"):
+                    read_safetensors(path)
+                elif name.endswith(".json"):
+                    with open(path, encoding="utf-8") as f:
+                        json.load(f)
+                elif name.endswith(".jsonl"):
+                    with open(path, encoding="utf-8") as f:
+                        for line in f:
+                            json.loads(line)
+                elif name.endswith(".npy"):
+                    import numpy as np
+
+                    np.load(path)
+                elif name.endswith(".png"):
+                    with open(path, "rb") as f:
+                        data = f.read()
+                    if not (data.startswith(b"\x89PNG") and data[-12:-8] == b"\0\0\0\0" and data[-8:-4] == b"IEND"):
+                        raise ValueError("no IEND chunk at the end")
+            except (ValueError, KeyError, OSError, EOFError) as e:
+                print(f"{path}: incomplete: {e}", file=sys.stderr)
+                return 1
+            checked += 1
+    print(f"{checked} files, {hidden} hidden temporaries")
+    return 0
+
+
 def main(argv):
+    if len(argv) == 2 and argv[0] == "complete":
+        return complete(argv[1])
+    if len(argv) == 3 and argv[0] == "experiment":
+        return experiment(argv[1], argv[2])
     if len(argv) == 3 and argv[0] == "checkpoints":
         return checkpoints(argv[1], argv[2])
     if argv and argv[0] == "whole":

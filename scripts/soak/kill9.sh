@@ -12,9 +12,13 @@
 #   differs only in the command line it records).
 # - `hava animate`, `hava features` and `hava data synth` killed mid-way (N/4 kills each):
 #   every file under a final name equals a clean run's (nothing half-written is left
-#   where users look), and a rerun into the same folder gives the clean run's result. The
-#   hidden temporaries a killed process leaves (`.NAME.tmp-PID-N`, staging folders) are
-#   counted and reported.
+#   where users look), and a rerun into the same folder gives the clean run's result and
+#   clears the hidden temporaries the killed processes left (`.NAME.tmp-PID-N`, staging
+#   folders), which are counted after the last kill.
+# - `hava experiment synth --quick` (log-mel) killed N/4 times and continued with --resume
+#   each time (from its very start on: a kill may leave only the folder): after each kill
+#   every file under a final name is whole; the finished folder equals a clean run's
+#   (checkpoints bit for bit, reports and logs but their wall-clock fields).
 # Prints one line per job with its kills and what was checked; exits non-zero on the first
 # broken promise. Needs espeak-ng (the corpus) and python3 with numpy (checkpoint compare).
 set -euo pipefail
@@ -39,6 +43,8 @@ if [ -z "$hava" ]; then
 fi
 work="${work:-$(mktemp -d)}"
 mkdir -p "$work"
+# Absolute: the outputs record the paths they were given, and compare.py sets them aside.
+work=$(cd "$work" && pwd)
 echo "soak: work folder $work, $kills kills per training stage" >&2
 
 fail() { echo "soak: FAILED: $*" >&2; exit 1; }
@@ -129,9 +135,14 @@ soak_job() {
       || fail "$name: a kill left a partial output under a final name"
   done
   "$@" >/dev/null 2>"$work/last.err" || fail "$name: rerun after kills: $(tail -1 "$work/last.err")"
-  python3 scripts/soak/compare.py subset "$clean" "$out" --ignore synth.json --ignore features.json >/dev/null \
+  local after
+  after=$(python3 scripts/soak/compare.py subset "$clean" "$out" --ignore synth.json --ignore features.json) \
     || fail "$name: the rerun differs from a clean run"
-  echo "soak: $name: $others kills, every output under its final name whole; the rerun equals a clean run (after the last kill: $hidden)"
+  case "$after" in
+    *" 0 hidden temporaries") ;;
+    *) fail "$name: the rerun left the killed runs' temporaries ($after)" ;;
+  esac
+  echo "soak: $name: $others kills, every output under its final name whole; the rerun equals a clean run and cleared the temporaries (after the last kill: $hidden)"
 }
 
 # animate, with the stage-1 model trained above (no speech model download needed).
@@ -151,4 +162,37 @@ synth=(data synth --template assets/face/canonical_face.obj --rig assets/face/ri
 "$hava" "${synth[@]}" --out "$work/synth-clean" >/dev/null 2>&1 || fail "data synth clean run"
 rm -rf "$work/synth"
 soak_job "hava data synth" "$work/synth-clean" "$work/synth" 2.0 "$hava" "${synth[@]}" --out "$work/synth"
+# experiment synth: killed and resumed until it finishes, against a clean run.
+experiment=(experiment synth --quick --features log-mel --template assets/face/canonical_face.obj
+            --rig assets/face/rig.toml)
+rm -rf "$work/experiment-clean" "$work/experiment"
+start=$(date +%s.%N)
+"$hava" "${experiment[@]}" --out "$work/experiment-clean" >/dev/null 2>"$work/last.err" \
+  || fail "experiment clean run: $(tail -1 "$work/last.err")"
+took=$(awk -v a="$start" -v b="$(date +%s.%N)" 'BEGIN { printf "%.2f", b - a }')
+n=0
+ended=0
+hidden=""
+while [ "$ended" -eq 0 ]; do
+  resume=()
+  [ -d "$work/experiment" ] && resume=(--resume)
+  if [ "$n" -lt "$others" ]; then
+    # Within 60% of a clean run's time: a resumed run skips what is done, and each kill
+    # should land before it ends.
+    kill_after 0.05 "$(awk -v t="$took" 'BEGIN { printf "%.2f", t * 0.6 }')" \
+      "$hava" "${experiment[@]}" --out "$work/experiment" "${resume[@]}"
+    if [ "$ended" -eq 0 ]; then
+      n=$((n + 1))
+      hidden=$(python3 scripts/soak/compare.py complete "$work/experiment") \
+        || fail "experiment synth: a kill left a partial file under a final name"
+    fi
+  else
+    "$hava" "${experiment[@]}" --out "$work/experiment" "${resume[@]}" >/dev/null 2>"$work/last.err" \
+      || fail "experiment synth: final resume: $(tail -1 "$work/last.err")"
+    ended=1
+  fi
+done
+python3 scripts/soak/compare.py experiment "$work/experiment-clean" "$work/experiment" >/dev/null \
+  || fail "experiment synth: the resumed run differs from a clean run after $n kills"
+echo "soak: hava experiment synth --quick: $n kills (run of ${took} s), every file under its final name whole after each; resumed to the clean run's folder (after the last kill: $hidden)"
 echo "soak: passed"

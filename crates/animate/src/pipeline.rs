@@ -146,6 +146,8 @@ impl Staging {
     fn create(options: &AnimateOptions) -> Result<Self> {
         std::fs::create_dir_all(&options.out)
             .map_err(|e| AnimateError::io(&options.out, "cannot create output folder", e))?;
+        // Killed runs' staging folders and temporaries (best effort; a live run's are kept).
+        let _ = hava_io::atomic::sweep_stale_temporaries(&options.out, false);
         let stem = speech_stem(&options.speech);
         let staging = Staging {
             dir: options.out.join(format!(

@@ -85,9 +85,15 @@ fn read_npy(path: &Path) -> Result<NpyPose> {
         path: path.to_path_buf(),
         message,
     };
-    let array = hava_io::NpyArray::read(path).map_err(|e| fail(e.to_string()))?;
+    // hava-io's errors already name the file; the pose error names it once.
+    let unnamed = |e: hava_io::Error| {
+        let text = e.to_string();
+        let prefix = format!("{}: ", path.display());
+        fail(text.strip_prefix(&prefix).unwrap_or(&text).to_string())
+    };
+    let array = hava_io::NpyArray::read(path).map_err(unnamed)?;
     let shape = array.shape().to_vec();
-    let values = array.to_f64_vec().map_err(|e| fail(e.to_string()))?;
+    let values = array.to_f64_vec().map_err(unnamed)?;
     match shape.as_slice() {
         [_, 3] | [_, 1, 3] => Ok(NpyPose::Rows(
             values.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),

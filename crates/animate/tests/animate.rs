@@ -489,6 +489,15 @@ fn bad_inputs_give_one_line_errors_naming_the_file_and_leave_nothing() {
     std::fs::write(dir.join("bad.csv"), "1,2,3\n1,x,3\n").unwrap();
     o.pose = PoseSource::File(dir.join("bad.csv"));
     check(&o, "bad.csv");
+    std::fs::write(dir.join("bad-pose.npy"), b"not an array").unwrap();
+    o.pose = PoseSource::File(dir.join("bad-pose.npy"));
+    check(&o, "bad-pose.npy: pose file: invalid npy file");
+    let text = run(&o, &()).unwrap_err().to_string();
+    assert_eq!(
+        text.matches("bad-pose.npy").count(),
+        1,
+        "named once: {text}"
+    );
     // A checkpoint without PsM weights cannot give pose `auto`.
     let no_psm = dir.join("stage1-only.safetensors");
     make_checkpoint(&no_psm, &fx.template, &tiny_config(), 1, false);

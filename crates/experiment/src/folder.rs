@@ -29,6 +29,9 @@ pub(crate) const CORPUS_FILE: &str = "corpus.json";
 /// Creates `out` (a fresh run: absent or empty) or checks it holds a run with `settings`.
 pub(crate) fn prepare_out(out: &Path, resume: bool, settings: &serde_json::Value) -> Result<()> {
     let settings_path = out.join(SETTINGS_FILE);
+    // A run killed as it began may have left only a temporary of its settings file: once
+    // killed runs' temporaries are gone, such a folder is empty and starts afresh.
+    let _ = hava_io::atomic::sweep_stale_temporaries(out, true);
     if out.exists() {
         let mut entries = std::fs::read_dir(out)
             .map_err(|e| ExperimentError::io(out, "cannot read output folder", e))?;

@@ -63,6 +63,8 @@ pub fn precompute(
     progress: &dyn Progress,
 ) -> Result<PrecomputeSummary> {
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, "cannot create feature folder", e))?;
+    // Killed runs' half-written feature files (best effort; a live run's are kept).
+    let _ = hava_io::atomic::sweep_stale_temporaries(out, true);
     let manifest_path = out.join(MANIFEST_FILE);
     let manifest = FeatureManifest::of(features);
     if manifest_path.is_file() {

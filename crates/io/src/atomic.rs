@@ -117,6 +117,65 @@ impl Drop for AtomicFile {
     }
 }
 
+/// The process that made `name`, when it is one of hava's hidden temporaries: a file being
+/// written (`.NAME.tmp-PID-N`, `.NAME.tmp-PID-N.EXT`, `.NAME.tmp-PID`) or `hava animate`'s
+/// staging folder (`.hava-animate-PID-STEM.partial`).
+pub fn temporary_owner(name: &str) -> Option<u32> {
+    let rest = name.strip_prefix('.')?;
+    let after = if let Some(staging) = rest.strip_prefix("hava-animate-") {
+        name.ends_with(".partial").then_some(staging)?
+    } else {
+        &rest[rest.rfind(".tmp-")? + ".tmp-".len()..]
+    };
+    let digits = after.bytes().take_while(u8::is_ascii_digit).count();
+    let end = after.as_bytes().get(digits);
+    if digits == 0 || !matches!(end, None | Some(b'-') | Some(b'.')) {
+        return None;
+    }
+    after[..digits].parse().ok()
+}
+
+/// Whether process `pid` still runs (as far as this system can tell: where there is no
+/// `/proc`, every process counts as running, so nothing is swept).
+fn process_runs(pid: u32) -> bool {
+    pid == std::process::id()
+        || !Path::new("/proc/self").exists()
+        || Path::new("/proc").join(pid.to_string()).exists()
+}
+
+/// Removes the hidden temporaries in `dir` (and, with `recursive`, its subfolders) that a
+/// killed hava process left: those whose process no longer runs. A running writer's are
+/// kept. Returns how many were removed; a folder that does not exist holds none.
+pub fn sweep_stale_temporaries(dir: &Path, recursive: bool) -> std::io::Result<usize> {
+    let entries = match std::fs::read_dir(dir) {
+        Ok(entries) => entries,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(0),
+        Err(e) => return Err(e),
+    };
+    let mut removed = 0;
+    for entry in entries {
+        let entry = entry?;
+        let name = entry.file_name();
+        let is_dir = entry.file_type()?.is_dir();
+        match temporary_owner(&name.to_string_lossy()) {
+            Some(pid) if !process_runs(pid) => {
+                if is_dir {
+                    std::fs::remove_dir_all(entry.path())?;
+                } else {
+                    std::fs::remove_file(entry.path())?;
+                }
+                removed += 1;
+            }
+            Some(_) => {}
+            None if recursive && is_dir => {
+                removed += sweep_stale_temporaries(&entry.path(), true)?;
+            }
+            None => {}
+        }
+    }
+    Ok(removed)
+}
+
 /// [`write_atomically`] with the error naming the file, for this crate's writers.
 pub(crate) fn write_file(
     path: &Path,
@@ -136,6 +195,76 @@ mod tests {
             .collect();
         v.sort();
         v
+    }
+
+    #[test]
+    fn temporaries_are_known_by_name_with_their_process() {
+        let path = Path::new("/x/out.npy");
+        let made = temp_path_for(path);
+        let name = made.file_name().unwrap().to_string_lossy().into_owned();
+        assert_eq!(temporary_owner(&name), Some(std::process::id()));
+        for (name, owner) in [
+            (".arkit.json.tmp-123-0", Some(123)),
+            (".preview.tmp-77-3.mp4", Some(77)),
+            (".templates.pkl.tmp-9", Some(9)),
+            (".hava-animate-4242-speech.partial", Some(4242)),
+            (".a.tmp-x.tmp-5-1", Some(5)),
+            ("out.npy", None),
+            ("arkit.json.tmp-123-0", None),
+            (".hava-animate-4242-speech", None),
+            (".notes.tmp-", None),
+            (".notes.tmp-12x", None),
+            (".cache", None),
+        ] {
+            assert_eq!(temporary_owner(name), owner, "{name}");
+        }
+    }
+
+    #[test]
+    fn a_sweep_removes_dead_processes_temporaries_and_nothing_else() {
+        let dir = tempfile::tempdir().unwrap();
+        // A process id that is not running: one past the system's largest.
+        let max: u32 = std::fs::read_to_string("/proc/sys/kernel/pid_max")
+            .ok()
+            .and_then(|s| s.trim().parse().ok())
+            .unwrap_or(4_194_304);
+        let dead = max + 1;
+        let live = std::process::id();
+        let sub = dir.path().join("runs");
+        std::fs::create_dir(&sub).unwrap();
+        for (folder, name) in [
+            (dir.path(), format!(".a.npy.tmp-{dead}-0")),
+            (dir.path(), format!(".b.npy.tmp-{live}-0")),
+            (dir.path(), "kept.npy".to_string()),
+            (dir.path(), ".hidden-but-not-ours".to_string()),
+            (sub.as_path(), format!(".c.json.tmp-{dead}")),
+        ] {
+            std::fs::write(folder.join(name), b"x").unwrap();
+        }
+        let staging = dir
+            .path()
+            .join(format!(".hava-animate-{dead}-speech.partial"));
+        std::fs::create_dir(&staging).unwrap();
+        std::fs::write(staging.join("frame.obj"), b"x").unwrap();
+
+        assert_eq!(sweep_stale_temporaries(dir.path(), false).unwrap(), 2);
+        let mut left = names(dir.path());
+        left.sort();
+        let mut want = vec![
+            format!(".b.npy.tmp-{live}-0"),
+            ".hidden-but-not-ours".to_string(),
+            "kept.npy".to_string(),
+            "runs".to_string(),
+        ];
+        want.sort();
+        assert_eq!(left, want);
+        assert_eq!(names(&sub).len(), 1, "not recursive");
+        assert_eq!(sweep_stale_temporaries(dir.path(), true).unwrap(), 1);
+        assert!(names(&sub).is_empty());
+        assert_eq!(
+            sweep_stale_temporaries(&dir.path().join("absent"), true).unwrap(),
+            0
+        );
     }
 
     #[test]

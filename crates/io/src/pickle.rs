@@ -21,6 +21,9 @@ use crate::pickle_opcodes::*;
 
 /// Deepest nesting of containers accepted (guards the recursion that builds values).
 const MAX_DEPTH: usize = 512;
+/// Parts of dict keys (see `Machine::key_parts_left`) per byte of the file, beyond a fixed
+/// allowance: an honest key's every part is at least one opcode.
+const KEY_PARTS_PER_FILE_BYTE: usize = 4;
 
 /// Bytes of built values allowed per byte of the file (see [`from_bytes`]).
 const VALUE_BYTES_PER_FILE_BYTE: usize = 64;
@@ -199,6 +202,10 @@ pub fn from_bytes(bytes: &[u8], origin: &Path) -> Result<PyValue> {
         stack: Vec::new(),
         marks: Vec::new(),
         memo: HashMap::new(),
+        key_parts_left: bytes
+            .len()
+            .saturating_mul(KEY_PARTS_PER_FILE_BYTE)
+            .saturating_add(1 << 16),
     };
     let root = machine.run()?;
     let refs = machine.reference_counts(root);
@@ -312,6 +319,10 @@ struct Machine<'a> {
     /// Stack lengths at each MARK.
     marks: Vec<usize>,
     memo: HashMap<u64, Id>,
+    /// Dict keys are compared by value, so a tuple key is expanded into a [`Key`]; a key
+    /// made of shared references (a tuple of a tuple of ... the same tuple, 2^depth parts
+    /// from a few bytes) must not expand without limit. Counts down the parts of all keys.
+    key_parts_left: usize,
 }
 
 impl<'a> Machine<'a> {
@@ -921,10 +932,14 @@ impl<'a> Machine<'a> {
         }
     }
 
-    fn key(&self, id: Id, depth: usize) -> Result<Key> {
+    fn key(&mut self, id: Id, depth: usize) -> Result<Key> {
         if depth > MAX_DEPTH {
             return Err(self.error("dict key nested too deeply"));
         }
+        self.key_parts_left = self
+            .key_parts_left
+            .checked_sub(1)
+            .ok_or_else(|| self.error("dict keys expand to far more parts than the file holds"))?;
         Ok(match &self.objects[id] {
             Obj::None => Key::None,
             Obj::Bool(b) => Key::Int(*b as i64),
@@ -935,12 +950,15 @@ impl<'a> Machine<'a> {
             Obj::Utf8(b) => Key::Str(self.utf8(b)?.to_string()),
             Obj::Py2Str(b) => Key::Str(latin1(b)),
             Obj::Bytes(b) => Key::Bytes(b.clone()),
-            Obj::Tuple(items) => Key::Tuple(
-                items
-                    .iter()
-                    .map(|&i| self.key(i, depth + 1))
-                    .collect::<Result<_>>()?,
-            ),
+            Obj::Tuple(items) => {
+                let items = items.clone();
+                Key::Tuple(
+                    items
+                        .into_iter()
+                        .map(|i| self.key(i, depth + 1))
+                        .collect::<Result<_>>()?,
+                )
+            }
             other => {
                 return Err(self.error(format!("unsupported dict key type {}", obj_kind(other))));
             }

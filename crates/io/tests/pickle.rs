@@ -254,3 +254,31 @@ fn reads_real_flame_masks() {
     lips.dedup();
     assert_eq!(lips.len(), 250, "lips has 250 unique vertices");
 }
+
+/// Dict keys are compared by value, so a tuple key is expanded: one built from shared
+/// references (TUPLE2 of a DUP of the last tuple, 40 times: 2^40 parts from 90 bytes) is
+/// refused at once rather than expanded until memory runs out (a fuzzing finding).
+#[test]
+fn a_dict_key_of_shared_tuples_is_refused_not_expanded() {
+    let mut bytes = b"\x80\x02}(K\x01K\x02\x86".to_vec();
+    for _ in 0..40 {
+        bytes.extend_from_slice(b"2\x86");
+    }
+    bytes.extend_from_slice(b"K\x00u.");
+    let started = std::time::Instant::now();
+    let e = pickle::from_bytes(&bytes, Path::new("keys.pkl"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("keys.pkl") && e.contains("dict keys expand"),
+        "{e}"
+    );
+    assert!(started.elapsed().as_secs() < 5);
+    // The same key without sharing (a depth-3 tuple written out) loads.
+    let honest = b"\x80\x02}(K\x01K\x02\x86K\x03K\x04\x86\x86K\x00u.";
+    let value = pickle::from_bytes(honest, Path::new("keys.pkl")).unwrap();
+    assert!(
+        matches!(value, PyValue::Dict(ref d) if d.len() == 1),
+        "{value:?}"
+    );
+}

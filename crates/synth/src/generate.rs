@@ -530,8 +530,26 @@ pub fn generate(options: &SynthOptions, progress: &dyn Progress) -> Result<Synth
     generate_plan(options, &plan, progress)
 }
 
+/// Removes an earlier corpus's `templates.pkl` and `synth.json` before anything new is
+/// written. They are written last, so while they are absent the folder is not a dataset:
+/// a run that fails or is killed half-way through an earlier corpus's folder leaves one that
+/// no loader takes for whole, never old and new sequences under the old templates.
+fn unmark_finished(out: &Path) -> Result<()> {
+    for name in ["templates.pkl", "synth.json"] {
+        let path = out.join(name);
+        match std::fs::remove_file(&path) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(SynthError::io(&path, e)),
+        }
+    }
+    Ok(())
+}
+
 /// The corpus's folders (`arkit_npy/` with a blendshape head).
 fn create_folders(out: &Path, arkit: bool) -> Result<()> {
+    // Killed runs' half-written files (best effort; a live run's are kept).
+    let _ = hava_io::atomic::sweep_stale_temporaries(out, true);
     let folders: &[&str] = if arkit {
         &["wav", "vertices_npy", "poses_npy", "phonemes", "arkit_npy"]
     } else {
@@ -677,6 +695,7 @@ pub fn generate_plan(
         None => None,
     };
     let out = &options.out_dir;
+    unmark_finished(out)?;
     create_folders(out, ict.is_some())?;
     let total: usize = plan.iter().map(|s| s.sentences.len()).sum();
     let mut done = 0usize;

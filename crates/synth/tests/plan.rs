@@ -188,3 +188,52 @@ fn a_written_plan_has_the_names_texts_and_shapes_asked_for() {
         "a new identity must change the head: {max_mm} mm"
     );
 }
+
+/// A run into an earlier corpus's folder that fails half-way leaves a folder no loader takes
+/// for a whole dataset: the earlier `templates.pkl` and `synth.json` are gone (they are
+/// written last), so old and new sequences are never read together under old templates.
+#[test]
+fn a_run_that_fails_over_an_earlier_corpus_leaves_no_dataset_that_looks_whole() {
+    if !espeak_ok() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("corpus");
+    let o = options(&out);
+    let voice = hava_synth::subject_voice("en-us", 0, 0);
+    let plan = vec![
+        SubjectPlan {
+            name: "First".into(),
+            voice: voice.clone(),
+            identity_index: 0,
+            sentences: vec!["Bob ate a big plum.".into()],
+        },
+        SubjectPlan {
+            name: "Second".into(),
+            voice,
+            identity_index: 1,
+            sentences: vec!["We saw two owls.".into()],
+        },
+    ];
+    let progress = hava_progress::Recorder::new();
+    generate_plan(&o, &plan, &progress).unwrap();
+    assert!(out.join("templates.pkl").is_file() && out.join("synth.json").is_file());
+
+    // The second subject's audio cannot be written (a folder holds its name).
+    let blocked = out.join("wav/Second_sentence01.wav");
+    std::fs::remove_file(&blocked).unwrap();
+    std::fs::create_dir(&blocked).unwrap();
+    let e = generate_plan(&o, &plan, &progress).unwrap_err().to_string();
+    assert!(e.contains("Second_sentence01.wav"), "{e}");
+    assert!(!e.contains('\n'), "{e}");
+    assert!(
+        out.join("wav/First_sentence01.wav").is_file(),
+        "the first sequence was rewritten"
+    );
+    for marker in ["templates.pkl", "synth.json"] {
+        assert!(
+            !out.join(marker).exists(),
+            "{marker} of the earlier corpus survived a failed run"
+        );
+    }
+}

@@ -276,6 +276,10 @@ impl Loop<'_> {
     /// Runs (or resumes) the loop to the end or to `stop_after`.
     pub fn run<T: Task>(self, task: &mut T, progress: &dyn Progress) -> Result<RunSummary> {
         let files = RunFiles::in_folder(&self.options.out);
+        // A killed run's half-written checkpoints and logs (hidden, never under a final
+        // name) are of no use to anyone; a live writer's are kept. Best effort: a folder
+        // that cannot be read fails just below with a clearer error.
+        let _ = hava_io::atomic::sweep_stale_temporaries(&self.options.out, false);
         let mut adam = Adam::new(&self.varmap, AdamParams::with_lr(self.lr))?;
         let baseline = task.baseline()?;
         let (pos, log) = if self.options.resume {

@@ -18,7 +18,7 @@
                                     bit for bit; JSON, JSONL, CSV, TOML and text equal once the
                                     folders' own paths, the wall-clock fields (seconds,
                                     frames_per_second, timings, command_line) and the training
-                                    logs' resume records are set aside;
+                                    logs' resume records (and their line count) are set aside;
                                     PNGs byte-equal; the Markdown reports are renderings of
                                     the JSON ones and are only required to exist
 """
@@ -79,39 +79,53 @@ def whole(paths):
     return 0
 
 
+class Walk:
+    """The files under a folder that users see (hidden names aside: those are a writer's
+    temporaries), counting the hidden ones passed over."""
+
+    def __init__(self, folder):
+        self.folder = folder
+        self.hidden = 0
+
+    def __iter__(self):
+        for root, dirs, files in os.walk(self.folder):
+            kept = [d for d in dirs if not d.startswith(".")]
+            self.hidden += len(dirs) - len(kept)
+            dirs[:] = kept
+            for name in files:
+                if name.startswith("."):
+                    self.hidden += 1
+                else:
+                    yield name, os.path.join(root, name)
+
+
 def subset(clean, out, ignore):
-    hidden = 0
     if not os.path.exists(out):
         print("0 files, 0 hidden temporaries")
         return 0
     checked = 0
-    for root, dirs, files in os.walk(out):
-        kept = [d for d in dirs if not d.startswith(".")]
-        hidden += len(dirs) - len(kept)
-        dirs[:] = kept
-        for name in files:
-            if name.startswith("."):
-                hidden += 1
-                continue
-            if name in ignore:
-                continue
-            path = os.path.join(root, name)
-            twin = os.path.join(clean, os.path.relpath(path, out))
-            if not os.path.isfile(twin):
-                print(f"{path}: no such file in the clean run", file=sys.stderr)
+    walk = Walk(out)
+    for name, path in walk:
+        if name in ignore:
+            continue
+        twin = os.path.join(clean, os.path.relpath(path, out))
+        if not os.path.isfile(twin):
+            print(f"{path}: no such file in the clean run", file=sys.stderr)
+            return 1
+        with open(path, "rb") as f, open(twin, "rb") as g:
+            if f.read() != g.read():
+                print(f"{path}: differs from the clean run's (partial?)", file=sys.stderr)
                 return 1
-            with open(path, "rb") as f, open(twin, "rb") as g:
-                if f.read() != g.read():
-                    print(f"{path}: differs from the clean run's (partial?)", file=sys.stderr)
-                    return 1
-            checked += 1
-    print(f"{checked} files, {hidden} hidden temporaries")
+        checked += 1
+    print(f"{checked} files, {walk.hidden} hidden temporaries")
     return 0
 
 
 WALL_CLOCK = {
     "seconds", "total_seconds", "elapsed_seconds", "generation_seconds", "speech_seconds",
     "frames_per_second", "time_s", "frames_per_s", "elapsed_s", "timings", "command_line",
+    # The training log's own length, which counts its resume records.
+    "metrics_lines",
 }
 
 
@@ -150,73 +164,63 @@ def comparable_meta(meta, folder):
 
 def experiment(clean, out):
     checked = 0
-    for root, dirs, files in os.walk(clean):
-        dirs[:] = [d for d in dirs if not d.startswith(".")]
-        for name in files:
-            if name.startswith("."):
-                continue
-            a = os.path.join(root, name)
-            b = os.path.join(out, os.path.relpath(a, clean))
-            if not os.path.isfile(b):
-                print(f"{b}: missing (the clean run has it)", file=sys.stderr)
-                return 1
-            if name.endswith(".md"):
-                same = True
-            elif name.endswith(".safetensors"):
-                meta_a, tensors_a = read_safetensors(a)
-                meta_b, tensors_b = read_safetensors(b)
-                same = tensors_a == tensors_b
-                if same:
-                    same = comparable_meta(meta_a, clean) == comparable_meta(meta_b, out)
-            elif name.endswith((".json", ".jsonl", ".csv", ".toml", ".txt")):
-                same = comparable_text(a, clean) == comparable_text(b, out)
-            else:
-                with open(a, "rb") as f, open(b, "rb") as g:
-                    same = f.read() == g.read()
-            if not same:
-                print(f"{b}: differs from the clean run's {a}", file=sys.stderr)
-                return 1
-            checked += 1
+    for name, a in Walk(clean):
+        b = os.path.join(out, os.path.relpath(a, clean))
+        if not os.path.isfile(b):
+            print(f"{b}: missing (the clean run has it)", file=sys.stderr)
+            return 1
+        if name.endswith(".md"):
+            same = True
+        elif name.endswith(".safetensors"):
+            meta_a, tensors_a = read_safetensors(a)
+            meta_b, tensors_b = read_safetensors(b)
+            same = tensors_a == tensors_b and comparable_meta(meta_a, clean) == comparable_meta(meta_b, out)
+        elif name.endswith((".json", ".jsonl", ".csv", ".toml", ".txt")):
+            same = comparable_text(a, clean) == comparable_text(b, out)
+        else:
+            with open(a, "rb") as f, open(b, "rb") as g:
+                same = f.read() == g.read()
+        if not same:
+            print(f"{b}: differs from the clean run's {a}", file=sys.stderr)
+            return 1
+        checked += 1
     print(f"{checked} files equal")
     return 0
 
 
-def complete(folder):
-    hidden = 0
-    checked = 0
-    for root, dirs, files in os.walk(folder):
-        kept = [d for d in dirs if not d.startswith(".")]
-        hidden += len(dirs) - len(kept)
-        dirs[:] = kept
-        for name in files:
-            if name.startswith("."):
-                hidden += 1
-                continue
-            path = os.path.join(root, name)
-            try:
-                if name.endswith(".safetensors"):
-                    read_safetensors(path)
-                elif name.endswith(".json"):
-                    with open(path, encoding="utf-8") as f:
-                        json.load(f)
-                elif name.endswith(".jsonl"):
-                    with open(path, encoding="utf-8") as f:
-                        for line in f:
-                            json.loads(line)
-                elif name.endswith(".npy"):
-                    import numpy as np
+def whole_file(name, path):
+    """Raises unless the file is whole as far as its format tells."""
+    if name.endswith(".safetensors"):
+        read_safetensors(path)
+    elif name.endswith(".json"):
+        with open(path, encoding="utf-8") as f:
+            json.load(f)
+    elif name.endswith(".jsonl"):
+        with open(path, encoding="utf-8") as f:
+            for line in f:
+                json.loads(line)
+    elif name.endswith(".npy"):
+        import numpy as np
 
-                    np.load(path)
-                elif name.endswith(".png"):
-                    with open(path, "rb") as f:
-                        data = f.read()
-                    if not (data.startswith(b"\x89PNG") and data[-12:-8] == b"\0\0\0\0" and data[-8:-4] == b"IEND"):
-                        raise ValueError("no IEND chunk at the end")
-            except (ValueError, KeyError, OSError, EOFError) as e:
-                print(f"{path}: incomplete: {e}", file=sys.stderr)
-                return 1
-            checked += 1
-    print(f"{checked} files, {hidden} hidden temporaries")
+        np.load(path)
+    elif name.endswith(".png"):
+        with open(path, "rb") as f:
+            data = f.read()
+        if not (data.startswith(b"\x89PNG") and data[-12:-8] == b"\0\0\0\0" and data[-8:-4] == b"IEND"):
+            raise ValueError("no IEND chunk at the end")
+
+
+def complete(folder):
+    checked = 0
+    walk = Walk(folder)
+    for name, path in walk:
+        try:
+            whole_file(name, path)
+        except (ValueError, KeyError, OSError, EOFError) as e:
+            print(f"{path}: incomplete: {e}", file=sys.stderr)
+            return 1
+        checked += 1
+    print(f"{checked} files, {walk.hidden} hidden temporaries")
     return 0
 
 

@@ -82,7 +82,9 @@ config="$repo/scripts/soak/tiny.toml"
 # --- training: straight vs killed-and-resumed ---------------------------------------
 # Epochs so that an uninterrupted run takes tens of seconds: kills every 0.05-2 s then
 # land in start-up, steps, epoch ends and state writes (every 3 steps) alike.
-declare -A epochs=([stage1]=30 [stage2]=100)
+# Stage 2 is quicker per epoch: 100 epochs keep CI's short soak (4 kills) short, 300 leave
+# room for 20 kills and more before a resumed run finishes on its own.
+declare -A epochs=([stage1]=30 [stage2]=$((kills >= 10 ? 300 : 100)))
 for stage in stage1 stage2; do
   args=(train "$stage" --data "$data" --config "$config" --topology assets/face/canonical_face.obj
         --seed 7 --epochs "${epochs[$stage]}" --save-every 3)

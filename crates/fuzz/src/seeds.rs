@@ -330,9 +330,9 @@ fn video_frames() -> Result<Vec<Seed>, String> {
     Ok(seeds)
 }
 
-/// ffprobe's answers (`-show_streams -show_format -of json`, as hava_track::video::probe
-/// asks) for short clips ffmpeg makes from its test sources: a video with sound, one
-/// without, a still image, sound alone. Nothing when ffmpeg or ffprobe is missing (said).
+/// ffprobe's answers (to `hava_track::video::PROBE_ARGS`, as `probe` asks) for short clips
+/// ffmpeg makes from its test sources: a video with sound, one without, a still image,
+/// sound alone. Nothing when ffmpeg or ffprobe is missing (said).
 fn video_probes() -> Vec<Seed> {
     let clips: [(&str, &[&str]); 4] = [
         (
@@ -392,14 +392,7 @@ fn video_probes() -> Vec<Seed> {
         let answer = made
             .then(|| {
                 std::process::Command::new("ffprobe")
-                    .args([
-                        "-v",
-                        "error",
-                        "-show_streams",
-                        "-show_format",
-                        "-of",
-                        "json",
-                    ])
+                    .args(hava_track::video::PROBE_ARGS)
                     .arg(&clip)
                     .output()
                     .ok()

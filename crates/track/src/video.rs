@@ -80,16 +80,19 @@ pub struct VideoInfo {
     pub estimated_frames: Option<u64>,
 }
 
+/// What ffprobe is asked: every stream and the container, as JSON ([`parse_probe`] reads it).
+pub const PROBE_ARGS: [&str; 6] = [
+    "-v",
+    "error",
+    "-show_streams",
+    "-show_format",
+    "-of",
+    "json",
+];
+
 fn run_probe(path: &Path, ffprobe: &Path) -> Result<Vec<u8>> {
     let out = Command::new(ffprobe)
-        .args([
-            "-v",
-            "error",
-            "-show_streams",
-            "-show_format",
-            "-of",
-            "json",
-        ])
+        .args(PROBE_ARGS)
         .arg(path)
         .output()
         .map_err(|e| {

@@ -24,6 +24,8 @@ const MAX_DEPTH: usize = 512;
 /// Parts of dict keys (see `Machine::key_parts_left`) per byte of the file, beyond a fixed
 /// allowance: an honest key's every part is at least one opcode.
 const KEY_PARTS_PER_FILE_BYTE: usize = 4;
+/// Key parts any file may have beyond those (a part takes ~64 bytes as a `Key`: 1 MiB).
+const KEY_PARTS_ALLOWANCE: usize = 1 << 14;
 
 /// Bytes of built values allowed per byte of the file (see [`from_bytes`]).
 const VALUE_BYTES_PER_FILE_BYTE: usize = 64;
@@ -205,7 +207,7 @@ pub fn from_bytes(bytes: &[u8], origin: &Path) -> Result<PyValue> {
         key_parts_left: bytes
             .len()
             .saturating_mul(KEY_PARTS_PER_FILE_BYTE)
-            .saturating_add(1 << 16),
+            .saturating_add(KEY_PARTS_ALLOWANCE),
     };
     let root = machine.run()?;
     let refs = machine.reference_counts(root);

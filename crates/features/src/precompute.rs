@@ -64,7 +64,7 @@ pub fn precompute(
 ) -> Result<PrecomputeSummary> {
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, "cannot create feature folder", e))?;
     // Killed runs' half-written feature files (best effort; a live run's are kept).
-    let _ = hava_io::atomic::sweep_stale_temporaries(out, true);
+    let _ = hava_io::atomic::sweep_stale_temporaries(out, false);
     let manifest_path = out.join(MANIFEST_FILE);
     let manifest = FeatureManifest::of(features);
     if manifest_path.is_file() {

@@ -145,7 +145,9 @@ fn process_runs(pid: u32) -> bool {
 
 /// Removes the hidden temporaries in `dir` (and, with `recursive`, its subfolders) that a
 /// killed hava process left: those whose process no longer runs. A running writer's are
-/// kept. Returns how many were removed; a folder that does not exist holds none.
+/// kept. Returns how many were removed; a folder that does not exist holds none. Processes
+/// this system cannot see (another machine on a network folder, another PID namespace) count
+/// as gone: a writer there would lose its temporary and fail to rename it, never mix files.
 pub fn sweep_stale_temporaries(dir: &Path, recursive: bool) -> std::io::Result<usize> {
     let entries = match std::fs::read_dir(dir) {
         Ok(entries) => entries,

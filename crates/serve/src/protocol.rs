@@ -4,6 +4,7 @@
 //! rules are tested without a server or a model.
 
 use hava_arkit::{ARKIT_COUNT, ARKIT_NAMES};
+use hava_io::one_line;
 use serde::{Deserialize, Serialize};
 
 /// The most bytes of one client message (a PCM chunk, the header).
@@ -100,7 +101,8 @@ pub fn parse_header(text: &str) -> Result<Header, String> {
         ));
     }
     let raw: RawHeader =
-        serde_json::from_str(text).map_err(|e| format!("malformed header: {e}"))?;
+        // serde quotes the client's own text (an unknown key), control characters and all.
+        serde_json::from_str(text).map_err(|e| format!("malformed header: {}", one_line(&e.to_string())))?;
     if raw.kind != "start" {
         return Err(format!(
             "the first message must be {{\"type\": \"start\", ...}}, not type {:?}",
@@ -151,7 +153,8 @@ pub fn parse_end(text: &str) -> Result<(), String> {
             other.kind
         )),
         Err(e) => Err(format!(
-            "after the header only binary audio and {{\"type\": \"end\"}} may be sent: {e}"
+            "after the header only binary audio and {{\"type\": \"end\"}} may be sent: {}",
+            one_line(&e.to_string())
         )),
     }
 }
@@ -372,11 +375,15 @@ mod tests {
                 r#"{"type":"start","sample_rate":16000,"encoding":"xml"}"#,
                 "xml",
             ),
+            // A key with an escaped newline (a fuzzing finding): quoted, still one line.
+            (r#"{"ty\npe":"start"}"#, "ty\\npe"),
         ];
         for (text, want) in cases {
             let e = parse_header(text).unwrap_err();
-            assert!(e.contains(want), "{text}: {e}");
+            assert!(e.contains(want) && !e.contains('\n'), "{text}: {e}");
         }
+        let e = parse_end(r#"{"en\nd":1}"#).unwrap_err();
+        assert!(!e.contains('\n'), "{e}");
         let long = format!(
             r#"{{"type":"start","sample_rate":16000,"pad":"{}"}}"#,
             "x".repeat(MAX_HEADER_BYTES)

@@ -126,7 +126,7 @@ pub fn probe(path: &Path, ffprobe: &Path) -> Result<VideoInfo> {
     parse_probe(path, &run_probe(path, ffprobe)?)
 }
 
-/// What ffprobe's JSON answer (`-show_streams -show_format -of json`) says of `path`: its
+/// What ffprobe's JSON answer (to [`PROBE_ARGS`]) says of `path`: its
 /// numbers come from the file's headers, so they are checked as a stranger's input.
 pub fn parse_probe(path: &Path, answer: &[u8]) -> Result<VideoInfo> {
     let info: serde_json::Value = serde_json::from_slice(answer).map_err(|e| {

@@ -195,9 +195,19 @@ pub fn load(path: impl AsRef<Path>) -> Result<Audio> {
 /// Decodes a file, downmixes it to mono and, if `target_rate` is given and differs from the
 /// file's rate, resamples it (see [`crate::resample`]).
 pub fn load_mono(path: impl AsRef<Path>, target_rate: Option<u32>) -> Result<Audio> {
+    let path = path.as_ref();
     let audio = load(path)?.into_mono();
     match target_rate {
         Some(rate) if rate != audio.sample_rate => {
+            let from = audio.sample_rate;
+            if crate::resample::filter_frames(from, rate) > crate::resample::MAX_FILTER_FRAMES {
+                return Err(Error::UnsupportedRate {
+                    path: path.to_path_buf(),
+                    from,
+                    to: rate,
+                    ratio: crate::resample::reduced_ratio(from, rate),
+                });
+            }
             let samples = crate::resample::resample(&audio.samples, audio.sample_rate, rate)?;
             Ok(Audio {
                 samples,

@@ -27,6 +27,20 @@ pub enum Error {
     /// The stream is malformed or ends before the data its header announces.
     #[error("{}: corrupt or truncated audio: {reason}", path.display())]
     Corrupt { path: PathBuf, reason: String },
+    /// The file's sample rate is so awkward a ratio to the rate asked for that an exact
+    /// resampling filter would be far larger than the audio (found by fuzzing: a 63-byte
+    /// WAV at 136,447 Hz made the resampler to 16 kHz hold 46 MB).
+    #[error(
+        "{}: sample rate {from} Hz cannot be resampled to {to} Hz exactly with a filter of at most {} frames (their ratio reduces to {ratio}); convert the file to a common rate first (e.g. ffmpeg -i IN -ar {to} OUT.wav)",
+        path.display(),
+        crate::resample::MAX_FILTER_FRAMES
+    )]
+    UnsupportedRate {
+        path: PathBuf,
+        from: u32,
+        to: u32,
+        ratio: String,
+    },
     /// The file decodes to zero samples.
     #[error("{}: contains no audio samples (zero-length audio)", path.display())]
     NoSamples { path: PathBuf },

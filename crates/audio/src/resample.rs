@@ -27,6 +27,34 @@ use crate::{Error, Result};
 /// against soxr on speech at 16, 22.05, 24, 44.1 and 48 kHz).
 const TARGET_LOW_RATE_BLOCK: usize = 320;
 
+/// The largest resampling filter built (its FFT blocks' frames in and out). Every common
+/// rate's ratio to 16 kHz (8 to 768 kHz, 11.025 kHz's family, NTSC's 47.952 kHz) needs at
+/// most 15,680 (768 kHz); a coprime rate such as 136,447 Hz would need 305k (46 MB).
+pub const MAX_FILTER_FRAMES: usize = 1 << 16;
+
+/// The frames of the FFT blocks (in plus out) of the filter `from` -> `to` (see
+/// [`MAX_FILTER_FRAMES`]).
+pub fn filter_frames(from: u32, to: u32) -> usize {
+    let (min_in, min_out, blocks) = fft_blocks(from, to);
+    blocks * (min_in + min_out)
+}
+
+/// The ratio `from : to` in lowest terms, and the even count of its blocks the filter uses.
+fn fft_blocks(from: u32, to: u32) -> (usize, usize, usize) {
+    let common = gcd(from as usize, to as usize);
+    let (min_in, min_out) = (from as usize / common, to as usize / common);
+    // An even block count makes both FFT sizes even, which removes rubato's fractional delay
+    // (see the module docs).
+    let blocks = 2 * TARGET_LOW_RATE_BLOCK.div_ceil(2 * min_in.min(min_out));
+    (min_in, min_out, blocks)
+}
+
+/// The ratio `from : to` in lowest terms, as text.
+pub fn reduced_ratio(from: u32, to: u32) -> String {
+    let (min_in, min_out, _) = fft_blocks(from, to);
+    format!("{min_in}:{min_out}")
+}
+
 /// Number of output frames for `input_frames` frames resampled `from` -> `to`: soxr's
 /// `round(n * to / from)`, halves rounded up.
 pub fn output_len(input_frames: usize, from: u32, to: u32) -> usize {
@@ -84,11 +112,13 @@ pub fn resample_interleaved(
 
 /// The resampler both the whole-clip and the streaming paths use.
 fn fft_resampler(from: u32, to: u32, channels: usize) -> Result<Fft<f64>> {
-    let common = gcd(from as usize, to as usize);
-    let (min_in, min_out) = (from as usize / common, to as usize / common);
-    // An even block count makes both FFT sizes even, which removes rubato's fractional delay
-    // (see the module docs).
-    let blocks = 2 * TARGET_LOW_RATE_BLOCK.div_ceil(2 * min_in.min(min_out));
+    let (min_in, min_out, blocks) = fft_blocks(from, to);
+    if blocks * (min_in + min_out) > MAX_FILTER_FRAMES {
+        return Err(Error::InvalidArgument(format!(
+            "{from} Hz -> {to} Hz: the ratio {min_in}:{min_out} needs a resampling filter of {} frames, more than {MAX_FILTER_FRAMES}",
+            blocks * (min_in + min_out)
+        )));
+    }
     Fft::<f64>::new_custom(
         from as usize,
         to as usize,
@@ -217,6 +247,26 @@ fn gcd(mut a: usize, mut b: usize) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_common_rate_fits_the_filter_limit_and_a_coprime_one_does_not() {
+        let common = [
+            8000, 11025, 12000, 22050, 24000, 32000, 37800, 44056, 44100, 47952, 48000, 50000,
+            64000, 88200, 96000, 176400, 192000, 352800, 384000, 705600, 768000,
+        ];
+        let largest = common
+            .iter()
+            .map(|&r| filter_frames(r, 16_000))
+            .max()
+            .unwrap();
+        assert!(largest <= 16_000, "{largest}");
+        assert!(filter_frames(136_447, 16_000) > MAX_FILTER_FRAMES);
+        assert_eq!(reduced_ratio(44_100, 16_000), "441:160");
+        let e = resample(&[0.0; 64], 136_447, 16_000)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("136447 Hz") && e.contains("136447:16000"), "{e}");
+    }
 
     #[test]
     fn output_len_rounds_like_soxr() {

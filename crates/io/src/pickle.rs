@@ -23,9 +23,13 @@ use crate::pickle_opcodes::*;
 const MAX_DEPTH: usize = 512;
 /// Parts of dict keys (see `Machine::key_parts_left`) per byte of the file, beyond a fixed
 /// allowance: an honest key's every part is at least one opcode.
-const KEY_PARTS_PER_FILE_BYTE: usize = 4;
+const KEY_PARTS_PER_FILE_BYTE: usize = 1;
 /// Key parts any file may have beyond those (a part takes ~64 bytes as a `Key`: 1 MiB).
 const KEY_PARTS_ALLOWANCE: usize = 1 << 14;
+/// Bytes of built values any file may have beyond `VALUE_BYTES_PER_FILE_BYTE` per byte.
+/// With the keys' allowance and the object graph this keeps a file's peak under 4 MiB plus
+/// a multiple of its size (a 48-byte tree of shared tuples held 4.26 MB with 4 MiB here).
+const VALUE_ALLOWANCE: usize = 2 << 20;
 
 /// Bytes of built values allowed per byte of the file (see [`from_bytes`]).
 const VALUE_BYTES_PER_FILE_BYTE: usize = 64;
@@ -218,7 +222,7 @@ pub fn from_bytes(bytes: &[u8], origin: &Path) -> Result<PyValue> {
     let mut budget = bytes
         .len()
         .saturating_mul(VALUE_BYTES_PER_FILE_BYTE)
-        .saturating_add(4 << 20);
+        .saturating_add(VALUE_ALLOWANCE);
     machine.value(root, 0, &mut budget, &refs)
 }
 

@@ -3,14 +3,19 @@
 use std::fmt::Display;
 use std::path::Path;
 
-/// A reader's error: one line, naming the file it read (`origin`'s file name).
-pub fn clean_error(err: &dyn Display, origin: &Path) {
-    let message = err.to_string();
+/// An error message that is not empty and is one line.
+pub fn one_line_error(message: &str) {
     assert!(!message.trim().is_empty(), "an empty error message");
     assert!(
         !message.contains('\n'),
         "the error is not one line: {message:?}"
     );
+}
+
+/// A reader's error: one line, naming the file it read (`origin`'s file name).
+pub fn clean_error(err: &dyn Display, origin: &Path) {
+    let message = err.to_string();
+    one_line_error(&message);
     let name = origin
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())

@@ -14,7 +14,7 @@ use hava_pose::EulerConvention;
 
 use crate::input::{as_file, selector};
 use crate::memory::MemoryBound;
-use crate::properties::{all_finite, checked, clean_error};
+use crate::properties::{all_finite, checked, clean_error, one_line_error};
 use crate::{Target, structured};
 
 /// Parsers that keep what they read: a few copies of the input at most, plus the error text.
@@ -527,7 +527,6 @@ fn serve_messages(data: &[u8]) {
     let Some((kind, bytes)) = selector(data, &[0u8, 1, 2, 3, 4]) else {
         return;
     };
-    let one_line = |e: &str| assert!(!e.contains('\n') && !e.is_empty(), "error {e:?}");
     match kind {
         0 | 1 => {
             let Ok(text) = std::str::from_utf8(bytes) else {
@@ -540,10 +539,10 @@ fn serve_messages(data: &[u8]) {
                         assert!(header.fps.is_none_or(|f| f.is_finite() && f > 0.0));
                         assert!(header.arkit || header.pose || header.vertices);
                     }
-                    Err(e) => one_line(&e),
+                    Err(e) => one_line_error(&e),
                 }
             } else if let Err(e) = protocol::parse_end(text) {
-                one_line(&e);
+                one_line_error(&e);
             }
         }
         2 | 3 => {
@@ -558,7 +557,7 @@ fn serve_messages(data: &[u8]) {
                     protocol::decode_samples(bytes, format, &mut out);
                     assert_eq!(out.len(), samples);
                 }
-                Err(e) => one_line(&e),
+                Err(e) => one_line_error(&e),
             }
         }
         _ => {
@@ -646,13 +645,8 @@ fn video_frames(data: &[u8]) {
                 );
             }
             Ok(None) => {}
-            Err(e) => {
-                let message = e.to_string();
-                assert!(
-                    !message.trim().is_empty() && !message.contains('\n'),
-                    "tracker error {message:?}"
-                );
-            }
+            // The tracker reads no file: its errors name none.
+            Err(e) => one_line_error(&e.to_string()),
         }
     }
 }

@@ -24,12 +24,7 @@ impl RgbaImage {
     /// An image filled with `fill`. Error when a side is 0 or above [`MAX_IMAGE_SIDE`].
     pub fn new(width: u32, height: u32, fill: [u8; 4]) -> Result<Self> {
         check_size(width, height)?;
-        let data = fill
-            .iter()
-            .copied()
-            .cycle()
-            .take(width as usize * height as usize * 4)
-            .collect();
+        let data = fill.repeat(width as usize * height as usize);
         Ok(Self {
             width,
             height,

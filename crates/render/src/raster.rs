@@ -8,8 +8,10 @@
 //!
 //! The camera is framed once from the template's bounding box ([`Camera::framing`]) and
 //! then stays put, so head motion shows as motion. Work is split into horizontal bands of
-//! output rows rendered in parallel; every pixel is decided by one band in triangle order,
-//! so the output is the same bytes whatever the thread count.
+//! output rows rendered in parallel; every sample goes to the nearest triangle, ties to the
+//! earlier face, so the output is the same bytes whatever the thread count and whatever
+//! order the triangles are drawn in. That freedom lets each band draw its front faces
+//! first and then skip the back faces hidden behind them (most of a head's back half).
 
 use hava_mesh::{BoundingBox, Mesh, geometry::vertex_normals};
 use rayon::prelude::*;
@@ -317,10 +319,36 @@ struct ScreenTriangle {
     /// 1 / depth as a plane over sample positions: `[d/dx, d/dy, value at the sample
     /// (cols.0, rows.0)]`.
     inv_depth_plane: [f32; 3],
+    /// An upper bound on the 1 / depth that [`cover_span`] computes at any sample of the
+    /// triangle (the nearest vertex's, plus room for the plane's f32 rounding), so a
+    /// tile whose every sample is nearer can skip it ([`render_band`]).
+    nearest: f32,
 }
 
 /// Output rows per band of parallel work.
 const BAND_PIXEL_ROWS: u32 = 16;
+
+/// The triangles reaching one band, front faces apart from back faces (each in face
+/// order): the front faces are drawn first, so that the back faces behind them (the back
+/// of a head, the inside of its mouth behind closed lips) can be skipped tile by tile.
+#[derive(Debug, Clone, Default)]
+struct Bin {
+    front: Vec<u32>,
+    back: Vec<u32>,
+}
+
+/// Whether back faces hidden behind front faces are skipped ([`render_band`]); the
+/// image is the same either way (tested), only the time differs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Culling {
+    /// Every triangle drawn in face order, as a plain z-buffer does.
+    #[cfg_attr(not(test), allow(dead_code))]
+    None,
+    HiddenBackFaces,
+}
+
+/// Sample tiles (a side, in samples) over which [`render_band`] tests back faces.
+const TILE: u32 = 8;
 
 impl Renderer {
     /// A renderer for meshes with `template`'s topology; the camera is framed on the
@@ -433,6 +461,19 @@ impl Renderer {
         vertices: &[[f32; 3]],
         scalars: Option<(&[f32], &ColourScale)>,
     ) -> Result<RgbaImage> {
+        Ok(self
+            .rasterise_with(vertices, scalars, Culling::HiddenBackFaces)?
+            .0)
+    }
+
+    /// [`Renderer::rasterise`] with the back-face culling chosen, and how many of a
+    /// band's back faces it skipped (summed over bands).
+    fn rasterise_with(
+        &self,
+        vertices: &[[f32; 3]],
+        scalars: Option<(&[f32], &ColourScale)>,
+        culling: Culling,
+    ) -> Result<(RgbaImage, usize)> {
         if vertices.len() != self.num_vertices {
             return Err(RenderError::invalid(format!(
                 "{} vertices given to a renderer for a mesh of {} vertices",
@@ -475,10 +516,17 @@ impl Renderer {
         // Bands of whole output rows, so each band resolves its own pixels.
         let band_rows = BAND_PIXEL_ROWS * s;
         let band_count = height.div_ceil(band_rows) as usize;
-        let mut bins: Vec<Vec<u32>> = vec![Vec::new(); band_count];
+        let mut bins: Vec<Bin> = vec![Bin::default(); band_count];
         for (t, tri) in triangles.iter().enumerate() {
+            let Some(tri) = tri else { continue };
             for band in (tri.rows.0 / band_rows)..=(tri.rows.1 / band_rows) {
-                bins[band as usize].push(t as u32);
+                let bin = &mut bins[band as usize];
+                if tri.back && culling == Culling::HiddenBackFaces {
+                    &mut bin.back
+                } else {
+                    &mut bin.front
+                }
+                .push(t as u32);
             }
         }
 
@@ -493,16 +541,16 @@ impl Renderer {
         });
         let mut image = RgbaImage::new(self.options.width, self.options.height, [0; 4])?;
         let band_bytes = (BAND_PIXEL_ROWS * self.options.width * 4) as usize;
-        image
+        let skipped = image
             .bytes_mut()
             .par_chunks_mut(band_bytes)
             .zip(bins.par_iter())
             .enumerate()
-            .for_each(|(band, (pixels, bin))| {
+            .map(|(band, (pixels, bin))| {
                 let shading = Shading {
                     triangles: &triangles,
                     normals: &normals,
-                    lit: lit.as_deref(),
+                    lit: lit.as_ref(),
                     scalars,
                     colours: self.vertex_colours.as_deref(),
                     options: &self.options,
@@ -514,9 +562,10 @@ impl Renderer {
                     width,
                     supersample: s,
                 };
-                render_band(pixels, &band, bin, &shading);
-            });
-        Ok(image)
+                render_band(pixels, &band, bin, &shading)
+            })
+            .sum();
+        Ok((image, skipped))
     }
 
     fn setup_triangles(
@@ -524,8 +573,9 @@ impl Renderer {
         projected: &[Option<([f32; 2], f32)>],
         width: u32,
         height: u32,
-    ) -> Vec<ScreenTriangle> {
-        // In parallel, in face order (rayon's collect keeps it): the same triangles
+    ) -> Vec<Option<ScreenTriangle>> {
+        // In parallel, one slot per face (written in place, no concatenation of the
+        // parts), so the triangles are numbered in face order whatever the thread count.
         // whatever the thread count.
         let setup = |&face: &[u32; 3]| -> Option<ScreenTriangle> {
             // Triangles reaching behind the near plane are dropped, not clipped: the
@@ -562,6 +612,8 @@ impl Renderer {
             // With y pointing down, counter-clockwise (seen from outside) has negative area.
             let clockwise_on_screen = area > 0.0;
             let inv_depth = [p[0].1, p[1].1, p[2].1];
+            let inv_depth_plane =
+                depth_plane(&edges, fixed_area, inv_depth, (col0 as u32, row0 as u32));
             Some(ScreenTriangle {
                 vertices: face,
                 x,
@@ -571,16 +623,12 @@ impl Renderer {
                 back: clockwise_on_screen != self.flip_winding,
                 rows: (row0 as u32, row1 as u32),
                 cols: (col0 as u32, col1 as u32),
-                inv_depth_plane: depth_plane(
-                    &edges,
-                    fixed_area,
-                    inv_depth,
-                    (col0 as u32, row0 as u32),
-                ),
+                inv_depth_plane,
+                nearest: nearest_bound(inv_depth, inv_depth_plane, (col1 - col0, row1 - row0)),
                 edges,
             })
         };
-        self.faces.par_iter().filter_map(setup).collect()
+        self.faces.par_iter().map(setup).collect()
     }
 }
 
@@ -589,8 +637,8 @@ impl Renderer {
 /// snapped bounding box `[min x, max x, min y, max y]`; `None` when it snaps to nothing.
 #[allow(clippy::type_complexity)]
 fn fixed_edges(x: [f32; 3], y: [f32; 3]) -> Option<([[i64; 3]; 3], i64, [i64; 4])> {
-    let fx = x.map(|v| (v * SUBPIXEL as f32).round() as i64);
-    let fy = y.map(|v| (v * SUBPIXEL as f32).round() as i64);
+    let fx = x.map(|v| round_to_i64(v * SUBPIXEL as f32));
+    let fy = y.map(|v| round_to_i64(v * SUBPIXEL as f32));
     // Edge k runs from vertex k+1 to k+2: E_k(P) = (x2 - x1)(Py - y1) - (y2 - y1)(Px - x1).
     let mut edges = [0, 1, 2].map(|k| {
         let (i, j) = ((k + 1) % 3, (k + 2) % 3);
@@ -623,6 +671,14 @@ fn fixed_edges(x: [f32; 3], y: [f32; 3]) -> Option<([[i64; 3]; 3], i64, [i64; 4]
     Some((edges, area, [x0, x1, y0, y1]))
 }
 
+/// `v.round() as i64` (halves away from zero) without the libm call that `round` is at
+/// the x86-64 baseline: `v + 0.5` is exact in f64 for every f32, so truncating it rounds
+/// as `round` does.
+fn round_to_i64(v: f32) -> i64 {
+    let v = f64::from(v);
+    (v + 0.5f64.copysign(v)) as i64
+}
+
 /// 1 / depth over sample positions, linear in screen space: the edge functions (without
 /// their bias, which is negligible) weight the vertices' 1 / depth. The value is taken at
 /// the sample `origin` (the triangle's first covered column and row): extrapolating a
@@ -646,12 +702,24 @@ fn depth_plane(
     plane.map(|v| v as f32)
 }
 
+/// [`ScreenTriangle::nearest`]: inside the triangle the plane is a mean of the vertices'
+/// 1 / depth, so it never exceeds the largest; the incremental f32 sums of [`cover_span`]
+/// over at most `span` (columns, rows) steps err by under 2^-13 of the largest term
+/// (2,048 steps of a 2^-24 rounding each), so 2^-10 of them is room to spare.
+fn nearest_bound(inv_depth: [f32; 3], [dz_dx, dz_dy, z_origin]: [f32; 3], span: (i64, i64)) -> f32 {
+    let largest = inv_depth[0].max(inv_depth[1]).max(inv_depth[2]);
+    let terms = z_origin.abs() + dz_dx.abs() * span.0 as f32 + dz_dy.abs() * span.1 as f32;
+    largest + (largest.abs() + terms) / 1024.0
+}
+
 struct Shading<'a> {
-    triangles: &'a [ScreenTriangle],
+    /// Indexed by face; `None` for faces that cover no sample.
+    triangles: &'a [Option<ScreenTriangle>],
     normals: &'a [[f32; 3]],
-    /// Colours lit per vertex (outside, inside), when the triangles are too small for
+    /// Colours lit per vertex, outside and inside (two arrays: a pixel reads one side,
+    /// and half the bytes stay in cache), when the triangles are too small for
     /// per-pixel lighting to show.
-    lit: Option<&'a [[[f32; 3]; 2]]>,
+    lit: Option<&'a [Vec<[f32; 3]>; 2]>,
     scalars: Option<(&'a [f32], &'a ColourScale)>,
     colours: Option<&'a [[u8; 3]]>,
     options: &'a RenderOptions,
@@ -668,44 +736,121 @@ struct Band {
 }
 
 /// Rasterises the triangles of one band into a local z-buffer at sample resolution
-/// (nearest wins, ties go to the earlier triangle), then resolves each output pixel:
-/// every triangle covering some of its samples is shaded once, at the mean of those
-/// samples' barycentric weights, and weighted by how many it covers (multisampling: edges
-/// are anti-aliased as by shading every sample, at a fraction of the shading).
-fn render_band(pixels: &mut [u8], band: &Band, bin: &[u32], shading: &Shading) {
+/// (nearest wins, ties go to the earlier triangle in face order, so the order they are
+/// drawn in does not matter), then resolves each output pixel: every triangle covering
+/// some of its samples is shaded once, at the mean of those samples' barycentric weights,
+/// and weighted by how many it covers (multisampling: edges are anti-aliased as by
+/// shading every sample, at a fraction of the shading).
+///
+/// Front faces are drawn first; a back face is then skipped when every [`TILE`] it
+/// reaches holds only samples nearer than its nearest point, which is exact (it would
+/// have won no sample) and skips most of a head's back faces. Returns how many it skipped.
+fn render_band(pixels: &mut [u8], band: &Band, bin: &Bin, shading: &Shading) -> usize {
     let Band {
         y0, rows, width, ..
     } = *band;
     let n = (rows * width) as usize;
     let mut depth = vec![0f32; n];
     let mut owner = vec![u32::MAX; n];
-    for &t_id in bin {
-        let tri = &shading.triangles[t_id as usize];
-        let row0 = tri.rows.0.max(y0);
-        let row1 = tri.rows.1.min(y0 + rows - 1);
-        let (col0, col1) = tri.cols;
-        let [e0, e1, e2] = tri.edges;
-        // Edge function steps of one sample to the right.
-        let steps = [e0[0], e1[0], e2[0]].map(|a| a * SUBPIXEL);
-        let [dz_dx, dz_dy, z_origin] = tri.inv_depth_plane;
-        for row in row0..=row1 {
-            // Sample centres: (col + 0.5, row + 0.5) in samples.
-            let py = i64::from(row) * SUBPIXEL + SUBPIXEL / 2;
-            let px = i64::from(col0) * SUBPIXEL + SUBPIXEL / 2;
-            let e = [e0, e1, e2].map(|e| e[0] * px + e[1] * py + e[2]);
-            let z = z_origin + dz_dy * (row - tri.rows.0) as f32;
-            let row_base = ((row - y0) * width) as usize;
-            let span = row_base + col0 as usize..=row_base + col1 as usize;
-            let (depths, owners) = (&mut depth[span.clone()], &mut owner[span]);
-            cover_span(depths, owners, e, steps, [z, dz_dx], t_id);
+    for &t_id in &bin.front {
+        draw_triangle(&mut depth, &mut owner, band, t_id, shading.triangles);
+    }
+    let mut skipped = 0;
+    if !bin.back.is_empty() {
+        let tiles = TileDepths::farthest(&depth, band);
+        for &t_id in &bin.back {
+            let tri = triangle(shading.triangles, t_id);
+            let rows = (tri.rows.0.max(y0) - y0, tri.rows.1.min(y0 + rows - 1) - y0);
+            if tiles.all_nearer(tri.nearest, rows, tri.cols) {
+                skipped += 1;
+            } else {
+                draw_triangle(&mut depth, &mut owner, band, t_id, shading.triangles);
+            }
         }
     }
     resolve(pixels, band, &owner, shading);
+    skipped
+}
+
+/// The triangle of face `id`, one that a bin or a sample names (so set up).
+fn triangle(triangles: &[Option<ScreenTriangle>], id: u32) -> &ScreenTriangle {
+    triangles[id as usize]
+        .as_ref()
+        .expect("bins and samples name only faces that were set up")
+}
+
+/// Covers the band's rows of triangle `t_id` into its z-buffer.
+fn draw_triangle(
+    depth: &mut [f32],
+    owner: &mut [u32],
+    band: &Band,
+    t_id: u32,
+    triangles: &[Option<ScreenTriangle>],
+) {
+    let Band {
+        y0, rows, width, ..
+    } = *band;
+    let tri = triangle(triangles, t_id);
+    let row0 = tri.rows.0.max(y0);
+    let row1 = tri.rows.1.min(y0 + rows - 1);
+    let (col0, col1) = tri.cols;
+    let [e0, e1, e2] = tri.edges;
+    // Edge function steps of one sample to the right.
+    let steps = [e0[0], e1[0], e2[0]].map(|a| a * SUBPIXEL);
+    let [dz_dx, dz_dy, z_origin] = tri.inv_depth_plane;
+    for row in row0..=row1 {
+        // Sample centres: (col + 0.5, row + 0.5) in samples.
+        let py = i64::from(row) * SUBPIXEL + SUBPIXEL / 2;
+        let px = i64::from(col0) * SUBPIXEL + SUBPIXEL / 2;
+        let e = [e0, e1, e2].map(|e| e[0] * px + e[1] * py + e[2]);
+        let z = z_origin + dz_dy * (row - tri.rows.0) as f32;
+        let row_base = ((row - y0) * width) as usize;
+        let span = row_base + col0 as usize..=row_base + col1 as usize;
+        let (depths, owners) = (&mut depth[span.clone()], &mut owner[span]);
+        cover_span(depths, owners, e, steps, [z, dz_dx], t_id);
+    }
+}
+
+/// The farthest 1 / depth drawn in each [`TILE`] x [`TILE`] tile of a band's samples
+/// (0 where any sample is still empty). Drawing only brings samples nearer, so the
+/// figures stay lower bounds while more triangles are drawn.
+struct TileDepths {
+    farthest: Vec<f32>,
+    columns: usize,
+}
+
+impl TileDepths {
+    fn farthest(depth: &[f32], band: &Band) -> Self {
+        let width = band.width as usize;
+        let columns = width.div_ceil(TILE as usize);
+        let mut farthest =
+            vec![f32::INFINITY; columns * (band.rows as usize).div_ceil(TILE as usize)];
+        for (row, samples) in depth.chunks_exact(width).enumerate() {
+            let tiles = &mut farthest[row / TILE as usize * columns..][..columns];
+            for (tile, samples) in tiles.iter_mut().zip(samples.chunks(TILE as usize)) {
+                *tile = samples.iter().fold(*tile, |far, &z| far.min(z));
+            }
+        }
+        Self { farthest, columns }
+    }
+
+    /// Whether every tile over band rows `rows` and columns `cols` (inclusive, samples)
+    /// holds only samples nearer than `nearest`.
+    fn all_nearer(&self, nearest: f32, rows: (u32, u32), cols: (u32, u32)) -> bool {
+        let (c0, c1) = ((cols.0 / TILE) as usize, (cols.1 / TILE) as usize);
+        (rows.0 / TILE..=rows.1 / TILE).all(|tile_row| {
+            let start = tile_row as usize * self.columns;
+            self.farthest[start + c0..=start + c1]
+                .iter()
+                .all(|&far| far > nearest)
+        })
+    }
 }
 
 /// Depth-tests one row of a triangle's bounding box: sample `i` is covered when all
 /// three edge functions `e + i * steps` are >= 0, and drawn when its 1 / depth
-/// `z[0] + i * z[1]` is nearer than what is there.
+/// `z[0] + i * z[1]` is nearer than what is there, or as near and the triangle comes
+/// earlier in face order.
 fn cover_span(
     depths: &mut [f32],
     owners: &mut [u32],
@@ -714,10 +859,17 @@ fn cover_span(
     [mut z, dz]: [f32; 2],
     t_id: u32,
 ) {
+    // A triangle is convex: once a row has entered it and left, it does not come back.
+    let mut entered = false;
     for (d, o) in depths.iter_mut().zip(owners.iter_mut()) {
-        if (e[0] | e[1] | e[2]) >= 0 && z > *d {
-            *d = z;
-            *o = t_id;
+        if (e[0] | e[1] | e[2]) >= 0 {
+            entered = true;
+            if z > *d || (z == *d && t_id < *o) {
+                *d = z;
+                *o = t_id;
+            }
+        } else if entered {
+            break;
         }
         for k in 0..3 {
             e[k] += steps[k];
@@ -738,7 +890,35 @@ fn resolve(pixels: &mut [u8], band: &Band, owner: &[u32], shading: &Shading) {
     let mut counts = [0u32; 16];
     let mut offsets = [[0u32; 2]; 16];
     for (oy, row) in pixels.chunks_exact_mut(out_width * 4).enumerate() {
+        let samples = &owner[oy * s * width..(oy + 1) * s * width];
         for (ox, out) in row.chunks_exact_mut(4).enumerate() {
+            // Most pixels lie wholly on the background or inside one triangle.
+            let first = samples[ox * s];
+            let uniform = match s {
+                1 => true,
+                // The common case spelt out: 2 x 2 samples.
+                2 => {
+                    let (top, bottom) = (&samples[ox * 2..][..2], &samples[width + ox * 2..][..2]);
+                    top[1] == first && bottom[0] == first && bottom[1] == first
+                }
+                _ => (0..s).all(|dy| {
+                    samples[dy * width + ox * s..][..s]
+                        .iter()
+                        .all(|&o| o == first)
+                }),
+            };
+            if uniform {
+                out.copy_from_slice(&if first == u32::MAX {
+                    shading.options.background
+                } else {
+                    // The centroid of all the pixel's samples: its centre.
+                    let centre = |o: usize| (o * s) as f32 + s as f32 / 2.0;
+                    let tri = triangle(shading.triangles, first);
+                    let (sx, sy) = (centre(ox), band.y0 as f32 + centre(oy));
+                    shade(tri, perspective_weights(tri, sx, sy), shading)
+                });
+                continue;
+            }
             let mut distinct = 0;
             for dy in 0..s {
                 let base = (oy * s + dy) * width + ox * s;
@@ -767,7 +947,7 @@ fn resolve(pixels: &mut [u8], band: &Band, owner: &[u32], shading: &Shading) {
                 let n = counts[k] as f32;
                 let sx = (ox * s) as f32 + offsets[k][0] as f32 / n + 0.5;
                 let sy = (band.y0 as usize + oy * s) as f32 + offsets[k][1] as f32 / n + 0.5;
-                let tri = &shading.triangles[owners[k] as usize];
+                let tri = triangle(shading.triangles, owners[k]);
                 shade(tri, perspective_weights(tri, sx, sy), shading)
             };
             if distinct == 1 {
@@ -816,7 +996,8 @@ fn shade(tri: &ScreenTriangle, [w0, w1]: [f32; 2], shading: &Shading) -> [u8; 4]
         // Lit per vertex: the colours blend.
         Some(lit) => {
             let side = usize::from(tri.back);
-            let [ca, cb, cc] = [a, b, c].map(|v| lit[v][side]);
+            let lit = &lit[side];
+            let [ca, cb, cc] = [a, b, c].map(|v| lit[v]);
             [0, 1, 2].map(|k| w[0] * ca[k] + w[1] * cb[k] + w[2] * cc[k])
         }
         None => {
@@ -897,21 +1078,23 @@ fn vertex_colours_lit(
     colours: Option<&[[u8; 3]]>,
     options: &RenderOptions,
     lights: &Lights,
-) -> Vec<[[f32; 3]; 2]> {
+) -> [Vec<[f32; 3]>; 2] {
     let inside = options.inside_colour.map(f32::from);
-    normals
+    let outside = normals
         .par_iter()
         .enumerate()
         .map(|(v, &n)| {
             let base = colours
                 .map_or(options.surface_colour, |c| c[v])
                 .map(f32::from);
-            [
-                lit_colour(n, base, Surface::Outside, lights),
-                lit_colour(n, inside, Surface::Inside, lights),
-            ]
+            lit_colour(n, base, Surface::Outside, lights)
         })
-        .collect()
+        .collect();
+    let inside = normals
+        .par_iter()
+        .map(|&n| lit_colour(n, inside, Surface::Inside, lights))
+        .collect();
+    [outside, inside]
 }
 
 /// Mean area in pixels of `mesh`'s triangles as `camera` sees them (those in front of
@@ -977,4 +1160,180 @@ fn cross(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
 pub(crate) fn normalise(v: [f32; 3]) -> [f32; 3] {
     let len = dot(v, v).sqrt();
     v.map(|c| c / len)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use hava_rng::SplitMix64;
+
+    fn mesh(vertices: Vec<[f32; 3]>, faces: Vec<[u32; 3]>) -> Mesh {
+        Mesh {
+            vertices,
+            faces,
+            uvs: None,
+            normals: None,
+        }
+    }
+
+    /// A UV sphere of radius 1 wound counter-clockwise from outside; `open` leaves out
+    /// the cap above that height, so its inside shows through the hole.
+    fn sphere(rings: u32, segments: u32, open: Option<f32>) -> Mesh {
+        let mut vertices = Vec::new();
+        for r in 0..=rings {
+            let theta = std::f32::consts::PI * r as f32 / rings as f32;
+            for k in 0..segments {
+                let phi = 2.0 * std::f32::consts::PI * k as f32 / segments as f32;
+                vertices.push([
+                    theta.sin() * phi.cos(),
+                    theta.cos(),
+                    theta.sin() * phi.sin(),
+                ]);
+            }
+        }
+        let at = |r: u32, k: u32| r * segments + k % segments;
+        let mut faces = Vec::new();
+        for r in 0..rings {
+            if open.is_some_and(|h| vertices[at(r, 0) as usize][1] > h) {
+                continue;
+            }
+            for k in 0..segments {
+                faces.push([at(r, k), at(r, k + 1), at(r + 1, k)]);
+                faces.push([at(r, k + 1), at(r + 1, k + 1), at(r + 1, k)]);
+            }
+        }
+        mesh(vertices, faces)
+    }
+
+    /// Triangles of random size, place and winding, most of them crossing others.
+    fn soup(count: usize, seed: u64) -> Mesh {
+        let mut rng = SplitMix64::seeded(seed);
+        let mut vertices = Vec::new();
+        let mut faces = Vec::new();
+        for t in 0..count as u32 {
+            let centre = [0, 1, 2].map(|_| rng.range(-1.0, 1.0) as f32);
+            let size = rng.range(0.02, 0.6) as f32;
+            for _ in 0..3 {
+                vertices.push([0, 1, 2].map(|k| centre[k] + size * rng.range(-1.0, 1.0) as f32));
+            }
+            faces.push([3 * t, 3 * t + 1, 3 * t + 2]);
+        }
+        mesh(vertices, faces)
+    }
+
+    fn both_ways(mesh: &Mesh, vertices: &[[f32; 3]], options: RenderOptions) -> usize {
+        let renderer = Renderer::new(mesh, options).unwrap();
+        let (plain, none_skipped) = renderer
+            .rasterise_with(vertices, None, Culling::None)
+            .unwrap();
+        let (culled, skipped) = renderer
+            .rasterise_with(vertices, None, Culling::HiddenBackFaces)
+            .unwrap();
+        assert_eq!(none_skipped, 0);
+        let differing = plain
+            .as_bytes()
+            .iter()
+            .zip(culled.as_bytes())
+            .filter(|(a, b)| a != b)
+            .count();
+        assert_eq!(differing, 0, "culling changed {differing} bytes");
+        skipped
+    }
+
+    #[test]
+    fn culling_hidden_back_faces_changes_no_pixel() {
+        // A closed sphere: every back face is behind a front face.
+        let closed = sphere(48, 64, None);
+        let back_faces = closed.faces.len() / 2;
+        for supersample in [1, 2, 3] {
+            let options = RenderOptions {
+                width: 160,
+                height: 120,
+                supersample,
+                lighting: Lighting::PerPixel,
+                ..RenderOptions::default()
+            };
+            let skipped = both_ways(&closed, &closed.vertices, options);
+            // Tiles on the silhouette hold background, so those back faces are drawn.
+            assert!(
+                skipped > back_faces / 2,
+                "{skipped} of about {back_faces} hidden back faces skipped"
+            );
+        }
+        // An open sphere seen from above and from the side: its inside shows through.
+        let open = sphere(40, 56, Some(0.6));
+        for pitch_deg in [0.0, 35.0, 70.0] {
+            let options = RenderOptions {
+                width: 128,
+                height: 128,
+                camera: CameraOptions {
+                    pitch_deg,
+                    ..CameraOptions::default()
+                },
+                ..RenderOptions::default()
+            };
+            both_ways(&open, &open.vertices, options);
+        }
+        // Crossing triangles of either winding, per-vertex lighting too.
+        for seed in 0..6 {
+            let soup = soup(300, seed);
+            for lighting in [Lighting::PerPixel, Lighting::PerVertex] {
+                let options = RenderOptions {
+                    width: 96,
+                    height: 80,
+                    lighting,
+                    ..RenderOptions::default()
+                };
+                both_ways(&soup, &soup.vertices, options);
+            }
+        }
+    }
+
+    #[test]
+    fn coincident_triangles_show_the_earlier_one_whatever_its_facing() {
+        let quad = [
+            [-1.0, -1.0, 0.0],
+            [1.0, -1.0, 0.0],
+            [1.0, 1.0, 0.0],
+            [-1.0, 1.0, 0.0],
+        ];
+        let front = [[0, 1, 2], [0, 2, 3]];
+        let back = [[0, 2, 1], [0, 3, 2]];
+        let options = RenderOptions {
+            width: 64,
+            height: 64,
+            front_faces: FrontFaces::CounterClockwise,
+            ..RenderOptions::default()
+        };
+        let centre = |faces: Vec<[u32; 3]>| {
+            let mesh = mesh(quad.to_vec(), faces);
+            let renderer = Renderer::new(&mesh, options.clone()).unwrap();
+            renderer.render(&mesh.vertices).unwrap().pixel(32, 32)
+        };
+        let alone = |faces: &[[u32; 3]]| centre(faces.to_vec());
+        let (front_alone, back_alone) = (alone(&front), alone(&back));
+        assert_ne!(front_alone, back_alone);
+        assert_eq!(centre([front, back].concat()), front_alone);
+        assert_eq!(centre([back, front].concat()), back_alone);
+    }
+
+    #[test]
+    fn rounding_matches_round() {
+        let mut rng = SplitMix64::seeded(7);
+        let mut values = vec![
+            0.5,
+            -0.5,
+            1.5,
+            -2.5,
+            0.49999997,
+            -0.49999997,
+            8388607.5,
+            0.0,
+        ];
+        values.extend((0..10_000).map(|_| rng.range(-3e7, 3e7) as f32));
+        values.extend((0..10_000).map(|_| (rng.range(-64.0, 64.0) as f32 * 2.0).round() / 4.0));
+        for v in values {
+            assert_eq!(round_to_i64(v), v.round() as i64, "{v}");
+        }
+    }
 }

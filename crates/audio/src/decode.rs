@@ -199,16 +199,18 @@ pub fn load_mono(path: impl AsRef<Path>, target_rate: Option<u32>) -> Result<Aud
     let audio = load(path)?.into_mono();
     match target_rate {
         Some(rate) if rate != audio.sample_rate => {
-            let from = audio.sample_rate;
-            if crate::resample::filter_frames(from, rate) > crate::resample::MAX_FILTER_FRAMES {
-                return Err(Error::UnsupportedRate {
-                    path: path.to_path_buf(),
-                    from,
-                    to: rate,
-                    ratio: crate::resample::reduced_ratio(from, rate),
-                });
-            }
-            let samples = crate::resample::resample(&audio.samples, audio.sample_rate, rate)?;
+            let samples = crate::resample::resample(&audio.samples, audio.sample_rate, rate)
+                .map_err(|e| match e {
+                    Error::FilterTooLarge {
+                        from, to, ratio, ..
+                    } => Error::UnsupportedRate {
+                        path: path.to_path_buf(),
+                        from,
+                        to,
+                        ratio,
+                    },
+                    other => other,
+                })?;
             Ok(Audio {
                 samples,
                 sample_rate: rate,

@@ -55,6 +55,19 @@ pub enum Error {
     /// An argument or configuration value is out of range (rates, sizes, SNR, ...).
     #[error("invalid argument: {0}")]
     InvalidArgument(String),
+    /// The rates' ratio needs a resampling filter over
+    /// [`crate::resample::MAX_FILTER_FRAMES`] (a file's loader reports it as
+    /// [`Error::UnsupportedRate`], naming the file).
+    #[error(
+        "{from} Hz -> {to} Hz: the ratio {ratio} needs a resampling filter of {frames} frames, more than {}",
+        crate::resample::MAX_FILTER_FRAMES
+    )]
+    FilterTooLarge {
+        from: u32,
+        to: u32,
+        ratio: String,
+        frames: usize,
+    },
     /// The resampler reported an error (should not happen for valid arguments).
     #[error("resampling {from} Hz -> {to} Hz failed: {reason}")]
     Resample { from: u32, to: u32, reason: String },

@@ -49,12 +49,6 @@ fn fft_blocks(from: u32, to: u32) -> (usize, usize, usize) {
     (min_in, min_out, blocks)
 }
 
-/// The ratio `from : to` in lowest terms, as text.
-pub fn reduced_ratio(from: u32, to: u32) -> String {
-    let (min_in, min_out, _) = fft_blocks(from, to);
-    format!("{min_in}:{min_out}")
-}
-
 /// Number of output frames for `input_frames` frames resampled `from` -> `to`: soxr's
 /// `round(n * to / from)`, halves rounded up.
 pub fn output_len(input_frames: usize, from: u32, to: u32) -> usize {
@@ -113,11 +107,14 @@ pub fn resample_interleaved(
 /// The resampler both the whole-clip and the streaming paths use.
 fn fft_resampler(from: u32, to: u32, channels: usize) -> Result<Fft<f64>> {
     let (min_in, min_out, blocks) = fft_blocks(from, to);
-    if blocks * (min_in + min_out) > MAX_FILTER_FRAMES {
-        return Err(Error::InvalidArgument(format!(
-            "{from} Hz -> {to} Hz: the ratio {min_in}:{min_out} needs a resampling filter of {} frames, more than {MAX_FILTER_FRAMES}",
-            blocks * (min_in + min_out)
-        )));
+    let frames = blocks * (min_in + min_out);
+    if frames > MAX_FILTER_FRAMES {
+        return Err(Error::FilterTooLarge {
+            from,
+            to,
+            ratio: format!("{min_in}:{min_out}"),
+            frames,
+        });
     }
     Fft::<f64>::new_custom(
         from as usize,
@@ -261,7 +258,6 @@ mod tests {
             .unwrap();
         assert!(largest <= 16_000, "{largest}");
         assert!(filter_frames(136_447, 16_000) > MAX_FILTER_FRAMES);
-        assert_eq!(reduced_ratio(44_100, 16_000), "441:160");
         let e = resample(&[0.0; 64], 136_447, 16_000)
             .unwrap_err()
             .to_string();

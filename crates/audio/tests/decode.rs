@@ -409,3 +409,23 @@ fn non_finite_float_samples_are_errors() {
     let path = write_temp(&dir, "finite.wav", &wav_bytes(3, 32, 400, &data));
     assert_eq!(decode::load(&path).unwrap().samples, vec![0.25f32; 100]);
 }
+
+#[test]
+fn a_rate_needing_a_huge_resampling_filter_is_refused_naming_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("coprime.wav");
+    // 136,447 Hz reduces to 136447:16000 against 16 kHz: a filter of ~305k frames.
+    hava_testkit::write_wav_i16(&path, &[0, 100, -100, 0], 136_447);
+    let error = decode::load_mono(&path, Some(16_000)).unwrap_err();
+    assert!(
+        matches!(&error, Error::UnsupportedRate { from: 136_447, to: 16_000, ratio, .. } if ratio == "136447:16000"),
+        "{error:?}"
+    );
+    let message = error.to_string();
+    assert!(
+        message.contains("coprime.wav") && message.contains("ffmpeg -i IN -ar 16000"),
+        "{message}"
+    );
+    // The same file at its own rate loads.
+    assert_eq!(decode::load_mono(&path, None).unwrap().samples.len(), 4);
+}

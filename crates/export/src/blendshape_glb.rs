@@ -42,65 +42,9 @@ pub struct BlendshapeGlb<'a> {
 
 /// Writes the GLB atomically; returns its size in bytes.
 pub fn write_blendshape_glb(glb: &BlendshapeGlb, path: &Path) -> Result<u64> {
-    let n = glb.vertices.len();
+    glb.check(path)?;
     let frames = glb.weights.len();
     let bad = |m: String| ExportError::output(path, m);
-    if frames == 0 || !(glb.fps.is_finite() && glb.fps > 0.0) {
-        return Err(bad(format!(
-            "{frames} frames at {} fps: nothing to animate",
-            glb.fps
-        )));
-    }
-    if glb.triangle_material.len() != glb.triangles.len() {
-        return Err(bad("one material per triangle expected".into()));
-    }
-    if let Some((name, _)) = glb.targets.iter().find(|(_, d)| d.len() != n) {
-        return Err(bad(format!("target {name} does not move all {n} vertices")));
-    }
-    if let Some(t) = glb
-        .weights
-        .iter()
-        .position(|w| w.len() != glb.targets.len())
-    {
-        return Err(bad(format!(
-            "frame {t} has no weight for each of the {} targets",
-            glb.targets.len()
-        )));
-    }
-    if let Some((_, rotvecs)) = glb.pose
-        && rotvecs.len() != frames
-    {
-        return Err(bad(format!(
-            "{} head rotations for {frames} frames",
-            rotvecs.len()
-        )));
-    }
-    if glb.triangles.iter().flatten().any(|&v| v as usize >= n)
-        || glb
-            .triangle_material
-            .iter()
-            .any(|&m| usize::from(m) >= glb.materials.len())
-    {
-        return Err(bad(
-            "a triangle names a vertex or material that does not exist".into(),
-        ));
-    }
-    if let Some(colours) = glb.vertex_colours
-        && (colours.len() != n || !colours.iter().flatten().all(|c| (0.0..=1.0).contains(c)))
-    {
-        return Err(bad(format!(
-            "{} vertex colours for {n} vertices, or one outside [0, 1]",
-            colours.len()
-        )));
-    }
-    let finite = |v: &[[f32; 3]]| v.iter().flatten().all(|x| x.is_finite());
-    if !finite(glb.vertices)
-        || !glb.targets.iter().all(|(_, d)| finite(d))
-        || !glb.weights.iter().flatten().all(|w| w.is_finite())
-    {
-        return Err(bad("a position, delta or weight is not finite".into()));
-    }
-
     let mut doc = Document::default();
     let position = doc.vec3_attribute(glb.vertices, "positions");
     let colours = glb.vertex_colours.map(|c| doc.colour_attribute(c));
@@ -109,56 +53,7 @@ pub fn write_blendshape_glb(glb: &BlendshapeGlb, path: &Path) -> Result<u64> {
         .iter()
         .map(|(name, deltas)| doc.sparse_vec3_attribute(deltas, name))
         .collect();
-    let mut primitives = Vec::new();
-    for (m, (name, colour)) in glb.materials.iter().enumerate() {
-        let Some(colour) = colour else { continue };
-        let indices: Vec<u32> = glb
-            .triangles
-            .iter()
-            .zip(glb.triangle_material)
-            .filter(|(_, tm)| usize::from(**tm) == m)
-            .flat_map(|(t, _)| *t)
-            .collect();
-        if indices.is_empty() {
-            continue;
-        }
-        let material = doc.root.push(json::Material {
-            name: Some(name.clone()),
-            pbr_metallic_roughness: json::material::PbrMetallicRoughness {
-                base_color_factor: json::material::PbrBaseColorFactor([
-                    colour[0], colour[1], colour[2], 1.0,
-                ]),
-                metallic_factor: json::material::StrengthFactor(0.0),
-                roughness_factor: json::material::StrengthFactor(0.6),
-                ..Default::default()
-            },
-            ..Default::default()
-        });
-        let index_accessor = doc.indices(&indices, n);
-        let mut attributes = BTreeMap::new();
-        attributes.insert(Checked::Valid(json::mesh::Semantic::Positions), position);
-        if let Some(colours) = colours {
-            attributes.insert(Checked::Valid(json::mesh::Semantic::Colors(0)), colours);
-        }
-        primitives.push(json::mesh::Primitive {
-            attributes,
-            extensions: None,
-            extras: None,
-            indices: Some(index_accessor),
-            material: Some(material),
-            mode: Checked::Valid(json::mesh::Mode::Triangles),
-            targets: (!targets.is_empty()).then(|| {
-                targets
-                    .iter()
-                    .map(|&t| json::mesh::MorphTarget {
-                        positions: Some(t),
-                        normals: None,
-                        tangents: None,
-                    })
-                    .collect()
-            }),
-        });
-    }
+    let primitives = glb.primitives(&mut doc, position, colours, &targets);
     if primitives.is_empty() {
         return Err(bad("no triangle has a drawn material".into()));
     }
@@ -193,4 +88,131 @@ pub fn write_blendshape_glb(glb: &BlendshapeGlb, path: &Path) -> Result<u64> {
     let bytes = doc.into_glb(path)?;
     write_bytes_atomically(path, &bytes, true)?;
     Ok(bytes.len() as u64)
+}
+
+impl BlendshapeGlb<'_> {
+    /// Every count and index consistent, every number finite.
+    fn check(&self, path: &Path) -> Result<()> {
+        let n = self.vertices.len();
+        let frames = self.weights.len();
+        let bad = |m: String| ExportError::output(path, m);
+        if frames == 0 || !(self.fps.is_finite() && self.fps > 0.0) {
+            return Err(bad(format!(
+                "{frames} frames at {} fps: nothing to animate",
+                self.fps
+            )));
+        }
+        if self.triangle_material.len() != self.triangles.len() {
+            return Err(bad("one material per triangle expected".into()));
+        }
+        if let Some((name, _)) = self.targets.iter().find(|(_, d)| d.len() != n) {
+            return Err(bad(format!("target {name} does not move all {n} vertices")));
+        }
+        if let Some(t) = self
+            .weights
+            .iter()
+            .position(|w| w.len() != self.targets.len())
+        {
+            return Err(bad(format!(
+                "frame {t} has no weight for each of the {} targets",
+                self.targets.len()
+            )));
+        }
+        if let Some((_, rotvecs)) = self.pose
+            && rotvecs.len() != frames
+        {
+            return Err(bad(format!(
+                "{} head rotations for {frames} frames",
+                rotvecs.len()
+            )));
+        }
+        if self.triangles.iter().flatten().any(|&v| v as usize >= n)
+            || self
+                .triangle_material
+                .iter()
+                .any(|&m| usize::from(m) >= self.materials.len())
+        {
+            return Err(bad(
+                "a triangle names a vertex or material that does not exist".into(),
+            ));
+        }
+        if let Some(colours) = self.vertex_colours
+            && (colours.len() != n || !colours.iter().flatten().all(|c| (0.0..=1.0).contains(c)))
+        {
+            return Err(bad(format!(
+                "{} vertex colours for {n} vertices, or one outside [0, 1]",
+                colours.len()
+            )));
+        }
+        let finite = |v: &[[f32; 3]]| v.iter().flatten().all(|x| x.is_finite());
+        if !finite(self.vertices)
+            || !self.targets.iter().all(|(_, d)| finite(d))
+            || !self.weights.iter().flatten().all(|w| w.is_finite())
+        {
+            return Err(bad("a position, delta or weight is not finite".into()));
+        }
+        Ok(())
+    }
+
+    /// One primitive per drawn material, all sharing the positions, colours and targets.
+    fn primitives(
+        &self,
+        doc: &mut Document,
+        position: json::Index<json::Accessor>,
+        colours: Option<json::Index<json::Accessor>>,
+        targets: &[json::Index<json::Accessor>],
+    ) -> Vec<json::mesh::Primitive> {
+        let n = self.vertices.len();
+        let mut primitives = Vec::new();
+        for (m, (name, colour)) in self.materials.iter().enumerate() {
+            let Some(colour) = colour else { continue };
+            let indices: Vec<u32> = self
+                .triangles
+                .iter()
+                .zip(self.triangle_material)
+                .filter(|(_, tm)| usize::from(**tm) == m)
+                .flat_map(|(t, _)| *t)
+                .collect();
+            if indices.is_empty() {
+                continue;
+            }
+            let material = doc.root.push(json::Material {
+                name: Some(name.clone()),
+                pbr_metallic_roughness: json::material::PbrMetallicRoughness {
+                    base_color_factor: json::material::PbrBaseColorFactor([
+                        colour[0], colour[1], colour[2], 1.0,
+                    ]),
+                    metallic_factor: json::material::StrengthFactor(0.0),
+                    roughness_factor: json::material::StrengthFactor(0.6),
+                    ..Default::default()
+                },
+                ..Default::default()
+            });
+            let index_accessor = doc.indices(&indices, n);
+            let mut attributes = BTreeMap::new();
+            attributes.insert(Checked::Valid(json::mesh::Semantic::Positions), position);
+            if let Some(colours) = colours {
+                attributes.insert(Checked::Valid(json::mesh::Semantic::Colors(0)), colours);
+            }
+            primitives.push(json::mesh::Primitive {
+                attributes,
+                extensions: None,
+                extras: None,
+                indices: Some(index_accessor),
+                material: Some(material),
+                mode: Checked::Valid(json::mesh::Mode::Triangles),
+                targets: (!targets.is_empty()).then(|| {
+                    targets
+                        .iter()
+                        .map(|&t| json::mesh::MorphTarget {
+                            positions: Some(t),
+                            normals: None,
+                            tangents: None,
+                        })
+                        .collect()
+                }),
+            });
+        }
+        primitives
+    }
 }

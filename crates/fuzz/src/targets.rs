@@ -571,11 +571,13 @@ fn serve_messages(data: &[u8]) {
 fn video_probe(data: &[u8]) {
     let path = Path::new("input.mp4");
     checked(hava_track::video::parse_probe(path, data), path, |info| {
+        use hava_track::video::{MAX_PIXELS, MAX_SIDE};
+        let (width, height) = (u64::from(info.width), u64::from(info.height));
         assert!(
-            (1..=8192).contains(&info.width) && (1..=8192).contains(&info.height),
-            "frame size {}x{}",
-            info.width,
-            info.height
+            (1..=MAX_SIDE).contains(&width)
+                && (1..=MAX_SIDE).contains(&height)
+                && width * height <= MAX_PIXELS,
+            "frame size {width}x{height}"
         );
         assert!(
             info.fps.is_finite() && info.fps > 0.0 && info.fps < 1000.0,

@@ -227,7 +227,26 @@ impl Chart {
             )));
         }
         let (x_axis, y_axis) = self.axes()?;
+        let y_labels: Vec<String> = y_axis.ticks.iter().map(|&t| format_value(t)).collect();
+        let layout = self.layout(&y_labels)?;
         let mut image = RgbaImage::new(self.width, self.height, self.background)?;
+        self.draw_axes(&mut image, &layout, [&x_axis, &y_axis], &y_labels);
+        let colours = self.series_colours();
+        let stroke = (f64::from(self.width) / 480.0).clamp(1.0, 4.0);
+        self.draw_series(
+            &mut image,
+            &layout.plot,
+            [&x_axis, &y_axis],
+            &colours,
+            stroke,
+        )?;
+        self.draw_titles(&mut image, &layout);
+        self.draw_legend(&mut image, &layout.plot, &colours, layout.scale, stroke);
+        Ok(image)
+    }
+
+    /// Where the plot area goes once room is left for the title, tick and axis labels.
+    fn layout(&self, y_labels: &[String]) -> Result<Layout> {
         let scale = if self.width >= 640 && self.height >= 360 {
             2
         } else {
@@ -235,32 +254,28 @@ impl Chart {
         };
         let line = i64::from(font::text_height(scale));
         let pad = 5 * i64::from(scale);
-
-        let y_labels: Vec<String> = y_axis.ticks.iter().map(|&t| format_value(t)).collect();
         let widest_y = y_labels
             .iter()
             .map(|l| i64::from(font::text_width(l, scale)))
             .max()
             .unwrap_or(0);
-        let left =
-            pad + if self.y_label.is_empty() {
-                0
-            } else {
-                line + pad
-            } + widest_y
-                + pad;
+        let y_label_room = if self.y_label.is_empty() {
+            0
+        } else {
+            line + pad
+        };
+        let left = pad + y_label_room + widest_y + pad;
         let top = if self.title.is_empty() {
             pad * 2
         } else {
             line + 3 * pad
         };
-        let bottom = line
-            + 2 * pad
-            + if self.x_label.is_empty() {
-                0
-            } else {
-                line + pad
-            };
+        let x_label_room = if self.x_label.is_empty() {
+            0
+        } else {
+            line + pad
+        };
+        let bottom = line + 2 * pad + x_label_room;
         let right = 4 * pad;
         let plot = Rect {
             x: left,
@@ -274,27 +289,37 @@ impl Chart {
                 self.title, self.width, self.height
             )));
         }
-        let to_px = |axis: &Axis, v: f64, lo_px: f64, len_px: f64, flip: bool| {
-            let t = (axis.transform(v) - axis.transform(axis.min))
-                / (axis.transform(axis.max) - axis.transform(axis.min));
-            if flip {
-                lo_px + len_px * (1.0 - t)
-            } else {
-                lo_px + len_px * t
-            }
-        };
-        let (px0, py0, pw, ph) = (plot.x as f64, plot.y as f64, plot.w as f64, plot.h as f64);
+        Ok(Layout {
+            plot,
+            scale,
+            line,
+            pad,
+        })
+    }
 
-        // Gridlines and ticks.
+    /// Gridlines, ticks and their labels, and the plot's frame.
+    fn draw_axes(
+        &self,
+        image: &mut RgbaImage,
+        layout: &Layout,
+        [x_axis, y_axis]: [&Axis; 2],
+        y_labels: &[String],
+    ) {
+        let Layout {
+            ref plot,
+            scale,
+            pad,
+            ..
+        } = *layout;
         for &t in &x_axis.ticks {
-            let x = to_px(&x_axis, t, px0, pw, false).round() as i64;
+            let x = plot.x + x_axis.to_px(t, plot.w as f64, false).round() as i64;
             image.fill_rect(x, plot.y, 1, plot.h, GRID_COLOUR);
             image.fill_rect(x, plot.y + plot.h, 1, pad, AXIS_COLOUR);
             let label = format_value(t);
             let w = i64::from(font::text_width(&label, scale));
             let lx = (x - w / 2).clamp(0, i64::from(self.width) - w);
             font::draw_text(
-                &mut image,
+                image,
                 lx,
                 plot.y + plot.h + pad + 2,
                 &label,
@@ -302,14 +327,14 @@ impl Chart {
                 scale,
             );
         }
-        for (t, label) in y_axis.ticks.iter().zip(&y_labels) {
-            let y = to_px(&y_axis, *t, py0, ph, true).round() as i64;
+        for (&t, label) in y_axis.ticks.iter().zip(y_labels) {
+            let y = plot.y + y_axis.to_px(t, plot.h as f64, true).round() as i64;
             image.fill_rect(plot.x, y, plot.w, 1, GRID_COLOUR);
             image.fill_rect(plot.x - pad, y, pad, 1, AXIS_COLOUR);
             let w = i64::from(font::text_width(label, scale));
             let cap = i64::from(font::CAP_HEIGHT * scale);
             font::draw_text(
-                &mut image,
+                image,
                 plot.x - pad - 3 - w,
                 y - cap / 2,
                 label,
@@ -318,12 +343,20 @@ impl Chart {
             );
         }
         image.stroke_rect(plot.x, plot.y, plot.w + 1, plot.h + 1, AXIS_COLOUR);
+    }
 
-        // Series, clipped to the plot area by drawing into a sub-image.
+    /// The series' lines, clipped to the plot area by drawing into a sub-image.
+    fn draw_series(
+        &self,
+        image: &mut RgbaImage,
+        plot: &Rect,
+        [x_axis, y_axis]: [&Axis; 2],
+        colours: &[[u8; 3]],
+        stroke: f64,
+    ) -> Result<()> {
         let mut area = RgbaImage::new(plot.w as u32, plot.h as u32, [0, 0, 0, 0])?;
-        let stroke = (f64::from(self.width) / 480.0).clamp(1.0, 4.0);
-        let colours = self.series_colours();
-        for (series, &colour) in self.series.iter().zip(&colours) {
+        let (pw, ph) = (plot.w as f64, plot.h as f64);
+        for (series, &colour) in self.series.iter().zip(colours) {
             let pts: Vec<[f64; 2]> = series
                 .points
                 .iter()
@@ -332,10 +365,7 @@ impl Chart {
                         && y.is_finite()
                         && (self.y_scale == YScale::Linear || y > 0.0);
                     if ok {
-                        [
-                            to_px(&x_axis, x, 0.0, pw, false),
-                            to_px(&y_axis, y, 0.0, ph, true),
-                        ]
+                        [x_axis.to_px(x, pw, false), y_axis.to_px(y, ph, true)]
                     } else {
                         [f64::NAN, f64::NAN]
                     }
@@ -356,13 +386,22 @@ impl Chart {
                 area.draw_polyline(&pts, colour, stroke, dash);
             }
         }
-        composite(&mut image, &area, plot.x, plot.y);
+        composite(image, &area, plot.x, plot.y);
+        Ok(())
+    }
 
-        // Title and axis labels.
+    /// The title above the plot and the axis labels below and beside it.
+    fn draw_titles(&self, image: &mut RgbaImage, layout: &Layout) {
+        let Layout {
+            ref plot,
+            scale,
+            line,
+            pad,
+        } = *layout;
         if !self.title.is_empty() {
             let w = i64::from(font::text_width(&self.title, scale));
             font::draw_text(
-                &mut image,
+                image,
                 (i64::from(self.width) - w) / 2,
                 pad + pad / 2,
                 &self.title,
@@ -373,7 +412,7 @@ impl Chart {
         if !self.x_label.is_empty() {
             let w = i64::from(font::text_width(&self.x_label, scale));
             font::draw_text(
-                &mut image,
+                image,
                 plot.x + (plot.w - w) / 2,
                 i64::from(self.height) - line - pad / 2,
                 &self.x_label,
@@ -384,7 +423,7 @@ impl Chart {
         if !self.y_label.is_empty() {
             let length = i64::from(font::text_width(&self.y_label, scale));
             font::draw_text_vertical(
-                &mut image,
+                image,
                 pad,
                 plot.y + (plot.h - length) / 2,
                 &self.y_label,
@@ -392,8 +431,6 @@ impl Chart {
                 scale,
             );
         }
-        self.draw_legend(&mut image, &plot, &colours, scale, stroke);
-        Ok(image)
     }
 
     /// Renders and writes the chart as PNG, atomically.
@@ -463,6 +500,16 @@ struct Rect {
     h: i64,
 }
 
+/// A chart's plot area and the text metrics it was laid out with.
+struct Layout {
+    plot: Rect,
+    /// Font scale (1 or 2).
+    scale: u32,
+    /// Text line height, pixels.
+    line: i64,
+    pad: i64,
+}
+
 /// Alpha-composites `layer` (straight alpha) over `image` at (`x`, `y`).
 fn composite(image: &mut RgbaImage, layer: &RgbaImage, x: i64, y: i64) {
     for ly in 0..layer.height() {
@@ -495,6 +542,14 @@ const TARGET_TICKS: usize = 6;
 impl Axis {
     fn transform(&self, v: f64) -> f64 {
         if self.log { v.log10() } else { v }
+    }
+
+    /// Pixel offset of `v` along an axis `len_px` long, from its low end (from its high
+    /// end when `flip`, as y runs down an image).
+    fn to_px(&self, v: f64, len_px: f64, flip: bool) -> f64 {
+        let t = (self.transform(v) - self.transform(self.min))
+            / (self.transform(self.max) - self.transform(self.min));
+        if flip { len_px * (1.0 - t) } else { len_px * t }
     }
 
     /// A linear axis covering `[lo, hi]`, widened to the enclosing nice ticks.

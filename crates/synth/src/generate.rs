@@ -14,9 +14,11 @@
 //! Vertices hold no head rotation unless [`SynthOptions::apply_pose`] is set, as in VOCASET,
 //! where the paper's pose stage learns the head track separately (`poses_npy`).
 
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use hava_io::atomic::{Durability, write_atomically_with};
 use hava_mesh::Mesh;
 use hava_pose::{HeightFalloff, PoseRig, PoseTrack};
 use serde::{Deserialize, Serialize};
@@ -377,48 +379,39 @@ pub fn sanitize_voice(voice: &str) -> String {
         .collect()
 }
 
-/// Writes `path` atomically with `write` on a temporary file next to it.
-fn atomic_write(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let temp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
-    let result = write(&temp)
-        .and_then(|()| std::fs::rename(&temp, path).map_err(|e| SynthError::io(path, e)));
-    if result.is_err() {
-        let _ = std::fs::remove_file(&temp);
-    }
-    result
-}
-
-/// Writes 16-bit mono PCM with hound, atomically.
+/// Writes 16-bit mono PCM with hound, atomically (not synced: a corpus is thousands of
+/// small files, and a killed run's are rewritten on `--resume`).
 pub fn write_wav(path: &Path, samples: &[i16], sample_rate: u32) -> Result<()> {
-    atomic_write(path, |temp| {
-        let spec = hound::WavSpec {
-            channels: 1,
-            sample_rate,
-            bits_per_sample: 16,
-            sample_format: hound::SampleFormat::Int,
-        };
-        let wav_err = |e: hound::Error| SynthError::Wav {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        };
-        let mut writer = hound::WavWriter::create(temp, spec).map_err(wav_err)?;
+    let spec = hound::WavSpec {
+        channels: 1,
+        sample_rate,
+        bits_per_sample: 16,
+        sample_format: hound::SampleFormat::Int,
+    };
+    let to_io = |e: hound::Error| match e {
+        hound::Error::IoError(e) => e,
+        other => std::io::Error::other(other.to_string()),
+    };
+    write_atomically_with(path, Durability::Unsynced, |file| {
+        let mut writer = hound::WavWriter::new(file, spec).map_err(to_io)?;
         for &s in samples {
-            writer.write_sample(s).map_err(wav_err)?;
+            writer.write_sample(s).map_err(to_io)?;
         }
-        writer.finalize().map_err(wav_err)
+        writer.finalize().map_err(to_io)
+    })
+    .map_err(|e| SynthError::Wav {
+        path: path.to_path_buf(),
+        message: e.to_string(),
     })
 }
 
 fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
     let text = serde_json::to_string_pretty(value)
         .map_err(|e| SynthError::InvalidOptions(e.to_string()))?;
-    atomic_write(path, |temp| {
-        std::fs::write(temp, text.as_bytes()).map_err(|e| SynthError::io(path, e))
+    write_atomically_with(path, Durability::Unsynced, |file| {
+        file.write_all(text.as_bytes())
     })
+    .map_err(|e| SynthError::io(path, e))
 }
 
 #[derive(Serialize)]

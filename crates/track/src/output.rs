@@ -106,141 +106,26 @@ pub fn rotation_degrees(transform: &[[f64; 4]; 4]) -> Result<[f64; 3]> {
 /// Writes `track` into `dir` (created); `overlay` holds up to [`OVERLAY_FRAMES`] decoded
 /// frames with their index, for the overlay picture.
 pub fn write(track: &Track, dir: &Path, overlay: &[(usize, RgbFrame)]) -> Result<()> {
-    let n = track.frames.len();
-    let landmarks = track
-        .filled(
-            |f| f.landmarks.clone(),
-            |a, b, t| lerp3(a, b, t).map(|v| v as f32),
-        )
-        .ok_or_else(|| TrackError::video(&track.video, "no face found in any frame"))?;
+    let filled = Filled::of(track)?;
     std::fs::create_dir_all(dir)
         .map_err(|e| TrackError::io(dir, "cannot create output folder", e))?;
-    let metric = track
-        .filled(|f| f.pose.metric.clone(), lerp3)
-        .expect("faces exist");
-    let transforms = track
-        .filled(
-            |f| f.pose.transform.iter().flatten().copied().collect(),
-            |a, b, t| a + (b - a) * t as f64,
-        )
-        .expect("faces exist");
-    let shapes = track
-        .filled(|f| f.blendshapes.clone(), lerp_f32)
-        .expect("faces exist");
-    let present: Vec<bool> = track.frames.iter().map(|f| f.is_some()).collect();
-    let presence: Vec<f32> = track
-        .frames
+    filled.write_arrays(dir)?;
+    let angles = filled
+        .transforms
         .iter()
-        .map(|f| f.as_ref().map_or(0.0, |f| f.presence))
-        .collect();
-    let flat3 = |rows: &[Vec<[f32; 3]>]| {
-        rows.iter()
-            .flatten()
-            .flatten()
-            .copied()
-            .collect::<Vec<f32>>()
-    };
-    write_npy(
-        &dir.join("landmarks.npy"),
-        vec![n, LANDMARKS, 3],
-        ArrayData::Float32(flat3(&landmarks)),
-    )?;
-    write_npy(
-        &dir.join("metric_landmarks.npy"),
-        vec![n, metric[0].len(), 3],
-        ArrayData::Float32(
-            metric
-                .iter()
-                .flatten()
-                .flatten()
-                .map(|&v| v as f32)
-                .collect(),
-        ),
-    )?;
-    write_npy(
-        &dir.join("transforms.npy"),
-        vec![n, 4, 4],
-        ArrayData::Float32(transforms.iter().flatten().map(|&v| v as f32).collect()),
-    )?;
-    write_npy(
-        &dir.join("blendshapes.npy"),
-        vec![n, blendshapes::NAMES.len()],
-        ArrayData::Float32(shapes.iter().flatten().copied().collect()),
-    )?;
-    write_npy(
-        &dir.join("present.npy"),
-        vec![n],
-        ArrayData::Bool(present.clone()),
-    )?;
-    write_npy(
-        &dir.join("presence.npy"),
-        vec![n],
-        ArrayData::Float32(presence.clone()),
-    )?;
-
-    // CSV: one row a frame.
-    let mut angles = Vec::with_capacity(n);
-    for t in &transforms {
-        let m: [[f64; 4]; 4] = std::array::from_fn(|r| std::array::from_fn(|c| t[4 * r + c]));
-        angles.push(rotation_degrees(&m)?);
-    }
-    let csv_path = dir.join("track.csv");
-    hava_io::atomic::write_atomically(&csv_path, |w| {
-        write!(
-            w,
-            "frame,time_s,present,presence,pitch_deg,yaw_deg,roll_deg,tx_cm,ty_cm,tz_cm"
-        )?;
-        for name in blendshapes::NAMES {
-            write!(w, ",{name}")?;
-        }
-        writeln!(w)?;
-        for i in 0..n {
-            let t = &transforms[i];
-            let a = angles[i];
-            write!(
-                w,
-                "{i},{:.4},{},{:.4},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3}",
-                i as f64 / track.info.fps,
-                u8::from(present[i]),
-                presence[i],
-                a[0],
-                a[1],
-                a[2],
-                t[3],
-                t[7],
-                t[11]
-            )?;
-            for s in &shapes[i] {
-                write!(w, ",{s:.5}")?;
-            }
-            writeln!(w)?;
-        }
-        Ok(())
-    })
-    .map_err(|e| TrackError::io(&csv_path, "cannot write", e))?;
-
-    let summary = serde_json::json!({
-        "tool": format!("hava-track {}", env!("CARGO_PKG_VERSION")),
-        "video": track.video.display().to_string(),
-        "width": track.info.width,
-        "height": track.info.height,
-        "fps": track.info.fps,
-        "frames": n,
-        "face_frames": track.face_frames(),
-        "detections": track.frames.iter().flatten().filter(|f| f.detected).count(),
-        "gaps": "frames without a face (present = false) are filled: linear between the nearest tracked frames, held at the ends",
-        "landmarks": "MediaPipe Face Landmarker (face_landmarker.task, Apache-2.0) converted to ONNX, run by tract",
-        "blendshape_names": blendshapes::NAMES.to_vec(),
-    });
-    let json_path = dir.join("track.json");
-    hava_io::atomic::write_atomically(&json_path, |w| {
-        serde_json::to_writer_pretty(&mut *w, &summary)?;
-        writeln!(w)
-    })
-    .map_err(|e| TrackError::io(&json_path, "cannot write", e))?;
+        .map(|t| {
+            rotation_degrees(&std::array::from_fn(|r| {
+                std::array::from_fn(|c| t[4 * r + c])
+            }))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    filled.write_csv(&dir.join("track.csv"), &angles, track.info.fps)?;
+    write_summary(track, &dir.join("track.json"))?;
 
     // Pictures: the head's rotation over time; landmarks on a few frames.
-    let time: Vec<f64> = (0..n).map(|i| i as f64 / track.info.fps).collect();
+    let time: Vec<f64> = (0..filled.frames())
+        .map(|i| i as f64 / track.info.fps)
+        .collect();
     let mut chart = Chart::new(&format!("head rotation: {}", file_name(&track.video)))
         .x_label("time (s)")
         .y_label("degrees");
@@ -253,6 +138,163 @@ pub fn write(track: &Track, dir: &Path, overlay: &[(usize, RgbFrame)]) -> Result
         overlay_picture(track, overlay)?.save_png(dir.join("overlay.png"))?;
     }
     Ok(())
+}
+
+/// A track's per-frame values with the frames without a face filled in (see
+/// `Track::filled`), as the files store them.
+struct Filled {
+    landmarks: Vec<Vec<[f32; 3]>>,
+    metric: Vec<Vec<[f64; 3]>>,
+    /// Row-major 4 x 4 face transforms.
+    transforms: Vec<Vec<f64>>,
+    shapes: Vec<Vec<f32>>,
+    present: Vec<bool>,
+    presence: Vec<f32>,
+}
+
+impl Filled {
+    fn of(track: &Track) -> Result<Self> {
+        let landmarks = track
+            .filled(
+                |f| f.landmarks.clone(),
+                |a, b, t| lerp3(a, b, t).map(|v| v as f32),
+            )
+            .ok_or_else(|| TrackError::video(&track.video, "no face found in any frame"))?;
+        let metric = track
+            .filled(|f| f.pose.metric.clone(), lerp3)
+            .expect("faces exist");
+        let transforms = track
+            .filled(
+                |f| f.pose.transform.iter().flatten().copied().collect(),
+                |a, b, t| a + (b - a) * t as f64,
+            )
+            .expect("faces exist");
+        let shapes = track
+            .filled(|f| f.blendshapes.clone(), lerp_f32)
+            .expect("faces exist");
+        Ok(Self {
+            landmarks,
+            metric,
+            transforms,
+            shapes,
+            present: track.frames.iter().map(|f| f.is_some()).collect(),
+            presence: track
+                .frames
+                .iter()
+                .map(|f| f.as_ref().map_or(0.0, |f| f.presence))
+                .collect(),
+        })
+    }
+
+    fn frames(&self) -> usize {
+        self.present.len()
+    }
+
+    /// landmarks, metric_landmarks, transforms, blendshapes, present and presence (.npy).
+    fn write_arrays(&self, dir: &Path) -> Result<()> {
+        let n = self.frames();
+        write_npy(
+            &dir.join("landmarks.npy"),
+            vec![n, LANDMARKS, 3],
+            ArrayData::Float32(self.landmarks.iter().flatten().flatten().copied().collect()),
+        )?;
+        write_npy(
+            &dir.join("metric_landmarks.npy"),
+            vec![n, self.metric[0].len(), 3],
+            ArrayData::Float32(
+                self.metric
+                    .iter()
+                    .flatten()
+                    .flatten()
+                    .map(|&v| v as f32)
+                    .collect(),
+            ),
+        )?;
+        write_npy(
+            &dir.join("transforms.npy"),
+            vec![n, 4, 4],
+            ArrayData::Float32(
+                self.transforms
+                    .iter()
+                    .flatten()
+                    .map(|&v| v as f32)
+                    .collect(),
+            ),
+        )?;
+        write_npy(
+            &dir.join("blendshapes.npy"),
+            vec![n, blendshapes::NAMES.len()],
+            ArrayData::Float32(self.shapes.iter().flatten().copied().collect()),
+        )?;
+        write_npy(
+            &dir.join("present.npy"),
+            vec![n],
+            ArrayData::Bool(self.present.clone()),
+        )?;
+        write_npy(
+            &dir.join("presence.npy"),
+            vec![n],
+            ArrayData::Float32(self.presence.clone()),
+        )
+    }
+
+    /// One row a frame: time, presence, head rotation (`angles`, degrees) and
+    /// translation, and the blendshape scores.
+    fn write_csv(&self, path: &Path, angles: &[[f64; 3]], fps: f64) -> Result<()> {
+        hava_io::atomic::write_atomically(path, |w| {
+            write!(
+                w,
+                "frame,time_s,present,presence,pitch_deg,yaw_deg,roll_deg,tx_cm,ty_cm,tz_cm"
+            )?;
+            for name in blendshapes::NAMES {
+                write!(w, ",{name}")?;
+            }
+            writeln!(w)?;
+            for (i, (t, a)) in self.transforms.iter().zip(angles).enumerate() {
+                write!(
+                    w,
+                    "{i},{:.4},{},{:.4},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3}",
+                    i as f64 / fps,
+                    u8::from(self.present[i]),
+                    self.presence[i],
+                    a[0],
+                    a[1],
+                    a[2],
+                    t[3],
+                    t[7],
+                    t[11]
+                )?;
+                for s in &self.shapes[i] {
+                    write!(w, ",{s:.5}")?;
+                }
+                writeln!(w)?;
+            }
+            Ok(())
+        })
+        .map_err(|e| TrackError::io(path, "cannot write", e))
+    }
+}
+
+/// `track.json`: what was tracked, with what, and the blendshape names.
+fn write_summary(track: &Track, path: &Path) -> Result<()> {
+    let summary = serde_json::json!({
+        "tool": format!("hava-track {}", env!("CARGO_PKG_VERSION")),
+        "video": track.video.display().to_string(),
+        "width": track.info.width,
+        "height": track.info.height,
+        "fps": track.info.fps,
+        "frames": track.frames.len(),
+        "face_frames": track.face_frames(),
+        "detections": track.frames.iter().flatten().filter(|f| f.detected).count(),
+        "gaps": "frames without a face (present = false) are filled: linear between the nearest tracked frames, held at the ends",
+        "landmarks": "MediaPipe Face Landmarker (face_landmarker.task, Apache-2.0) converted to ONNX, run by tract",
+        "blendshape_names": blendshapes::NAMES.to_vec(),
+    });
+    hava_io::atomic::write_atomically(path, |w| {
+        serde_json::to_writer_pretty(&mut *w, &summary)?;
+        writeln!(w)
+    })
+    .map_err(|e| TrackError::io(path, "cannot write", e))
 }
 
 fn file_name(path: &Path) -> String {

@@ -112,10 +112,10 @@ fn run_probe(path: &Path, ffprobe: &Path) -> Result<Vec<u8>> {
     Ok(out.stdout)
 }
 
-/// The largest frames decoded: 8K UHD's pixel count (a frame of RGB24 is 100 MB), at most
-/// 8192 a side (portrait video too).
-const MAX_SIDE: u64 = 8192;
-const MAX_PIXELS: u64 = 7680 * 4320;
+/// The widest or tallest frames decoded (portrait video too).
+pub const MAX_SIDE: u64 = 8192;
+/// The most pixels a decoded frame may have: 8K UHD's (a frame of RGB24 is 100 MB).
+pub const MAX_PIXELS: u64 = 7680 * 4320;
 
 /// Size, rate and streams of `path`. Errors: missing file, no video stream, a still
 /// image, a file ffprobe cannot read.

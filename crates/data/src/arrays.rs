@@ -6,6 +6,7 @@ use std::path::Path;
 use hava_io::{NpyArray, NpyMmap};
 
 use crate::error::{DataError, Result};
+use crate::problem::{Problem, ProblemKind};
 
 /// Opens a per-sequence vertex npy (`T x N*3` or `T x N x 3`) and checks its shape.
 pub(crate) fn open_vertex_npy(path: &Path, vertices: usize) -> Result<NpyMmap> {
@@ -70,6 +71,28 @@ pub(crate) fn template_points(
 /// The index of the first non-finite coordinate, if any.
 pub(crate) fn first_non_finite(points: &[[f32; 3]]) -> Option<usize> {
     points.iter().position(|p| p.iter().any(|c| !c.is_finite()))
+}
+
+/// The problem with `subject`'s template (read from `path`) when a vertex is not finite:
+/// the subject's sequences are then skipped.
+pub(crate) fn non_finite_template(
+    points: &[[f32; 3]],
+    path: &Path,
+    subject: &str,
+) -> Option<Problem> {
+    let i = first_non_finite(points)?;
+    Some(
+        Problem::new(
+            ProblemKind::NonFinite,
+            format!(
+                "{}: template vertex {i} is {:?}; the subject's sequences are skipped",
+                path.display(),
+                points[i]
+            ),
+        )
+        .subject(subject)
+        .path(path),
+    )
 }
 
 #[cfg(test)]

@@ -19,7 +19,7 @@ use std::path::Path;
 
 use hava_io::NpyMmap;
 
-use crate::arrays::{first_non_finite, template_points, vertex_count_of_shape};
+use crate::arrays::{non_finite_template, template_points, vertex_count_of_shape};
 use crate::error::{DataError, Result};
 use crate::fsutil::{file_stem, has_extension, list_dir};
 use crate::problem::{Problem, ProblemKind};
@@ -52,19 +52,8 @@ pub(crate) fn scan(root: &Path) -> Result<Scan> {
     let mut problems = Vec::new();
     let mut bad_subjects = BTreeMap::new();
     for (subject, points) in &templates {
-        if let Some(i) = first_non_finite(points) {
-            problems.push(
-                Problem::new(
-                    ProblemKind::NonFinite,
-                    format!(
-                        "{}: template vertex {i} is {:?}; the subject's sequences are skipped",
-                        templates_path.display(),
-                        points[i]
-                    ),
-                )
-                .subject(subject)
-                .path(&templates_path),
-            );
+        if let Some(problem) = non_finite_template(points, &templates_path, subject) {
+            problems.push(problem);
             bad_subjects.insert(subject.clone(), ());
         }
     }

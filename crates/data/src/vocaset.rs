@@ -12,12 +12,12 @@
 //! template, with a row past the end of `data_verts.npy`, or whose subject's template has
 //! the wrong vertex count or non-finite values is skipped with a [`Problem`].
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 use hava_io::{NpyArray, NpyMmap, PyValue};
 
-use crate::arrays::{first_non_finite, template_points};
+use crate::arrays::{non_finite_template, template_points};
 use crate::error::{DataError, Result};
 use crate::problem::{Problem, ProblemKind};
 use crate::scan::{AudioStore, Entry, FrameStore, Scan};
@@ -38,72 +38,15 @@ pub fn find_root(dir: &Path) -> Option<PathBuf> {
 pub(crate) fn scan(root: &Path) -> Result<Scan> {
     let verts_path = root.join(VERTS_FILE);
     let verts = NpyMmap::open(&verts_path)?;
-    let vertices = match verts.shape() {
-        [_, n, 3] => *n,
-        [_, cols] if cols % 3 == 0 => cols / 3,
-        other => {
-            return Err(DataError::format(
-                &verts_path,
-                format!("shape {other:?}: expected rows x vertices x 3"),
-            ));
-        }
-    };
-    let rows = verts.len();
+    let vertices = vertex_count(&verts, &verts_path)?;
     let mut problems = Vec::new();
-
     let templates_path = root.join(TEMPLATES_FILE);
-    let templates_value = hava_io::pickle::read(&templates_path)?;
-    let mut templates = BTreeMap::new();
-    // Subjects whose sequences cannot be used, with the reason already reported.
-    let mut bad_subjects = BTreeMap::new();
-    for (subject, value) in dict_items(&templates_value, &templates_path, "templates")? {
-        let array = value.as_array().ok_or_else(|| {
-            DataError::format(
-                &templates_path,
-                format!(
-                    "template of {subject} is a {}, expected an array",
-                    value.type_name()
-                ),
-            )
-        })?;
-        let points = template_points(array, &templates_path, subject)?;
-        if points.len() != vertices {
-            problems.push(
-                Problem::new(
-                    ProblemKind::VertexCountMismatch,
-                    format!(
-                        "{}: template has {} vertices, data_verts.npy {vertices}; the subject's sequences are skipped",
-                        templates_path.display(),
-                        points.len()
-                    ),
-                )
-                .subject(subject)
-                .path(&templates_path),
-            );
-            bad_subjects.insert(subject.to_owned(), ());
-        } else if let Some(i) = first_non_finite(&points) {
-            problems.push(
-                Problem::new(
-                    ProblemKind::NonFinite,
-                    format!(
-                        "{}: template vertex {i} is {:?}; the subject's sequences are skipped",
-                        templates_path.display(),
-                        points[i]
-                    ),
-                )
-                .subject(subject)
-                .path(&templates_path),
-            );
-            bad_subjects.insert(subject.to_owned(), ());
-        }
-        templates.insert(subject.to_owned(), points);
-    }
+    let (templates, bad_subjects) = read_templates(&templates_path, vertices, &mut problems)?;
 
     let audio_path = root.join(AUDIO_FILE);
     let audio_value = hava_io::pickle::read(&audio_path)?;
     let index_path = root.join(INDEX_FILE);
     let index_value = hava_io::pickle::read(&index_path)?;
-
     let mut audio = BTreeMap::new();
     for (subject, sentences) in dict_items(&audio_value, &audio_path, "audio")? {
         for (sentence, clip) in dict_items(sentences, &audio_path, subject)? {
@@ -111,90 +54,41 @@ pub(crate) fn scan(root: &Path) -> Result<Scan> {
         }
     }
 
+    let files = Files {
+        rows: verts.len(),
+        vertices,
+        index: &index_path,
+        audio: &audio_path,
+    };
     let mut entries = Vec::new();
     for (subject, sentences) in dict_items(&index_value, &index_path, "index")? {
         for (sentence, frames) in dict_items(sentences, &index_path, subject)? {
             let key = sequence_key(subject, sentence);
-            let clip = audio.remove(&(subject.to_owned(), sentence.to_owned()));
-            let Some(clip) = clip else {
-                problems.push(
-                    Problem::new(
-                        ProblemKind::MissingAudio,
-                        format!("in {INDEX_FILE} but not in {AUDIO_FILE}; skipped"),
-                    )
-                    .sequence(&key)
-                    .subject(subject),
-                );
+            let skipped =
+                |kind, message: String| Problem::new(kind, message).sequence(&key).subject(subject);
+            let Some(clip) = audio.remove(&(subject.to_owned(), sentence.to_owned())) else {
+                problems.push(skipped(
+                    ProblemKind::MissingAudio,
+                    format!("in {INDEX_FILE} but not in {AUDIO_FILE}; skipped"),
+                ));
                 continue;
             };
-            if bad_subjects.contains_key(subject) {
+            if bad_subjects.contains(subject) {
                 continue;
             }
             if !templates.contains_key(subject) {
-                problems.push(
-                    Problem::new(
-                        ProblemKind::MissingTemplate,
-                        format!("subject {subject} has no template in {TEMPLATES_FILE}; skipped"),
-                    )
-                    .sequence(&key)
-                    .subject(subject),
-                );
+                problems.push(skipped(
+                    ProblemKind::MissingTemplate,
+                    format!("subject {subject} has no template in {TEMPLATES_FILE}; skipped"),
+                ));
                 continue;
             }
-            let frame_rows = match frame_rows(frames, rows) {
-                Ok((frame_rows, gap)) => {
-                    if let Some(gap) = gap {
-                        problems.push(
-                            Problem::new(ProblemKind::FrameGap, gap)
-                                .sequence(&key)
-                                .subject(subject),
-                        );
-                    }
-                    frame_rows
-                }
-                Err(message) => {
-                    problems.push(
-                        Problem::new(
-                            ProblemKind::Unreadable,
-                            format!("{}: {message}; skipped", index_path.display()),
-                        )
-                        .sequence(&key)
-                        .subject(subject)
-                        .path(&index_path),
-                    );
-                    continue;
-                }
+            let sequence = Sequence {
+                subject,
+                sentence,
+                key: &key,
             };
-            let (samples, sample_rate) = match audio_clip(clip) {
-                Ok(found) => found,
-                Err(message) => {
-                    problems.push(
-                        Problem::new(
-                            ProblemKind::Unreadable,
-                            format!("{}: {message}; skipped", audio_path.display()),
-                        )
-                        .sequence(&key)
-                        .subject(subject)
-                        .path(&audio_path),
-                    );
-                    continue;
-                }
-            };
-            entries.push(Entry {
-                subject: subject.to_owned(),
-                sentence: sentence.to_owned(),
-                source_frames: frame_rows.len(),
-                vertices,
-                audio_frames: samples.len(),
-                audio_sample_rate: sample_rate,
-                frames: FrameStore::Rows(frame_rows),
-                audio: AudioStore::InMemory {
-                    samples,
-                    sample_rate,
-                    origin: audio_path.clone(),
-                },
-                pose: None,
-            });
+            entries.extend(files.entry(&sequence, frames, clip, &mut problems));
         }
     }
     for (subject, sentence) in audio.keys() {
@@ -214,6 +108,148 @@ pub(crate) fn scan(root: &Path) -> Result<Scan> {
         problems,
         ..Scan::default()
     })
+}
+
+/// Vertices per row of `data_verts.npy` (`rows x N x 3`, or `rows x 3N`).
+fn vertex_count(verts: &NpyMmap, path: &Path) -> Result<usize> {
+    match verts.shape() {
+        [_, n, 3] => Ok(*n),
+        [_, cols] if cols % 3 == 0 => Ok(cols / 3),
+        other => Err(DataError::format(
+            path,
+            format!("shape {other:?}: expected rows x vertices x 3"),
+        )),
+    }
+}
+
+/// Every subject's template, and the subjects whose template cannot be used (the
+/// problem reported).
+fn read_templates(
+    path: &Path,
+    vertices: usize,
+    problems: &mut Vec<Problem>,
+) -> Result<(Templates, BTreeSet<String>)> {
+    let value = hava_io::pickle::read(path)?;
+    let mut templates = BTreeMap::new();
+    let mut bad_subjects = BTreeSet::new();
+    for (subject, value) in dict_items(&value, path, "templates")? {
+        let array = value.as_array().ok_or_else(|| {
+            DataError::format(
+                path,
+                format!(
+                    "template of {subject} is a {}, expected an array",
+                    value.type_name()
+                ),
+            )
+        })?;
+        let points = template_points(array, path, subject)?;
+        let problem = if points.len() != vertices {
+            Some(
+                Problem::new(
+                    ProblemKind::VertexCountMismatch,
+                    format!(
+                        "{}: template has {} vertices, {VERTS_FILE} {vertices}; the subject's sequences are skipped",
+                        path.display(),
+                        points.len()
+                    ),
+                )
+                .subject(subject)
+                .path(path),
+            )
+        } else {
+            non_finite_template(&points, path, subject)
+        };
+        if let Some(problem) = problem {
+            problems.push(problem);
+            bad_subjects.insert(subject.to_owned());
+        }
+        templates.insert(subject.to_owned(), points);
+    }
+    Ok((templates, bad_subjects))
+}
+
+/// Each subject's template points.
+type Templates = BTreeMap<String, Vec<[f32; 3]>>;
+
+/// The files a sequence's rows and audio come from.
+struct Files<'a> {
+    /// Rows of `data_verts.npy`.
+    rows: usize,
+    vertices: usize,
+    index: &'a Path,
+    audio: &'a Path,
+}
+
+/// Which sequence is being read.
+struct Sequence<'a> {
+    subject: &'a str,
+    sentence: &'a str,
+    key: &'a str,
+}
+
+impl Files<'_> {
+    /// The entry of one sequence from its frame map and audio clip, or `None` (the
+    /// problem reported) when either is unreadable.
+    fn entry(
+        &self,
+        sequence: &Sequence,
+        frames: &PyValue,
+        clip: &PyValue,
+        problems: &mut Vec<Problem>,
+    ) -> Option<Entry> {
+        let problem = |kind, message: String, path: &Path| {
+            Problem::new(kind, message)
+                .sequence(sequence.key)
+                .subject(sequence.subject)
+                .path(path)
+        };
+        let frame_rows = match frame_rows(frames, self.rows) {
+            Ok((frame_rows, gap)) => {
+                if let Some(gap) = gap {
+                    problems.push(
+                        Problem::new(ProblemKind::FrameGap, gap)
+                            .sequence(sequence.key)
+                            .subject(sequence.subject),
+                    );
+                }
+                frame_rows
+            }
+            Err(message) => {
+                problems.push(problem(
+                    ProblemKind::Unreadable,
+                    format!("{}: {message}; skipped", self.index.display()),
+                    self.index,
+                ));
+                return None;
+            }
+        };
+        let (samples, sample_rate) = match audio_clip(clip) {
+            Ok(found) => found,
+            Err(message) => {
+                problems.push(problem(
+                    ProblemKind::Unreadable,
+                    format!("{}: {message}; skipped", self.audio.display()),
+                    self.audio,
+                ));
+                return None;
+            }
+        };
+        Some(Entry {
+            subject: sequence.subject.to_owned(),
+            sentence: sequence.sentence.to_owned(),
+            source_frames: frame_rows.len(),
+            vertices: self.vertices,
+            audio_frames: samples.len(),
+            audio_sample_rate: sample_rate,
+            frames: FrameStore::Rows(frame_rows),
+            audio: AudioStore::InMemory {
+                samples,
+                sample_rate,
+                origin: self.audio.to_path_buf(),
+            },
+            pose: None,
+        })
+    }
 }
 
 /// The string-keyed items of a dict, or an error naming what was expected.

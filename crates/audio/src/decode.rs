@@ -228,45 +228,8 @@ pub fn info(path: impl AsRef<Path>) -> Result<AudioInfo> {
 
 fn decode_file(path: &Path) -> Result<Audio> {
     let owned = || path.to_path_buf();
-    let file = File::open(path).map_err(|source| Error::Io {
-        path: owned(),
-        source,
-    })?;
-    let file_len = file
-        .metadata()
-        .map_err(|source| Error::Io {
-            path: owned(),
-            source,
-        })?
-        .len();
-    if file_len == 0 {
-        return Err(Error::EmptyFile { path: owned() });
-    }
-
-    let mss = MediaSourceStream::new(Box::new(file), MediaSourceStreamOptions::default());
-    let mut hint = Hint::new();
-    if let Some(ext) = path.extension().and_then(|e| e.to_str()) {
-        hint.with_extension(ext);
-    }
-    let mut reader = symphonia::default::get_probe()
-        .probe(
-            &hint,
-            mss,
-            FormatOptions::default(),
-            MetadataOptions::default(),
-        )
-        .map_err(|e| match e {
-            SymphoniaError::IoError(io) => Error::Corrupt {
-                path: owned(),
-                reason: format!("file ends early, while its headers were being read ({io})"),
-            },
-            other => Error::UnsupportedFormat {
-                path: owned(),
-                reason: other.to_string(),
-            },
-        })?;
+    let mut reader = open_format(path)?;
     let format_name = reader.format_info().short_name.to_owned();
-
     let track = reader
         .default_track(TrackType::Audio)
         .ok_or_else(|| Error::NoAudioTrack {
@@ -292,100 +255,18 @@ fn decode_file(path: &Path) -> Result<Audio> {
         })?;
     let codec_name = decoder.codec_info().short_name.to_owned();
 
-    let mut channels = params.channels.as_ref().map(|c| c.count()).unwrap_or(0);
-    let mut sample_rate = params.sample_rate.unwrap_or(0);
-    let mut samples: Vec<f32> = Vec::new();
-    let mut chunk: Vec<f32> = Vec::new();
-    loop {
-        let packet = match reader.next_packet() {
-            Ok(Some(packet)) => packet,
-            Ok(None) => break,
-            Err(SymphoniaError::IoError(io)) => {
-                return Err(Error::Corrupt {
-                    path: owned(),
-                    reason: format!(
-                        "stream ends early after {} decoded frames ({io})",
-                        samples.len() / channels.max(1)
-                    ),
-                });
-            }
-            // A chained ogg stream (a second logical stream begins): what was decoded is the
-            // first stream, which for speech input is the whole of it.
-            Err(SymphoniaError::ResetRequired) => break,
-            Err(e) => {
-                return Err(Error::Corrupt {
-                    path: owned(),
-                    reason: e.to_string(),
-                });
-            }
-        };
-        if packet.track_id != track_id {
-            continue;
-        }
-        let buffer = decoder.decode(&packet).map_err(|e| Error::Corrupt {
-            path: owned(),
-            reason: format!(
-                "packet at timestamp {} does not decode: {e}",
-                packet.pts.get()
-            ),
-        })?;
-        let spec = buffer.spec();
-        let buffer_channels = spec.channels().count();
-        if channels == 0 {
-            channels = buffer_channels;
-        }
-        if sample_rate == 0 {
-            sample_rate = spec.rate();
-        }
-        if buffer_channels != channels || spec.rate() != sample_rate {
-            return Err(Error::Corrupt {
-                path: owned(),
-                reason: format!(
-                    "stream changes from {channels} channels at {sample_rate} Hz to \
-                     {buffer_channels} channels at {} Hz",
-                    spec.rate()
-                ),
-            });
-        }
-        buffer.copy_to_vec_interleaved(&mut chunk);
-        samples.extend_from_slice(&chunk);
-    }
-
-    if channels == 0 || sample_rate == 0 {
-        return Err(Error::Corrupt {
-            path: owned(),
-            reason: "stream states neither channel count nor sample rate".to_owned(),
-        });
-    }
-    if !SAMPLE_RATES.contains(&sample_rate) {
-        // Found by fuzzing: a 1 Hz stream made the resampler to 16 kHz allocate hundreds
-        // of megabytes for a few samples.
-        return Err(Error::Corrupt {
-            path: owned(),
-            reason: format!(
-                "sample rate {sample_rate} Hz is outside {}-{} Hz",
-                SAMPLE_RATES.start(),
-                SAMPLE_RATES.end()
-            ),
-        });
-    }
-    let frames = samples.len() / channels;
-    if let Some(declared) = declared_frames
-        && (frames as u64) < declared
-    {
-        return Err(Error::Corrupt {
-            path: owned(),
-            reason: format!(
-                "header announces {declared} frames but the file holds only {frames} \
-                 (truncated file or bogus header)"
-            ),
-        });
-    }
-    if frames == 0 {
-        return Err(Error::NoSamples { path: owned() });
-    }
-    check_finite(path, &samples, channels)?;
-
+    let mut stream = Stream {
+        channels: params.channels.as_ref().map(|c| c.count()).unwrap_or(0),
+        sample_rate: params.sample_rate.unwrap_or(0),
+        samples: Vec::new(),
+    };
+    stream.decode(path, reader.as_mut(), decoder.as_mut(), track_id)?;
+    let Stream {
+        channels,
+        sample_rate,
+        samples,
+    } = stream;
+    check_stream(path, &samples, channels, sample_rate, declared_frames)?;
     Ok(Audio {
         samples,
         channels,
@@ -394,6 +275,160 @@ fn decode_file(path: &Path) -> Result<Audio> {
         codec: codec_name,
         bits_per_sample: params.bits_per_sample.or_else(|| float_pcm_bits(&params)),
     })
+}
+
+/// The container reader for `path` (probed from its bytes, hinted by its extension).
+fn open_format(path: &Path) -> Result<Box<dyn symphonia::core::formats::FormatReader>> {
+    let owned = || path.to_path_buf();
+    let file = File::open(path).map_err(|source| Error::Io {
+        path: owned(),
+        source,
+    })?;
+    let file_len = file
+        .metadata()
+        .map_err(|source| Error::Io {
+            path: owned(),
+            source,
+        })?
+        .len();
+    if file_len == 0 {
+        return Err(Error::EmptyFile { path: owned() });
+    }
+    let mss = MediaSourceStream::new(Box::new(file), MediaSourceStreamOptions::default());
+    let mut hint = Hint::new();
+    if let Some(ext) = path.extension().and_then(|e| e.to_str()) {
+        hint.with_extension(ext);
+    }
+    symphonia::default::get_probe()
+        .probe(
+            &hint,
+            mss,
+            FormatOptions::default(),
+            MetadataOptions::default(),
+        )
+        .map_err(|e| match e {
+            SymphoniaError::IoError(io) => Error::Corrupt {
+                path: owned(),
+                reason: format!("file ends early, while its headers were being read ({io})"),
+            },
+            other => Error::UnsupportedFormat {
+                path: owned(),
+                reason: other.to_string(),
+            },
+        })
+}
+
+/// The interleaved samples decoded so far, with the layout the stream states (0 while it
+/// has stated none).
+struct Stream {
+    channels: usize,
+    sample_rate: u32,
+    samples: Vec<f32>,
+}
+
+impl Stream {
+    /// Decodes every packet of track `track_id`; the layout may not change on the way.
+    fn decode(
+        &mut self,
+        path: &Path,
+        reader: &mut dyn symphonia::core::formats::FormatReader,
+        decoder: &mut dyn symphonia::core::codecs::audio::AudioDecoder,
+        track_id: u32,
+    ) -> Result<()> {
+        let corrupt = |reason: String| Error::Corrupt {
+            path: path.to_path_buf(),
+            reason,
+        };
+        let mut chunk: Vec<f32> = Vec::new();
+        loop {
+            let packet = match reader.next_packet() {
+                Ok(Some(packet)) => packet,
+                Ok(None) => break,
+                Err(SymphoniaError::IoError(io)) => {
+                    return Err(corrupt(format!(
+                        "stream ends early after {} decoded frames ({io})",
+                        self.samples.len() / self.channels.max(1)
+                    )));
+                }
+                // A chained ogg stream (a second logical stream begins): what was decoded is
+                // the first stream, which for speech input is the whole of it.
+                Err(SymphoniaError::ResetRequired) => break,
+                Err(e) => return Err(corrupt(e.to_string())),
+            };
+            if packet.track_id != track_id {
+                continue;
+            }
+            let buffer = decoder.decode(&packet).map_err(|e| {
+                corrupt(format!(
+                    "packet at timestamp {} does not decode: {e}",
+                    packet.pts.get()
+                ))
+            })?;
+            let spec = buffer.spec();
+            let buffer_channels = spec.channels().count();
+            if self.channels == 0 {
+                self.channels = buffer_channels;
+            }
+            if self.sample_rate == 0 {
+                self.sample_rate = spec.rate();
+            }
+            if buffer_channels != self.channels || spec.rate() != self.sample_rate {
+                return Err(corrupt(format!(
+                    "stream changes from {} channels at {} Hz to {buffer_channels} channels at {} Hz",
+                    self.channels,
+                    self.sample_rate,
+                    spec.rate()
+                )));
+            }
+            buffer.copy_to_vec_interleaved(&mut chunk);
+            self.samples.extend_from_slice(&chunk);
+        }
+        Ok(())
+    }
+}
+
+/// What the decoded stream must be to be used: a stated layout, a rate hava resamples,
+/// as many frames as the header announced (at least one), every sample finite.
+fn check_stream(
+    path: &Path,
+    samples: &[f32],
+    channels: usize,
+    sample_rate: u32,
+    declared_frames: Option<u64>,
+) -> Result<()> {
+    let corrupt = |reason: String| Error::Corrupt {
+        path: path.to_path_buf(),
+        reason,
+    };
+    if channels == 0 || sample_rate == 0 {
+        return Err(corrupt(
+            "stream states neither channel count nor sample rate".to_owned(),
+        ));
+    }
+    if !SAMPLE_RATES.contains(&sample_rate) {
+        // Found by fuzzing: a 1 Hz stream made the resampler to 16 kHz allocate hundreds
+        // of megabytes for a few samples.
+        return Err(corrupt(format!(
+            "sample rate {sample_rate} Hz is outside {}-{} Hz",
+            SAMPLE_RATES.start(),
+            SAMPLE_RATES.end()
+        )));
+    }
+    let frames = samples.len() / channels;
+    if let Some(declared) = declared_frames
+        && (frames as u64) < declared
+    {
+        return Err(corrupt(format!(
+            "header announces {declared} frames but the file holds only {frames} \
+             (truncated file or bogus header)"
+        )));
+    }
+    if frames == 0 {
+        return Err(Error::NoSamples {
+            path: path.to_path_buf(),
+        });
+    }
+    check_finite(path, samples, channels)
 }
 
 /// symphonia leaves `bits_per_sample` unset for float PCM; its codec id says the width.

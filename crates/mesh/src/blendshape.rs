@@ -141,6 +141,111 @@ fn indices(array: &NpyArray, path: &Path, name: &str, below: usize) -> Result<Ve
         .collect()
 }
 
+/// `ict_head.npz` as [`BlendshapeHead::load`] reads it: each array checked as it comes.
+struct HeadFile<'a> {
+    npz: NpzReader,
+    path: &'a Path,
+}
+
+impl HeadFile<'_> {
+    fn floats(&mut self, name: &str, shape: &[Option<usize>]) -> Result<Vec<f32>> {
+        let array = read_array(&mut self.npz, self.path, name, shape)?;
+        floats(&array, self.path, name)
+    }
+
+    fn indices(&mut self, name: &str, shape: &[Option<usize>], below: usize) -> Result<Vec<u32>> {
+        let array = read_array(&mut self.npz, self.path, name, shape)?;
+        indices(&array, self.path, name, below)
+    }
+
+    /// The expression shapes named `names`, stored sparse (CSR over the shapes, deltas
+    /// quantised with one scale a shape), on a head of `v` vertices.
+    fn expressions(&mut self, names: &[String], v: usize) -> Result<Vec<SparseShape>> {
+        let n_expr = names.len();
+        let offsets = self.indices("expression_offsets", &[Some(n_expr + 1)], usize::MAX)?;
+        let ex_vertices = self.indices("expression_vertices", &[None], v)?;
+        let nnz = ex_vertices.len();
+        let ex_deltas = self.floats("expression_deltas", &[Some(nnz), Some(3)])?;
+        let ex_scale = self.floats("expression_scale", &[Some(n_expr)])?;
+        if offsets.first() != Some(&0)
+            || offsets.last().map(|&o| o as usize) != Some(nnz)
+            || offsets.windows(2).any(|w| w[0] > w[1])
+        {
+            return Err(bad(
+                self.path,
+                format!("expression_offsets must rise from 0 to {nnz} (the sparse entries)"),
+            ));
+        }
+        Ok(names
+            .iter()
+            .enumerate()
+            .map(|(k, name)| {
+                let (a, b) = (offsets[k] as usize, offsets[k + 1] as usize);
+                SparseShape {
+                    name: name.clone(),
+                    vertices: ex_vertices[a..b].to_vec(),
+                    deltas: ex_deltas[3 * a..3 * b]
+                        .chunks_exact(3)
+                        .map(|c| [c[0] * ex_scale[k], c[1] * ex_scale[k], c[2] * ex_scale[k]])
+                        .collect(),
+                }
+            })
+            .collect())
+    }
+
+    /// The identity modes, each a displacement of all `v` vertices (one scale a mode).
+    fn identities(&mut self, v: usize) -> Result<Vec<Vec<[f32; 3]>>> {
+        let id_array = read_array(
+            &mut self.npz,
+            self.path,
+            "identity_deltas",
+            &[None, Some(v), Some(3)],
+        )?;
+        let n_id = id_array.shape()[0];
+        let id_values = floats(&id_array, self.path, "identity_deltas")?;
+        let id_scale = self.floats("identity_scale", &[Some(n_id)])?;
+        Ok(id_values
+            .chunks_exact(3 * v.max(1))
+            .zip(&id_scale)
+            .map(|(mode, &s)| {
+                mode.chunks_exact(3)
+                    .map(|c| [c[0] * s, c[1] * s, c[2] * s])
+                    .collect()
+            })
+            .collect())
+    }
+
+    /// The default face's landmarks on the head's `triangles`, the head's Multi-PIE 68
+    /// vertices and the default face's 68-point subset.
+    #[allow(clippy::type_complexity)]
+    fn landmarks(
+        &mut self,
+        v: usize,
+        triangles: usize,
+    ) -> Result<(SurfacePoints, Vec<u32>, Vec<[u32; 2]>)> {
+        let lm_tri = self.indices("landmark_triangle", &[None], triangles)?;
+        let lm_bary =
+            triples(&self.floats("landmark_barycentric", &[Some(lm_tri.len()), Some(3)])?);
+        if let Some(i) = lm_bary
+            .iter()
+            .position(|b| (b[0] + b[1] + b[2] - 1.0).abs() > 1e-3 || b.iter().any(|&x| x < -1e-4))
+        {
+            return Err(bad(
+                self.path,
+                format!("landmark {i}'s barycentric coordinates are not a point on its triangle"),
+            ));
+        }
+        let multipie68 = self.indices("multipie68_vertices", &[Some(68)], v)?;
+        let mp68 = self.indices("mediapipe68", &[Some(68), Some(2)], lm_tri.len())?;
+        let mediapipe68 = mp68.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
+        let landmarks = SurfacePoints {
+            triangles: lm_tri,
+            barycentric: lm_bary,
+        };
+        Ok((landmarks, multipie68, mediapipe68))
+    }
+}
+
 fn triples(values: &[f32]) -> Vec<[f32; 3]> {
     values.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()
 }
@@ -158,138 +263,26 @@ impl BlendshapeHead {
         let text = std::fs::read_to_string(&json_path).map_err(|e| MeshError::io(&json_path, e))?;
         let meta: Meta = serde_json::from_str(&text)
             .map_err(|e| bad(&json_path, format!("invalid head metadata: {e}")))?;
-        let mut npz = NpzReader::open(&npz_path)?;
-        let p = npz_path.as_path();
+        let mut file = HeadFile {
+            npz: NpzReader::open(&npz_path)?,
+            path: &npz_path,
+        };
         let v = meta.vertices;
-        let n_expr = meta.expressions.len();
-
-        let neutral = triples(&floats(
-            &read_array(&mut npz, p, "neutral", &[Some(v), Some(3)])?,
-            p,
-            "neutral",
-        )?);
-        let tri = indices(
-            &read_array(&mut npz, p, "triangles", &[None, Some(3)])?,
-            p,
-            "triangles",
-            v,
-        )?;
+        let neutral = triples(&file.floats("neutral", &[Some(v), Some(3)])?);
+        let tri = file.indices("triangles", &[None, Some(3)], v)?;
         let faces: Vec<[u32; 3]> = tri.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
-        let triangle_material = indices(
-            &read_array(&mut npz, p, "triangle_material", &[Some(faces.len())])?,
-            p,
-            "triangle_material",
-            meta.materials.len(),
-        )?
-        .into_iter()
-        .map(|m| m as u8)
-        .collect();
-
-        let offsets = indices(
-            &read_array(&mut npz, p, "expression_offsets", &[Some(n_expr + 1)])?,
-            p,
-            "expression_offsets",
-            usize::MAX,
-        )?;
-        let ex_vertices = indices(
-            &read_array(&mut npz, p, "expression_vertices", &[None])?,
-            p,
-            "expression_vertices",
-            v,
-        )?;
-        let nnz = ex_vertices.len();
-        let ex_deltas = floats(
-            &read_array(&mut npz, p, "expression_deltas", &[Some(nnz), Some(3)])?,
-            p,
-            "expression_deltas",
-        )?;
-        let ex_scale = floats(
-            &read_array(&mut npz, p, "expression_scale", &[Some(n_expr)])?,
-            p,
-            "expression_scale",
-        )?;
-        if offsets.first() != Some(&0)
-            || offsets.last().map(|&o| o as usize) != Some(nnz)
-            || offsets.windows(2).any(|w| w[0] > w[1])
-        {
-            return Err(bad(
-                p,
-                format!("expression_offsets must rise from 0 to {nnz} (the sparse entries)"),
-            ));
-        }
-        let expressions = meta
-            .expressions
-            .iter()
-            .enumerate()
-            .map(|(k, name)| {
-                let (a, b) = (offsets[k] as usize, offsets[k + 1] as usize);
-                SparseShape {
-                    name: name.clone(),
-                    vertices: ex_vertices[a..b].to_vec(),
-                    deltas: ex_deltas[3 * a..3 * b]
-                        .chunks_exact(3)
-                        .map(|c| [c[0] * ex_scale[k], c[1] * ex_scale[k], c[2] * ex_scale[k]])
-                        .collect(),
-                }
-            })
+        let triangle_material = file
+            .indices(
+                "triangle_material",
+                &[Some(faces.len())],
+                meta.materials.len(),
+            )?
+            .into_iter()
+            .map(|m| m as u8)
             .collect();
-
-        let id_array = read_array(&mut npz, p, "identity_deltas", &[None, Some(v), Some(3)])?;
-        let n_id = id_array.shape()[0];
-        let id_values = floats(&id_array, p, "identity_deltas")?;
-        let id_scale = floats(
-            &read_array(&mut npz, p, "identity_scale", &[Some(n_id)])?,
-            p,
-            "identity_scale",
-        )?;
-        let identities = id_values
-            .chunks_exact(3 * v.max(1))
-            .zip(&id_scale)
-            .map(|(mode, &s)| {
-                mode.chunks_exact(3)
-                    .map(|c| [c[0] * s, c[1] * s, c[2] * s])
-                    .collect()
-            })
-            .collect();
-
-        let lm_tri = indices(
-            &read_array(&mut npz, p, "landmark_triangle", &[None])?,
-            p,
-            "landmark_triangle",
-            faces.len(),
-        )?;
-        let lm_bary = triples(&floats(
-            &read_array(
-                &mut npz,
-                p,
-                "landmark_barycentric",
-                &[Some(lm_tri.len()), Some(3)],
-            )?,
-            p,
-            "landmark_barycentric",
-        )?);
-        if let Some(i) = lm_bary
-            .iter()
-            .position(|b| (b[0] + b[1] + b[2] - 1.0).abs() > 1e-3 || b.iter().any(|&x| x < -1e-4))
-        {
-            return Err(bad(
-                p,
-                format!("landmark {i}'s barycentric coordinates are not a point on its triangle"),
-            ));
-        }
-        let multipie68 = indices(
-            &read_array(&mut npz, p, "multipie68_vertices", &[Some(68)])?,
-            p,
-            "multipie68_vertices",
-            v,
-        )?;
-        let mp68 = indices(
-            &read_array(&mut npz, p, "mediapipe68", &[Some(68), Some(2)])?,
-            p,
-            "mediapipe68",
-            lm_tri.len(),
-        )?;
-        let mediapipe68 = mp68.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
+        let expressions = file.expressions(&meta.expressions, v)?;
+        let identities = file.identities(v)?;
+        let (landmarks, multipie68, mediapipe68) = file.landmarks(v, faces.len())?;
         for part in &meta.parts {
             if part.first > part.last || part.last as usize >= v {
                 return Err(bad(
@@ -301,24 +294,19 @@ impl BlendshapeHead {
                 ));
             }
         }
-
-        let mesh = Mesh {
-            vertices: neutral,
-            faces,
-            ..Mesh::default()
-        };
         Ok(Self {
             name: meta.name,
-            mesh,
+            mesh: Mesh {
+                vertices: neutral,
+                faces,
+                ..Mesh::default()
+            },
             triangle_material,
             materials: meta.materials,
             parts: meta.parts,
             expressions,
             identities,
-            landmarks: SurfacePoints {
-                triangles: lm_tri,
-                barycentric: lm_bary,
-            },
+            landmarks,
             multipie68,
             mediapipe68,
         })

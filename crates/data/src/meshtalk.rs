@@ -27,7 +27,7 @@ use std::path::{Path, PathBuf};
 
 use hava_mesh::Mesh;
 
-use crate::arrays::first_non_finite;
+use crate::arrays::non_finite_template;
 use crate::error::{DataError, Result};
 use crate::fsutil::{file_name, file_stem, has_extension, list_dir};
 use crate::problem::{Problem, ProblemKind};
@@ -126,7 +126,7 @@ pub(crate) fn scan(root: &Path) -> Result<Scan> {
             continue;
         }
         let wavs = audio_files(&subject_dir)?;
-        let mut seq_dirs = sequence_dirs(&subject_dir)?;
+        let seq_dirs = sequence_dirs(&subject_dir)?;
         if wavs.is_empty() && seq_dirs.is_empty() {
             continue;
         }
@@ -151,123 +151,16 @@ pub(crate) fn scan(root: &Path) -> Result<Scan> {
                 }
             },
         };
-        // Positions come from the file's `v` lines, so a template without faces (or with
-        // a NaN, which the mesh reader rejects) still reads; triangles when they are valid.
-        let template = match template_path.map(|p| (obj_points(&p), p)) {
-            Some((Ok(points), path)) => {
-                if faces.is_none()
-                    && let Ok(mesh) = Mesh::load(&path)
-                    && !mesh.faces.is_empty()
-                {
-                    faces = Some(mesh.faces);
-                }
-                Some((points, path))
-            }
-            Some((Err(e), path)) => {
-                problems.push(
-                    Problem::new(
-                        ProblemKind::Unreadable,
-                        format!("{e}; the subject's sequences are skipped"),
-                    )
-                    .subject(&subject)
-                    .path(&path),
-                );
-                None
-            }
-            None => None,
-        };
-        let template = match template {
-            Some((points, path)) => {
-                if let Some(i) = first_non_finite(&points) {
-                    problems.push(
-                        Problem::new(
-                            ProblemKind::NonFinite,
-                            format!(
-                                "{}: template vertex {i} is {:?}; the subject's sequences are skipped",
-                                path.display(),
-                                points[i]
-                            ),
-                        )
-                        .subject(&subject)
-                        .path(&path),
-                    );
-                    None
-                } else if points.is_empty() {
-                    problems.push(
-                        Problem::new(
-                            ProblemKind::Unreadable,
-                            format!(
-                                "{}: template has no vertices; the subject's sequences are skipped",
-                                path.display()
-                            ),
-                        )
-                        .subject(&subject)
-                        .path(&path),
-                    );
-                    None
-                } else {
-                    templates.insert(subject.clone(), points.clone());
-                    Some(points)
-                }
-            }
-            None => None,
-        };
-
-        for wav_path in wavs {
-            let sentence = file_stem(&wav_path);
-            let key = sequence_key(&subject, &sentence);
-            let Some(dir) = seq_dirs.remove(&sentence) else {
-                problems.push(
-                    Problem::new(
-                        ProblemKind::MissingVertices,
-                        format!(
-                            "{} has no frame folder {sentence}/; skipped",
-                            wav_path.display()
-                        ),
-                    )
-                    .sequence(&key)
-                    .subject(&subject)
-                    .path(&wav_path),
-                );
-                continue;
-            };
-            let Some(points) = &template else { continue };
-            let vertices = points.len();
-            let found = frame_files(&dir, vertices)
-                .and_then(|files| wav::probe(&wav_path).map(|length| (files, length)));
-            match found {
-                Ok((files, length)) => entries.push(Entry {
-                    subject: subject.clone(),
-                    sentence,
-                    source_frames: files.len(),
-                    vertices,
-                    audio_frames: length.frames,
-                    audio_sample_rate: length.sample_rate,
-                    frames: FrameStore::FrameFiles(files),
-                    audio: AudioStore::File(wav_path),
-                    pose: None,
-                }),
-                Err(e) => problems.push(
-                    Problem::new(ProblemKind::Unreadable, format!("{e}; skipped"))
-                        .sequence(&key)
-                        .subject(&subject),
-                ),
-            }
+        let template = template_path
+            .and_then(|path| read_template(&path, &subject, &mut faces, &mut problems));
+        if let Some(points) = &template {
+            templates.insert(subject.clone(), points.clone());
         }
-        for (sentence, dir) in seq_dirs {
-            problems.push(
-                Problem::new(
-                    ProblemKind::MissingAudio,
-                    format!(
-                        "{} has no audio file {sentence}.wav; skipped",
-                        dir.display()
-                    ),
-                )
-                .sequence(sequence_key(&subject, &sentence))
-                .subject(&subject)
-                .path(&dir),
-            );
-        }
+        let sequences = Sequences {
+            subject: &subject,
+            template: template.as_deref(),
+        };
+        sequences.read(wavs, seq_dirs, &mut entries, &mut problems);
     }
 
     let vertices = templates.values().next().map(Vec::len);
@@ -280,6 +173,136 @@ pub(crate) fn scan(root: &Path) -> Result<Scan> {
         problems,
         ..Scan::default()
     })
+}
+
+/// The points of `subject`'s template at `path`, or `None` (the problem reported) when it
+/// cannot be used. Positions come from the file's `v` lines, so a template without faces
+/// (or with a NaN, which the mesh reader rejects) still reads; the first valid triangles
+/// met become the layout's `faces`.
+fn read_template(
+    path: &Path,
+    subject: &str,
+    faces: &mut Option<Vec<[u32; 3]>>,
+    problems: &mut Vec<Problem>,
+) -> Option<Vec<[f32; 3]>> {
+    let points = match obj_points(path) {
+        Ok(points) => points,
+        Err(e) => {
+            problems.push(
+                Problem::new(
+                    ProblemKind::Unreadable,
+                    format!("{e}; the subject's sequences are skipped"),
+                )
+                .subject(subject)
+                .path(path),
+            );
+            return None;
+        }
+    };
+    if faces.is_none()
+        && let Ok(mesh) = Mesh::load(path)
+        && !mesh.faces.is_empty()
+    {
+        *faces = Some(mesh.faces);
+    }
+    if let Some(problem) = non_finite_template(&points, path, subject) {
+        problems.push(problem);
+        return None;
+    }
+    if points.is_empty() {
+        problems.push(
+            Problem::new(
+                ProblemKind::Unreadable,
+                format!(
+                    "{}: template has no vertices; the subject's sequences are skipped",
+                    path.display()
+                ),
+            )
+            .subject(subject)
+            .path(path),
+        );
+        return None;
+    }
+    Some(points)
+}
+
+/// One subject's sequences: a wav and a frame folder of the same name each.
+struct Sequences<'a> {
+    subject: &'a str,
+    /// The subject's template points; `None` when it cannot be used (every sequence is
+    /// then skipped, the template's problem already reported).
+    template: Option<&'a [[f32; 3]]>,
+}
+
+impl Sequences<'_> {
+    /// Pairs each wav with its frame folder into an entry; the unpaired and the
+    /// unreadable become problems.
+    fn read(
+        &self,
+        wavs: Vec<PathBuf>,
+        mut seq_dirs: BTreeMap<String, PathBuf>,
+        entries: &mut Vec<Entry>,
+        problems: &mut Vec<Problem>,
+    ) {
+        let subject = self.subject;
+        for wav_path in wavs {
+            let sentence = file_stem(&wav_path);
+            let key = sequence_key(subject, &sentence);
+            let Some(dir) = seq_dirs.remove(&sentence) else {
+                problems.push(
+                    Problem::new(
+                        ProblemKind::MissingVertices,
+                        format!(
+                            "{} has no frame folder {sentence}/; skipped",
+                            wav_path.display()
+                        ),
+                    )
+                    .sequence(&key)
+                    .subject(subject)
+                    .path(&wav_path),
+                );
+                continue;
+            };
+            let Some(points) = self.template else {
+                continue;
+            };
+            let vertices = points.len();
+            let found = frame_files(&dir, vertices)
+                .and_then(|files| wav::probe(&wav_path).map(|length| (files, length)));
+            match found {
+                Ok((files, length)) => entries.push(Entry {
+                    subject: subject.to_owned(),
+                    sentence,
+                    source_frames: files.len(),
+                    vertices,
+                    audio_frames: length.frames,
+                    audio_sample_rate: length.sample_rate,
+                    frames: FrameStore::FrameFiles(files),
+                    audio: AudioStore::File(wav_path),
+                    pose: None,
+                }),
+                Err(e) => problems.push(
+                    Problem::new(ProblemKind::Unreadable, format!("{e}; skipped"))
+                        .sequence(&key)
+                        .subject(subject),
+                ),
+            }
+        }
+        for (sentence, dir) in seq_dirs {
+            problems.push(
+                Problem::new(
+                    ProblemKind::MissingAudio,
+                    format!(
+                        "{} has no audio file {sentence}.wav; skipped",
+                        dir.display()
+                    ),
+                )
+                .sequence(sequence_key(subject, &sentence))
+                .subject(subject)
+                .path(&dir),
+            );
+        }
+    }
 }
 
 /// A sequence's frame files in order; `.bin` sizes are checked against `vertices`.

@@ -14,7 +14,7 @@
 //! subject. A wav without vertices, vertices without a wav, an unreadable file or a
 //! vertex count that disagrees with the template skips the sequence with a [`Problem`].
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
 use hava_io::NpyMmap;
@@ -50,11 +50,11 @@ pub(crate) fn scan(root: &Path) -> Result<Scan> {
     let templates_path = root.join(TEMPLATES_FILE);
     let templates = read_templates(&templates_path)?;
     let mut problems = Vec::new();
-    let mut bad_subjects = BTreeMap::new();
+    let mut bad_subjects = BTreeSet::new();
     for (subject, points) in &templates {
         if let Some(problem) = non_finite_template(points, &templates_path, subject) {
             problems.push(problem);
-            bad_subjects.insert(subject.clone(), ());
+            bad_subjects.insert(subject.clone());
         }
     }
 
@@ -87,7 +87,7 @@ pub(crate) fn scan(root: &Path) -> Result<Scan> {
             );
             continue;
         };
-        if bad_subjects.contains_key(&subject) {
+        if bad_subjects.contains(&subject) {
             continue;
         }
         if !known {
@@ -103,71 +103,15 @@ pub(crate) fn scan(root: &Path) -> Result<Scan> {
             continue;
         }
         let template_len = templates[&subject].len();
-        let skip = |kind, message: String| {
-            Problem::new(kind, format!("{message}; skipped"))
-                .sequence(stem)
-                .subject(&subject)
-        };
-        let (frames, vertices) = match NpyMmap::open(&npy_path) {
-            Ok(array) => match vertex_count_of_shape(array.shape()) {
-                Ok(n) => (array.len(), n),
-                Err(message) => {
-                    problems.push(
-                        skip(
-                            ProblemKind::Unreadable,
-                            format!("{}: {message}", npy_path.display()),
-                        )
-                        .path(&npy_path),
-                    );
-                    continue;
-                }
-            },
-            Err(e) => {
-                problems.push(skip(ProblemKind::Unreadable, e.to_string()).path(&npy_path));
-                continue;
-            }
-        };
-        if vertices != template_len {
-            problems.push(
-                skip(
-                    ProblemKind::VertexCountMismatch,
-                    format!(
-                        "{}: {vertices} vertices per frame, the template has {template_len}",
-                        npy_path.display()
-                    ),
-                )
-                .path(&npy_path),
-            );
-            continue;
-        }
-        if frames == 0 {
-            problems.push(
-                skip(
-                    ProblemKind::Unreadable,
-                    format!("{}: no frames", npy_path.display()),
-                )
-                .path(&npy_path),
-            );
-            continue;
-        }
-        let length = match wav::probe(wav_path) {
-            Ok(length) => length,
-            Err(e) => {
-                problems.push(skip(ProblemKind::Unreadable, e.to_string()).path(wav_path));
-                continue;
-            }
-        };
-        entries.push(Entry {
+        let sequence = Sequence {
+            stem,
             subject,
             sentence,
-            source_frames: frames,
-            vertices,
-            audio_frames: length.frames,
-            audio_sample_rate: length.sample_rate,
-            frames: FrameStore::Npy(npy_path),
-            audio: AudioStore::File(wav_path.clone()),
-            pose: None,
-        });
+        };
+        match sequence.entry(&npy_path, wav_path, template_len) {
+            Ok(entry) => entries.push(entry),
+            Err(problem) => problems.push(problem),
+        }
     }
     for (stem, npy_path) in npys {
         let (subject, _, _) = split_stem(&stem, &templates);
@@ -190,6 +134,71 @@ pub(crate) fn scan(root: &Path) -> Result<Scan> {
         problems,
         ..Scan::default()
     })
+}
+
+/// One wav with its vertex npy.
+struct Sequence<'a> {
+    stem: &'a str,
+    subject: String,
+    sentence: String,
+}
+
+impl Sequence<'_> {
+    /// The entry, or the problem that skips it: the npy unreadable, of another vertex
+    /// count than the subject's template (`template_len`) or empty; the wav unreadable.
+    fn entry(
+        self,
+        npy_path: &Path,
+        wav_path: &Path,
+        template_len: usize,
+    ) -> Result<Entry, Problem> {
+        let skip = |kind, message: String, path: &Path| {
+            Problem::new(kind, format!("{message}; skipped"))
+                .sequence(self.stem)
+                .subject(&self.subject)
+                .path(path)
+        };
+        let array = NpyMmap::open(npy_path)
+            .map_err(|e| skip(ProblemKind::Unreadable, e.to_string(), npy_path))?;
+        let vertices = vertex_count_of_shape(array.shape()).map_err(|message| {
+            skip(
+                ProblemKind::Unreadable,
+                format!("{}: {message}", npy_path.display()),
+                npy_path,
+            )
+        })?;
+        let frames = array.len();
+        if vertices != template_len {
+            return Err(skip(
+                ProblemKind::VertexCountMismatch,
+                format!(
+                    "{}: {vertices} vertices per frame, the template has {template_len}",
+                    npy_path.display()
+                ),
+                npy_path,
+            ));
+        }
+        if frames == 0 {
+            return Err(skip(
+                ProblemKind::Unreadable,
+                format!("{}: no frames", npy_path.display()),
+                npy_path,
+            ));
+        }
+        let length = wav::probe(wav_path)
+            .map_err(|e| skip(ProblemKind::Unreadable, e.to_string(), wav_path))?;
+        Ok(Entry {
+            subject: self.subject,
+            sentence: self.sentence,
+            source_frames: frames,
+            vertices,
+            audio_frames: length.frames,
+            audio_sample_rate: length.sample_rate,
+            frames: FrameStore::Npy(npy_path.to_path_buf()),
+            audio: AudioStore::File(wav_path.to_path_buf()),
+            pose: None,
+        })
+    }
 }
 
 /// `templates.pkl`: a dict of subject -> `(N, 3)` array.

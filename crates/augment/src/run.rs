@@ -2,8 +2,9 @@
 
 use std::path::Path;
 
-use hava_data::Dataset;
+use hava_data::{Dataset, SequenceInfo};
 use hava_progress::Progress;
+use hava_render::Chart;
 
 use crate::error::{AugmentError, Result};
 use crate::import::{ConformedTrack, ImportedTrack, read_track};
@@ -84,39 +85,7 @@ pub fn run(options: &AugmentOptions, progress: &dyn Progress) -> Result<AugmentR
         options.out.clone()
     };
     let poses_dir = out_root.join(POSES_DIR);
-    if !prepared.is_empty() {
-        std::fs::create_dir_all(&poses_dir)
-            .map_err(|e| AugmentError::io(&poses_dir, "create the folder", e))?;
-    }
-    let mut written = Vec::with_capacity(prepared.len());
-    let mut charts = Vec::with_capacity(prepared.len());
-    for p in &prepared {
-        let output = poses_dir.join(format!("{}.npy", p.key));
-        let smoothed = &p.conformed.smoothed;
-        let values: Vec<f32> = smoothed.rotvecs_f32().into_iter().flatten().collect();
-        hava_io::npy::write_f32(&output, &[smoothed.len(), 3], &values)?;
-        let info = &infos[p.info_index];
-        let source = &p.imported.track;
-        written.push(WrittenTrack {
-            key: p.key.clone(),
-            source: p.track.path.clone(),
-            output,
-            matched: p.kind,
-            source_frames: source.len(),
-            source_fps: source.fps(),
-            frames: smoothed.len(),
-            fps,
-            repaired: p.imported.repaired,
-            duration_difference_s: source.duration_s() - info.source_frames as f64 / fps,
-            max_angle_deg: smoothed.stats().max_angle.to_degrees(),
-        });
-        if options.plots != PlotMode::None {
-            charts.push((
-                p.key.clone(),
-                pose_chart(&p.key, &p.conformed.raw, smoothed),
-            ));
-        }
-    }
+    let (written, charts) = write_tracks(&prepared, &poses_dir, infos, fps, options.plots)?;
     let plots = write_plots(&out_root.join(PLOTS_DIR), &charts, options.plots)?;
 
     let done: std::collections::BTreeSet<usize> = prepared.iter().map(|p| p.info_index).collect();
@@ -137,4 +106,50 @@ pub fn run(options: &AugmentOptions, progress: &dyn Progress) -> Result<AugmentR
         failed,
         plots,
     })
+}
+
+/// Writes each prepared track's smoothed rotations to `poses_dir` (created when there is
+/// one), with its record and, unless plots are off, its chart (keyed by the sequence).
+#[allow(clippy::type_complexity)]
+fn write_tracks(
+    prepared: &[Prepared],
+    poses_dir: &Path,
+    infos: &[SequenceInfo],
+    fps: f64,
+    plots: PlotMode,
+) -> Result<(Vec<WrittenTrack>, Vec<(String, Chart)>)> {
+    if !prepared.is_empty() {
+        std::fs::create_dir_all(poses_dir)
+            .map_err(|e| AugmentError::io(poses_dir, "create the folder", e))?;
+    }
+    let mut written = Vec::with_capacity(prepared.len());
+    let mut charts = Vec::with_capacity(prepared.len());
+    for p in prepared {
+        let output = poses_dir.join(format!("{}.npy", p.key));
+        let smoothed = &p.conformed.smoothed;
+        let values: Vec<f32> = smoothed.rotvecs_f32().into_iter().flatten().collect();
+        hava_io::npy::write_f32(&output, &[smoothed.len(), 3], &values)?;
+        let info = &infos[p.info_index];
+        let source = &p.imported.track;
+        written.push(WrittenTrack {
+            key: p.key.clone(),
+            source: p.track.path.clone(),
+            output,
+            matched: p.kind,
+            source_frames: source.len(),
+            source_fps: source.fps(),
+            frames: smoothed.len(),
+            fps,
+            repaired: p.imported.repaired,
+            duration_difference_s: source.duration_s() - info.source_frames as f64 / fps,
+            max_angle_deg: smoothed.stats().max_angle.to_degrees(),
+        });
+        if plots != PlotMode::None {
+            charts.push((
+                p.key.clone(),
+                pose_chart(&p.key, &p.conformed.raw, smoothed),
+            ));
+        }
+    }
+    Ok((written, charts))
 }

@@ -197,27 +197,7 @@ pub fn from_videos(
             |_, _| {},
         )?;
         let n = track.frames.len();
-        if track.face_frames() * 2 < n {
-            return Err(TrackError::video(
-                video,
-                format!(
-                    "a face in only {} of {n} frames: too few to learn from",
-                    track.face_frames()
-                ),
-            ));
-        }
-        match fps {
-            Some(f) if (f - track.info.fps).abs() > 1e-6 => {
-                return Err(TrackError::video(
-                    video,
-                    format!(
-                        "{} frames/s, the videos before it {f}: one dataset has one rate",
-                        track.info.fps
-                    ),
-                ));
-            }
-            _ => fps = Some(track.info.fps),
-        }
+        check_track(&track, video, &mut fps)?;
         let Tracked {
             faces,
             poses,
@@ -250,7 +230,54 @@ pub fn from_videos(
         );
     }
     progress(videos.len(), videos.len(), Path::new(""));
-    // The neutral template: per vertex and axis, the median over the quietest frames.
+    let templates = quiet_templates(quiet);
+    let speakers: Vec<String> = templates.iter().map(|t| t.0.clone()).collect();
+    hava_io::pickle_writer::write(
+        out.join("templates.pkl"),
+        &hava_io::pickle_writer::points_dict(templates)?,
+    )?;
+    let fps = fps.expect("at least one video");
+    write_manifest(&out.join("dataset.json"), fps, sources)?;
+    Ok(FromVideoSummary {
+        sequences: videos.len(),
+        speakers,
+        frames: frames_total,
+        filled_frames: filled_total,
+        fps,
+    })
+}
+
+/// A track is usable when a face shows in at least half its frames and its rate is the
+/// rate of the videos before it (`fps`, set by the first).
+fn check_track(track: &Track, video: &Path, fps: &mut Option<f64>) -> Result<()> {
+    let n = track.frames.len();
+    if track.face_frames() * 2 < n {
+        return Err(TrackError::video(
+            video,
+            format!(
+                "a face in only {} of {n} frames: too few to learn from",
+                track.face_frames()
+            ),
+        ));
+    }
+    match *fps {
+        Some(f) if (f - track.info.fps).abs() > 1e-6 => Err(TrackError::video(
+            video,
+            format!(
+                "{} frames/s, the videos before it {f}: one dataset has one rate",
+                track.info.fps
+            ),
+        )),
+        _ => {
+            *fps = Some(track.info.fps);
+            Ok(())
+        }
+    }
+}
+
+/// Each speaker's neutral template: per vertex and axis, the median over the quietest
+/// [`QUIET_SHARE`] of its frames.
+fn quiet_templates(quiet: QuietFrames) -> Vec<(String, Vec<[f32; 3]>)> {
     let mut templates = Vec::new();
     for (speaker, mut frames) in quiet {
         frames.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -265,12 +292,11 @@ pub fn from_videos(
         }
         templates.push((speaker, template));
     }
-    let speakers: Vec<String> = templates.iter().map(|t| t.0.clone()).collect();
-    hava_io::pickle_writer::write(
-        out.join("templates.pkl"),
-        &hava_io::pickle_writer::points_dict(templates)?,
-    )?;
-    let fps = fps.expect("at least one video");
+    templates
+}
+
+/// `dataset.json`: how the dataset was made, and its sequences (`sources`).
+fn write_manifest(path: &Path, fps: f64, sources: Vec<serde_json::Value>) -> Result<()> {
     let manifest = serde_json::json!({
         "format": "hava data from-video (FaceFormer layout)",
         "tool": format!("hava-track {}", env!("CARGO_PKG_VERSION")),
@@ -281,19 +307,11 @@ pub fn from_videos(
         "filled": "frames without a face take the nearest tracked frame",
         "sequences": sources,
     });
-    let path = out.join("dataset.json");
-    hava_io::atomic::write_atomically(&path, |w| {
+    hava_io::atomic::write_atomically(path, |w| {
         serde_json::to_writer_pretty(&mut *w, &manifest)?;
         std::io::Write::write_all(w, b"\n")
     })
-    .map_err(|e| TrackError::io(&path, "cannot write", e))?;
-    Ok(FromVideoSummary {
-        sequences: videos.len(),
-        speakers,
-        frames: frames_total,
-        filled_frames: filled_total,
-        fps,
-    })
+    .map_err(|e| TrackError::io(path, "cannot write", e))
 }
 
 #[cfg(test)]

@@ -60,6 +60,19 @@ pub struct SubjectSummary {
     pub template_vertices: Option<usize>,
 }
 
+impl SubjectSummary {
+    /// A subject before any of its sequences is counted.
+    fn empty(subject: &str, template_vertices: Option<usize>) -> Self {
+        Self {
+            subject: subject.to_owned(),
+            sequences: 0,
+            frames: 0,
+            duration_s: 0.0,
+            template_vertices,
+        }
+    }
+}
+
 /// Everything `check` found.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct CheckReport {
@@ -141,6 +154,36 @@ pub fn check(dir: impl AsRef<Path>) -> CheckReport {
 }
 
 /// Checks the dataset in `dir`.
+/// What is wrong with sequence `seq`: its frames (read through), its audio's length
+/// against the meshes', its pose track.
+fn sequence_problems(dataset: &Dataset, seq: usize, options: &CheckOptions) -> Vec<Problem> {
+    let info = &dataset.sequences()[seq];
+    let fps = dataset.native_fps();
+    let mut found = scan_vertices(dataset, seq, options.chunk_frames.max(1));
+    match dataset.audio(seq) {
+        Ok(audio) => {
+            let audio_frames = audio.duration_s() * fps;
+            let difference = audio_frames - info.frames as f64;
+            if difference.abs() > options.duration_tolerance_frames {
+                found.push(Problem::new(
+                    ProblemKind::DurationMismatch,
+                    format!(
+                        "audio lasts {:.3} s ({audio_frames:.1} frames at {fps} fps), the meshes {} frames ({:.3} s): {difference:+.1} frames",
+                        audio.duration_s(),
+                        info.frames,
+                        info.mesh_duration_s()
+                    ),
+                ));
+            }
+        }
+        Err(e) => found.push(Problem::new(ProblemKind::Unreadable, e.to_string())),
+    }
+    if let Err(e) = dataset.pose(seq) {
+        found.push(Problem::new(ProblemKind::PoseMismatch, e.to_string()));
+    }
+    found
+}
+
 pub fn check_with(dir: impl AsRef<Path>, options: &CheckOptions) -> CheckReport {
     let dir = dir.as_ref();
     let open = OpenOptions {
@@ -171,42 +214,13 @@ pub fn check_with(dir: impl AsRef<Path>, options: &CheckOptions) -> CheckReport 
     for name in dataset.templates().keys() {
         subjects.insert(
             name.clone(),
-            SubjectSummary {
-                subject: name.clone(),
-                sequences: 0,
-                frames: 0,
-                duration_s: 0.0,
-                template_vertices: dataset.template(name).map(<[_]>::len),
-            },
+            SubjectSummary::empty(name, dataset.template(name).map(<[_]>::len)),
         );
     }
     let (mut sequences, mut frames, mut duration_s, mut audio_duration_s) = (0, 0, 0.0, 0.0);
     for (seq, info) in dataset.sequences().iter().enumerate() {
         let key = info.key();
-        let mut found = scan_vertices(&dataset, seq, options.chunk_frames.max(1));
-        match dataset.audio(seq) {
-            Ok(audio) => {
-                let audio_frames = audio.duration_s() * fps;
-                let difference = audio_frames - info.frames as f64;
-                if difference.abs() > options.duration_tolerance_frames {
-                    found.push(
-                        Problem::new(
-                            ProblemKind::DurationMismatch,
-                            format!(
-                                "audio lasts {:.3} s ({audio_frames:.1} frames at {fps} fps), the meshes {} frames ({:.3} s): {difference:+.1} frames",
-                                audio.duration_s(),
-                                info.frames,
-                                info.mesh_duration_s()
-                            ),
-                        ),
-                    );
-                }
-            }
-            Err(e) => found.push(Problem::new(ProblemKind::Unreadable, e.to_string())),
-        }
-        if let Err(e) = dataset.pose(seq) {
-            found.push(Problem::new(ProblemKind::PoseMismatch, e.to_string()));
-        }
+        let found = sequence_problems(&dataset, seq, options);
         let usable = found.iter().all(|p| p.severity != Severity::Error);
         problems.extend(
             found
@@ -216,13 +230,7 @@ pub fn check_with(dir: impl AsRef<Path>, options: &CheckOptions) -> CheckReport 
         if usable {
             let entry = subjects
                 .entry(info.subject.clone())
-                .or_insert_with(|| SubjectSummary {
-                    subject: info.subject.clone(),
-                    sequences: 0,
-                    frames: 0,
-                    duration_s: 0.0,
-                    template_vertices: None,
-                });
+                .or_insert_with(|| SubjectSummary::empty(&info.subject, None));
             entry.sequences += 1;
             entry.frames += info.frames;
             entry.duration_s += info.mesh_duration_s();

@@ -393,45 +393,28 @@ impl ModelConfig {
 
     /// Checks every value; the message names the offending key.
     pub fn validate(&self) -> std::result::Result<(), String> {
-        let width = |key: &str, v: usize| -> std::result::Result<(), String> {
-            if v == 0 || v > MAX_WIDTH {
-                Err(format!("{key} = {v}: must be between 1 and {MAX_WIDTH}"))
-            } else {
-                Ok(())
-            }
-        };
-        let layers = |key: &str, v: usize, min: usize| -> std::result::Result<(), String> {
-            if v < min || v > MAX_LAYERS {
-                Err(format!(
-                    "{key} = {v}: must be between {min} and {MAX_LAYERS}"
-                ))
-            } else {
-                Ok(())
-            }
-        };
-        let rate = |key: &str, v: f64| -> std::result::Result<(), String> {
-            if v.is_finite() && v > 0.0 && v <= 1.0 {
-                Ok(())
-            } else {
-                Err(format!("{key} = {v}: must be a learning rate in (0, 1]"))
-            }
-        };
+        self.validate_audio_modules()?;
+        self.validate_fsm_and_psm()?;
+        self.validate_training()
+    }
 
+    /// The features and the audio modules that read them (ALM, AGM, MLM).
+    fn validate_audio_modules(&self) -> std::result::Result<(), String> {
         let f = &self.features;
         if f.backend.trim().is_empty() {
             return Err("features.backend is empty: name the feature extractor".into());
         }
-        width("features.dim", f.dim)?;
-        width("features.window", f.window)?;
+        check_width("features.dim", f.dim)?;
+        check_width("features.window", f.window)?;
 
         let a = &self.alm;
-        layers("alm.conv_layers", a.conv_layers, 1)?;
-        width("alm.conv_channels", a.conv_channels)?;
-        width("alm.kernel", a.kernel)?;
-        width("alm.stride", a.stride)?;
-        width("alm.hidden", a.hidden)?;
-        layers("alm.linear_layers", a.linear_layers, 1)?;
-        width("alm.c_local", a.c_local)?;
+        check_layers("alm.conv_layers", a.conv_layers, 1)?;
+        check_width("alm.conv_channels", a.conv_channels)?;
+        check_width("alm.kernel", a.kernel)?;
+        check_width("alm.stride", a.stride)?;
+        check_width("alm.hidden", a.hidden)?;
+        check_layers("alm.linear_layers", a.linear_layers, 1)?;
+        check_width("alm.c_local", a.c_local)?;
         if self.variant.has_alm() && self.alm_conv_out_len().is_none() {
             return Err(format!(
                 "alm: {} convolutions of kernel {} stride {} need a longer window than \
@@ -441,14 +424,14 @@ impl ModelConfig {
         }
 
         let g = &self.agm;
-        layers("agm.conv_filters (count)", g.conv_filters.len(), 1)?;
+        check_layers("agm.conv_filters (count)", g.conv_filters.len(), 1)?;
         for (i, &c) in g.conv_filters.iter().enumerate() {
-            width(&format!("agm.conv_filters[{i}]"), c)?;
+            check_width(&format!("agm.conv_filters[{i}]"), c)?;
         }
-        width("agm.kernel", g.kernel)?;
-        width("agm.stride", g.stride)?;
-        width("agm.hidden", g.hidden)?;
-        width("agm.out", g.out)?;
+        check_width("agm.kernel", g.kernel)?;
+        check_width("agm.stride", g.stride)?;
+        check_width("agm.hidden", g.hidden)?;
+        check_width("agm.out", g.out)?;
         if self.variant.has_agm() && self.agm_conv_out_len().is_none() {
             return Err(format!(
                 "agm: {} convolutions of kernel {} stride {} need a longer window than \
@@ -467,9 +450,14 @@ impl ModelConfig {
             ));
         }
 
+        Ok(())
+    }
+
+    /// The fusion network (FsM) and the pose network (PsM).
+    fn validate_fsm_and_psm(&self) -> std::result::Result<(), String> {
         let s = &self.fsm;
-        layers("fsm.layers", s.layers, 1)?;
-        width("fsm.hidden", s.hidden)?;
+        check_layers("fsm.layers", s.layers, 1)?;
+        check_width("fsm.hidden", s.hidden)?;
         if !(s.leaky_slope.is_finite() && (0.0..1.0).contains(&s.leaky_slope)) {
             return Err(format!(
                 "fsm.leaky_slope = {}: must be in [0, 1)",
@@ -484,17 +472,22 @@ impl ModelConfig {
         }
 
         let p = &self.psm;
-        width("psm.mels", p.mels)?;
-        layers("psm.conv_layers", p.conv_layers, 0)?;
-        width("psm.conv_channels", p.conv_channels)?;
-        width("psm.kernel", p.kernel)?;
-        layers("psm.lstm_layers", p.lstm_layers, 1)?;
-        width("psm.lstm_hidden", p.lstm_hidden)?;
+        check_width("psm.mels", p.mels)?;
+        check_layers("psm.conv_layers", p.conv_layers, 0)?;
+        check_width("psm.conv_channels", p.conv_channels)?;
+        check_width("psm.kernel", p.kernel)?;
+        check_layers("psm.lstm_layers", p.lstm_layers, 1)?;
+        check_width("psm.lstm_hidden", p.lstm_hidden)?;
 
+        Ok(())
+    }
+
+    /// Both stages' training settings.
+    fn validate_training(&self) -> std::result::Result<(), String> {
         let t1 = &self.train.stage1;
-        rate("train.stage1.lr", t1.lr)?;
-        width("train.stage1.batch", t1.batch)?;
-        width("train.stage1.epochs", t1.epochs)?;
+        check_rate("train.stage1.lr", t1.lr)?;
+        check_width("train.stage1.batch", t1.batch)?;
+        check_width("train.stage1.epochs", t1.epochs)?;
         if !(t1.velocity_weight.is_finite() && t1.velocity_weight >= 0.0) {
             return Err(format!(
                 "train.stage1.velocity_weight = {}: must be finite and >= 0",
@@ -524,11 +517,40 @@ impl ModelConfig {
             ));
         }
         let t2 = &self.train.stage2;
-        rate("train.stage2.lr", t2.lr)?;
-        width("train.stage2.batch", t2.batch)?;
-        width("train.stage2.seq_len", t2.seq_len)?;
-        width("train.stage2.epochs", t2.epochs)?;
+        check_rate("train.stage2.lr", t2.lr)?;
+        check_width("train.stage2.batch", t2.batch)?;
+        check_width("train.stage2.seq_len", t2.seq_len)?;
+        check_width("train.stage2.epochs", t2.epochs)?;
         Ok(())
+    }
+}
+
+/// `key = v` is a layer width (or count of something) in 1..=[`MAX_WIDTH`].
+fn check_width(key: &str, v: usize) -> std::result::Result<(), String> {
+    if v == 0 || v > MAX_WIDTH {
+        Err(format!("{key} = {v}: must be between 1 and {MAX_WIDTH}"))
+    } else {
+        Ok(())
+    }
+}
+
+/// `key = v` is a layer count in `min`..=[`MAX_LAYERS`].
+fn check_layers(key: &str, v: usize, min: usize) -> std::result::Result<(), String> {
+    if v < min || v > MAX_LAYERS {
+        Err(format!(
+            "{key} = {v}: must be between {min} and {MAX_LAYERS}"
+        ))
+    } else {
+        Ok(())
+    }
+}
+
+/// `key = v` is a learning rate in (0, 1].
+fn check_rate(key: &str, v: f64) -> std::result::Result<(), String> {
+    if v.is_finite() && v > 0.0 && v <= 1.0 {
+        Ok(())
+    } else {
+        Err(format!("{key} = {v}: must be a learning rate in (0, 1]"))
     }
 }
 

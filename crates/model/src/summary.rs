@@ -40,122 +40,117 @@ fn conv(params: &mut u64, flops: &mut u64, len_out: u64, inp: u64, out: u64, ker
     *flops += len_out * (2 * inp * out * kernel + out);
 }
 
+/// Parameters and FLOPs per frame of the ALM on `n` vertices.
+fn alm_cost(cfg: &ModelConfig, n: u64) -> (u64, u64) {
+    let (mut p, mut f) = (0, 0);
+    let a = &cfg.alm;
+    let (mut len, mut ch) = (cfg.features.window as u64, cfg.features.dim as u64);
+    for _ in 0..a.conv_layers {
+        len = crate::config::conv_out_len(len as usize, a.kernel, a.stride, 0).unwrap_or(0) as u64;
+        conv(
+            &mut p,
+            &mut f,
+            len,
+            ch,
+            a.conv_channels as u64,
+            a.kernel as u64,
+        );
+        ch = a.conv_channels as u64;
+    }
+    let mut width = ch * len;
+    for k in 0..a.linear_layers {
+        let out = if k + 1 == a.linear_layers {
+            n * a.c_local as u64
+        } else {
+            a.hidden as u64
+        };
+        linear(&mut p, &mut f, 1, width, out);
+        width = out;
+    }
+    (p, f)
+}
+
+/// Parameters and FLOPs per frame of the AGM.
+fn agm_cost(cfg: &ModelConfig) -> (u64, u64) {
+    let (mut p, mut f) = (0, 0);
+    let g = &cfg.agm;
+    let (mut len, mut ch) = (cfg.features.window as u64, cfg.features.dim as u64);
+    for &filters in &g.conv_filters {
+        len = crate::config::conv_out_len(len as usize, g.kernel, g.stride, cfg.agm_padding())
+            .unwrap_or(0) as u64;
+        conv(&mut p, &mut f, len, ch, filters as u64, g.kernel as u64);
+        ch = filters as u64;
+    }
+    linear(&mut p, &mut f, 1, ch * len, g.hidden as u64);
+    linear(&mut p, &mut f, 1, g.hidden as u64, g.out as u64);
+    (p, f)
+}
+
+/// Parameters and FLOPs per frame of the FsM on `n` vertices and `directed_edges`.
+fn fsm_cost(cfg: &ModelConfig, n: u64, directed_edges: u64) -> (u64, u64) {
+    let (mut p, mut f) = (0, 0);
+    let s = &cfg.fsm;
+    let hidden = s.hidden as u64;
+    let mut width = cfg.fsm_in_dim() as u64;
+    for k in 0..s.layers {
+        linear(&mut p, &mut f, n, width, hidden);
+        if cfg.variant.has_edges() {
+            linear(&mut p, &mut f, n, width, hidden);
+            f += directed_edges * hidden + n * hidden;
+        }
+        if k > 0 {
+            f += n * hidden;
+        }
+        width = hidden;
+    }
+    linear(&mut p, &mut f, n, hidden, 3);
+    (p, f)
+}
+
+/// Parameters and FLOPs per frame of the PsM.
+fn psm_cost(cfg: &ModelConfig) -> (u64, u64) {
+    let (mut p, mut f) = (0, 0);
+    let ps = &cfg.psm;
+    let mut width = ps.mels as u64;
+    for _ in 0..ps.conv_layers {
+        conv(
+            &mut p,
+            &mut f,
+            1,
+            width,
+            ps.conv_channels as u64,
+            ps.kernel as u64,
+        );
+        width = ps.conv_channels as u64;
+    }
+    let h = ps.lstm_hidden as u64;
+    for _ in 0..ps.lstm_layers {
+        // Both biases are parameters; they are added once as their sum.
+        p += 4 * h * (width + h) + 8 * h;
+        f += 2 * 4 * h * (width + h) + 2 * 4 * h;
+        width = h;
+    }
+    linear(&mut p, &mut f, 1, width, 3);
+    (p, f)
+}
+
 impl ModelSummary {
     /// `directed_edges` is the CSR index count (twice the undirected edges).
     pub fn new(cfg: &ModelConfig, vertex_count: usize, directed_edges: usize) -> Self {
         let n = vertex_count as u64;
-        let mut modules = Vec::new();
-
-        let (mut p, mut f) = (0, 0);
-        let a = &cfg.alm;
-        let (mut len, mut ch) = (cfg.features.window as u64, cfg.features.dim as u64);
-        for _ in 0..a.conv_layers {
-            len = crate::config::conv_out_len(len as usize, a.kernel, a.stride, 0).unwrap_or(0)
-                as u64;
-            conv(
-                &mut p,
-                &mut f,
-                len,
-                ch,
-                a.conv_channels as u64,
-                a.kernel as u64,
-            );
-            ch = a.conv_channels as u64;
-        }
-        let mut width = ch * len;
-        for k in 0..a.linear_layers {
-            let out = if k + 1 == a.linear_layers {
-                n * a.c_local as u64
-            } else {
-                a.hidden as u64
-            };
-            linear(&mut p, &mut f, 1, width, out);
-            width = out;
-        }
-        modules.push(ModuleSummary {
-            name: "alm",
-            present: cfg.variant.has_alm(),
-            params: p,
-            flops_per_frame: f,
-        });
-
-        let (mut p, mut f) = (0, 0);
-        let g = &cfg.agm;
-        let (mut len, mut ch) = (cfg.features.window as u64, cfg.features.dim as u64);
-        for &filters in &g.conv_filters {
-            len = crate::config::conv_out_len(len as usize, g.kernel, g.stride, cfg.agm_padding())
-                .unwrap_or(0) as u64;
-            conv(&mut p, &mut f, len, ch, filters as u64, g.kernel as u64);
-            ch = filters as u64;
-        }
-        linear(&mut p, &mut f, 1, ch * len, g.hidden as u64);
-        linear(&mut p, &mut f, 1, g.hidden as u64, g.out as u64);
-        modules.push(ModuleSummary {
-            name: "agm",
-            present: cfg.variant.has_agm(),
-            params: p,
-            flops_per_frame: f,
-        });
-
-        modules.push(ModuleSummary {
-            name: "mlm",
-            present: true,
-            params: 0,
-            flops_per_frame: 0,
-        });
-
-        let (mut p, mut f) = (0, 0);
-        let s = &cfg.fsm;
-        let hidden = s.hidden as u64;
-        let mut width = cfg.fsm_in_dim() as u64;
-        for k in 0..s.layers {
-            linear(&mut p, &mut f, n, width, hidden);
-            if cfg.variant.has_edges() {
-                linear(&mut p, &mut f, n, width, hidden);
-                f += directed_edges as u64 * hidden + n * hidden;
-            }
-            if k > 0 {
-                f += n * hidden;
-            }
-            width = hidden;
-        }
-        linear(&mut p, &mut f, n, hidden, 3);
-        modules.push(ModuleSummary {
-            name: "fsm",
-            present: true,
-            params: p,
-            flops_per_frame: f,
-        });
-
-        let (mut p, mut f) = (0, 0);
-        let ps = &cfg.psm;
-        let mut width = ps.mels as u64;
-        for _ in 0..ps.conv_layers {
-            conv(
-                &mut p,
-                &mut f,
-                1,
-                width,
-                ps.conv_channels as u64,
-                ps.kernel as u64,
-            );
-            width = ps.conv_channels as u64;
-        }
-        let h = ps.lstm_hidden as u64;
-        for _ in 0..ps.lstm_layers {
-            // Both biases are parameters; they are added once as their sum.
-            p += 4 * h * (width + h) + 8 * h;
-            f += 2 * 4 * h * (width + h) + 2 * 4 * h;
-            width = h;
-        }
-        linear(&mut p, &mut f, 1, width, 3);
-        modules.push(ModuleSummary {
-            name: "psm",
-            present: true,
-            params: p,
-            flops_per_frame: f,
-        });
-
+        let module = |name, present, (params, flops_per_frame): (u64, u64)| ModuleSummary {
+            name,
+            present,
+            params,
+            flops_per_frame,
+        };
+        let modules = vec![
+            module("alm", cfg.variant.has_alm(), alm_cost(cfg, n)),
+            module("agm", cfg.variant.has_agm(), agm_cost(cfg)),
+            module("mlm", true, (0, 0)),
+            module("fsm", true, fsm_cost(cfg, n, directed_edges as u64)),
+            module("psm", true, psm_cost(cfg)),
+        ];
         Self {
             variant: cfg.variant.name(),
             vertex_count,

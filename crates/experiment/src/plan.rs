@@ -266,128 +266,148 @@ fn take(pool: &[String], offset: usize, count: usize) -> Vec<String> {
         .collect()
 }
 
+/// Subjects as [`CorpusPlan::new`] adds them, each with the next identity.
+struct Planner {
+    subjects: Vec<PlannedSubject>,
+    identity: usize,
+    seed: u64,
+}
+
+impl Planner {
+    /// Adds subject `{prefix}{number:02}_{voice}` speaking `parts` (split name, sentences)
+    /// with the voice `voice` drawn for identity `voice_identity` (the subject's own but
+    /// for the new-head subjects, who keep their training subject's voice).
+    fn add(
+        &mut self,
+        prefix: &str,
+        number: usize,
+        voice: &str,
+        voice_identity: usize,
+        parts: Vec<(&str, Vec<String>)>,
+    ) {
+        let mut sentences = Vec::new();
+        let mut ranges = Vec::new();
+        for (split, texts) in parts {
+            let first = sentences.len() + 1;
+            sentences.extend(texts);
+            ranges.push((split.to_string(), first, sentences.len()));
+        }
+        self.subjects.push(PlannedSubject {
+            plan: SubjectPlan {
+                name: format!(
+                    "{prefix}{number:02}_{}",
+                    hava_synth::generate::sanitize_voice(voice)
+                ),
+                voice: subject_voice(voice, self.seed, voice_identity),
+                identity_index: self.identity,
+                sentences,
+            },
+            language: corpus::language_of_voice(voice),
+            ranges,
+        });
+        self.identity += 1;
+    }
+}
+
+/// Per language, its (training, held-out) sentence pools.
+type SentencePools = std::collections::BTreeMap<String, (Vec<String>, Vec<String>)>;
+
+/// Per language of `voices`: its (training, held-out) sentence pools, the held-out one
+/// large enough for every test speaker of the language to read different sentences where
+/// the corpus allows.
+fn sentence_pools<'a>(
+    voices: impl Iterator<Item = &'a &'a str>,
+    seed: u64,
+) -> Result<SentencePools> {
+    let languages: BTreeSet<String> = voices.map(|v| corpus::language_of_voice(v)).collect();
+    let mut pool = std::collections::BTreeMap::new();
+    for lang in &languages {
+        let total = corpus::builtin(lang).map_or(0, |s| s.len());
+        let want = if lang == "en" { 40 } else { 8 };
+        pool.insert(lang.clone(), pools(lang, want.min(total / 4).max(1), seed)?);
+    }
+    Ok(pool)
+}
+
 impl CorpusPlan {
     /// Lays the corpus out for `sizes` and `seed`.
     pub fn new(sizes: &Sizes, seed: u64) -> Result<Self> {
         sizes.check()?;
         let train_voices = &TRAIN_VOICES[..sizes.train_voices];
         let held_voices = &HELD_OUT_VOICES[..sizes.held_out_voices];
-        // Held-out pool sizes: enough for every test speaker of the language to read
-        // different sentences where the corpus allows.
-        let mut languages: BTreeSet<String> = BTreeSet::new();
-        for v in train_voices
-            .iter()
-            .chain(held_voices)
-            .chain(&CROSS_LANGUAGE_VOICES)
-        {
-            languages.insert(corpus::language_of_voice(v));
-        }
-        let mut pool = std::collections::BTreeMap::new();
-        for lang in &languages {
-            let total = corpus::builtin(lang).map_or(0, |s| s.len());
-            let want = if lang == "en" { 40 } else { 8 };
-            pool.insert(lang.clone(), pools(lang, want.min(total / 4).max(1), seed)?);
-        }
-        let mut subjects = Vec::new();
-        let mut identity = 0usize;
-        let mut add = |name: String,
-                       voice: hava_synth::espeak::Voice,
-                       identity_index: usize,
-                       parts: Vec<(&str, Vec<String>)>| {
-            let mut sentences = Vec::new();
-            let mut ranges = Vec::new();
-            for (split, texts) in parts {
-                let first = sentences.len() + 1;
-                sentences.extend(texts);
-                ranges.push((split.to_string(), first, sentences.len()));
-            }
-            let language = corpus::language_of_voice(&voice.name);
-            subjects.push(PlannedSubject {
-                plan: SubjectPlan {
-                    name,
-                    voice,
-                    identity_index,
-                    sentences,
-                },
-                language,
-                ranges,
-            });
+        let pool = sentence_pools(
+            train_voices
+                .iter()
+                .chain(held_voices)
+                .chain(&CROSS_LANGUAGE_VOICES),
+            seed,
+        )?;
+        let held_pool = |v: &str| &pool[&corpus::language_of_voice(v)].1;
+        let mut planner = Planner {
+            subjects: Vec::new(),
+            identity: 0,
+            seed,
         };
         let per_train = sizes.train_sentences + sizes.val_sentences;
         for (i, v) in train_voices.iter().enumerate() {
-            let (train_pool, held_pool) = &pool[&corpus::language_of_voice(v)];
+            let train_pool = &pool[&corpus::language_of_voice(v)].0;
             let mine = take(train_pool, i * per_train, per_train);
-            add(
-                format!(
-                    "Train{:02}_{}",
-                    i + 1,
-                    hava_synth::generate::sanitize_voice(v)
-                ),
-                subject_voice(v, seed, identity),
-                identity,
+            let test = sizes.test_sentences;
+            planner.add(
+                "Train",
+                i + 1,
+                v,
+                planner.identity,
                 vec![
                     ("train", mine[..sizes.train_sentences].to_vec()),
                     ("val", mine[sizes.train_sentences..].to_vec()),
                     (
                         Condition::HeldOutSentences.split(),
-                        take(held_pool, i * sizes.test_sentences, sizes.test_sentences),
+                        take(held_pool(v), i * test, test),
                     ),
                 ],
             );
-            identity += 1;
         }
         for (i, v) in held_voices.iter().enumerate() {
-            let (_, held_pool) = &pool[&corpus::language_of_voice(v)];
             let n = sizes.held_out_voice_sentences;
-            add(
-                format!(
-                    "Voice{:02}_{}",
-                    i + 1,
-                    hava_synth::generate::sanitize_voice(v)
-                ),
-                subject_voice(v, seed, identity),
-                identity,
-                vec![(Condition::HeldOutVoices.split(), take(held_pool, i * n, n))],
+            let sentences = take(held_pool(v), i * n, n);
+            planner.add(
+                "Voice",
+                i + 1,
+                v,
+                planner.identity,
+                vec![(Condition::HeldOutVoices.split(), sentences)],
             );
-            identity += 1;
         }
         for (i, v) in CROSS_LANGUAGE_VOICES.iter().enumerate() {
-            let (_, held_pool) = &pool[&corpus::language_of_voice(v)];
             let n = sizes.cross_language_sentences;
-            add(
-                format!(
-                    "Lang{:02}_{}",
-                    i + 1,
-                    hava_synth::generate::sanitize_voice(v)
-                ),
-                subject_voice(v, seed, identity),
-                identity,
-                vec![(Condition::CrossLanguage.split(), take(held_pool, i * n, n))],
+            let sentences = take(held_pool(v), i * n, n);
+            planner.add(
+                "Lang",
+                i + 1,
+                v,
+                planner.identity,
+                vec![(Condition::CrossLanguage.split(), sentences)],
             );
-            identity += 1;
         }
         for (i, v) in train_voices
             .iter()
             .take(sizes.template_subjects)
             .enumerate()
         {
-            let (_, held_pool) = &pool[&corpus::language_of_voice(v)];
             let n = sizes.template_sentences;
+            let sentences = take(held_pool(v), i * n, n);
             // The training subject's voice and prosody exactly; only the head is new.
-            add(
-                format!(
-                    "Head{:02}_{}",
-                    i + 1,
-                    hava_synth::generate::sanitize_voice(v)
-                ),
-                subject_voice(v, seed, i),
-                identity,
-                vec![(Condition::UnseenTemplate.split(), take(held_pool, i * n, n))],
+            planner.add(
+                "Head",
+                i + 1,
+                v,
+                i,
+                vec![(Condition::UnseenTemplate.split(), sentences)],
             );
-            identity += 1;
         }
         Ok(CorpusPlan {
-            subjects,
+            subjects: planner.subjects,
             held_out_pool: pool
                 .iter()
                 .map(|(l, (_, h))| (l.clone(), h.len()))

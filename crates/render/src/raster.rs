@@ -550,7 +550,7 @@ impl Renderer {
                 let shading = Shading {
                     triangles: &triangles,
                     normals: &normals,
-                    lit: lit.as_ref(),
+                    lit: lit.as_deref(),
                     scalars,
                     colours: self.vertex_colours.as_deref(),
                     options: &self.options,
@@ -576,7 +576,6 @@ impl Renderer {
     ) -> Vec<Option<ScreenTriangle>> {
         // In parallel, one slot per face (written in place, no concatenation of the
         // parts), so the triangles are numbered in face order whatever the thread count.
-        // whatever the thread count.
         let setup = |&face: &[u32; 3]| -> Option<ScreenTriangle> {
             // Triangles reaching behind the near plane are dropped, not clipped: the
             // camera is framed around the head, so this only happens to geometry pushed
@@ -716,10 +715,9 @@ struct Shading<'a> {
     /// Indexed by face; `None` for faces that cover no sample.
     triangles: &'a [Option<ScreenTriangle>],
     normals: &'a [[f32; 3]],
-    /// Colours lit per vertex, outside and inside (two arrays: a pixel reads one side,
-    /// and half the bytes stay in cache), when the triangles are too small for
+    /// Colours lit per vertex (outside, inside), when the triangles are too small for
     /// per-pixel lighting to show.
-    lit: Option<&'a [Vec<[f32; 3]>; 2]>,
+    lit: Option<&'a [[[f32; 3]; 2]]>,
     scalars: Option<(&'a [f32], &'a ColourScale)>,
     colours: Option<&'a [[u8; 3]]>,
     options: &'a RenderOptions,
@@ -733,6 +731,16 @@ struct Band {
     rows: u32,
     width: u32,
     supersample: u32,
+}
+
+impl Band {
+    /// The sample rows of `tri` inside this band (absolute, inclusive).
+    fn rows_of(&self, tri: &ScreenTriangle) -> (u32, u32) {
+        (
+            tri.rows.0.max(self.y0),
+            tri.rows.1.min(self.y0 + self.rows - 1),
+        )
+    }
 }
 
 /// Rasterises the triangles of one band into a local z-buffer at sample resolution
@@ -760,8 +768,8 @@ fn render_band(pixels: &mut [u8], band: &Band, bin: &Bin, shading: &Shading) -> 
         let tiles = TileDepths::farthest(&depth, band);
         for &t_id in &bin.back {
             let tri = triangle(shading.triangles, t_id);
-            let rows = (tri.rows.0.max(y0) - y0, tri.rows.1.min(y0 + rows - 1) - y0);
-            if tiles.all_nearer(tri.nearest, rows, tri.cols) {
+            let (row0, row1) = band.rows_of(tri);
+            if tiles.all_nearer(tri.nearest, (row0 - y0, row1 - y0), tri.cols) {
                 skipped += 1;
             } else {
                 draw_triangle(&mut depth, &mut owner, band, t_id, shading.triangles);
@@ -787,12 +795,9 @@ fn draw_triangle(
     t_id: u32,
     triangles: &[Option<ScreenTriangle>],
 ) {
-    let Band {
-        y0, rows, width, ..
-    } = *band;
+    let Band { y0, width, .. } = *band;
     let tri = triangle(triangles, t_id);
-    let row0 = tri.rows.0.max(y0);
-    let row1 = tri.rows.1.min(y0 + rows - 1);
+    let (row0, row1) = band.rows_of(tri);
     let (col0, col1) = tri.cols;
     let [e0, e1, e2] = tri.edges;
     // Edge function steps of one sample to the right.
@@ -996,8 +1001,7 @@ fn shade(tri: &ScreenTriangle, [w0, w1]: [f32; 2], shading: &Shading) -> [u8; 4]
         // Lit per vertex: the colours blend.
         Some(lit) => {
             let side = usize::from(tri.back);
-            let lit = &lit[side];
-            let [ca, cb, cc] = [a, b, c].map(|v| lit[v]);
+            let [ca, cb, cc] = [a, b, c].map(|v| lit[v][side]);
             [0, 1, 2].map(|k| w[0] * ca[k] + w[1] * cb[k] + w[2] * cc[k])
         }
         None => {
@@ -1078,23 +1082,21 @@ fn vertex_colours_lit(
     colours: Option<&[[u8; 3]]>,
     options: &RenderOptions,
     lights: &Lights,
-) -> [Vec<[f32; 3]>; 2] {
+) -> Vec<[[f32; 3]; 2]> {
     let inside = options.inside_colour.map(f32::from);
-    let outside = normals
+    normals
         .par_iter()
         .enumerate()
         .map(|(v, &n)| {
             let base = colours
                 .map_or(options.surface_colour, |c| c[v])
                 .map(f32::from);
-            lit_colour(n, base, Surface::Outside, lights)
+            [
+                lit_colour(n, base, Surface::Outside, lights),
+                lit_colour(n, inside, Surface::Inside, lights),
+            ]
         })
-        .collect();
-    let inside = normals
-        .par_iter()
-        .map(|&n| lit_colour(n, inside, Surface::Inside, lights))
-        .collect();
-    [outside, inside]
+        .collect()
 }
 
 /// Mean area in pixels of `mesh`'s triangles as `camera` sees them (those in front of

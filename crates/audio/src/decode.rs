@@ -261,12 +261,12 @@ fn decode_file(path: &Path) -> Result<Audio> {
         samples: Vec::new(),
     };
     stream.decode(path, reader.as_mut(), decoder.as_mut(), track_id)?;
+    stream.check(path, declared_frames)?;
     let Stream {
         channels,
         sample_rate,
         samples,
     } = stream;
-    check_stream(path, &samples, channels, sample_rate, declared_frames)?;
     Ok(Audio {
         samples,
         channels,
@@ -387,48 +387,49 @@ impl Stream {
     }
 }
 
-/// What the decoded stream must be to be used: a stated layout, a rate hava resamples,
-/// as many frames as the header announced (at least one), every sample finite.
-fn check_stream(
-    path: &Path,
-    samples: &[f32],
-    channels: usize,
-    sample_rate: u32,
-    declared_frames: Option<u64>,
-) -> Result<()> {
-    let corrupt = |reason: String| Error::Corrupt {
-        path: path.to_path_buf(),
-        reason,
-    };
-    if channels == 0 || sample_rate == 0 {
-        return Err(corrupt(
-            "stream states neither channel count nor sample rate".to_owned(),
-        ));
-    }
-    if !SAMPLE_RATES.contains(&sample_rate) {
-        // Found by fuzzing: a 1 Hz stream made the resampler to 16 kHz allocate hundreds
-        // of megabytes for a few samples.
-        return Err(corrupt(format!(
-            "sample rate {sample_rate} Hz is outside {}-{} Hz",
-            SAMPLE_RATES.start(),
-            SAMPLE_RATES.end()
-        )));
-    }
-    let frames = samples.len() / channels;
-    if let Some(declared) = declared_frames
-        && (frames as u64) < declared
-    {
-        return Err(corrupt(format!(
-            "header announces {declared} frames but the file holds only {frames} \
-             (truncated file or bogus header)"
-        )));
-    }
-    if frames == 0 {
-        return Err(Error::NoSamples {
+impl Stream {
+    /// What the decoded stream must be to be used: a stated layout, a rate hava resamples,
+    /// as many frames as the header announced (at least one), every sample finite.
+    fn check(&self, path: &Path, declared_frames: Option<u64>) -> Result<()> {
+        let Stream {
+            channels,
+            sample_rate,
+            ref samples,
+        } = *self;
+        let corrupt = |reason: String| Error::Corrupt {
             path: path.to_path_buf(),
-        });
+            reason,
+        };
+        if channels == 0 || sample_rate == 0 {
+            return Err(corrupt(
+                "stream states neither channel count nor sample rate".to_owned(),
+            ));
+        }
+        if !SAMPLE_RATES.contains(&sample_rate) {
+            // Found by fuzzing: a 1 Hz stream made the resampler to 16 kHz allocate hundreds
+            // of megabytes for a few samples.
+            return Err(corrupt(format!(
+                "sample rate {sample_rate} Hz is outside {}-{} Hz",
+                SAMPLE_RATES.start(),
+                SAMPLE_RATES.end()
+            )));
+        }
+        let frames = samples.len() / channels;
+        if let Some(declared) = declared_frames
+            && (frames as u64) < declared
+        {
+            return Err(corrupt(format!(
+                "header announces {declared} frames but the file holds only {frames} \
+             (truncated file or bogus header)"
+            )));
+        }
+        if frames == 0 {
+            return Err(Error::NoSamples {
+                path: path.to_path_buf(),
+            });
+        }
+        check_finite(path, samples, channels)
     }
-    check_finite(path, samples, channels)
 }
 
 /// symphonia leaves `bits_per_sample` unset for float PCM; its codec id says the width.

@@ -107,7 +107,7 @@ pub fn resample_interleaved(
 /// The resampler both the whole-clip and the streaming paths use.
 fn fft_resampler(from: u32, to: u32, channels: usize) -> Result<Fft<f64>> {
     let (min_in, min_out, blocks) = fft_blocks(from, to);
-    let frames = blocks * (min_in + min_out);
+    let frames = filter_frames(from, to);
     if frames > MAX_FILTER_FRAMES {
         return Err(Error::FilterTooLarge {
             from,

@@ -465,8 +465,7 @@ fn bench_mesh(
     let got = engine.forward(&mut ws, &features, Some(&template.vertices))?;
     let max_abs_diff_vs_candle = max_abs_diff(&got, &expected) as f64;
 
-    // Fast path: one second (after a warm-up second), then the scaling table, streaming
-    // chunk by chunk into one reused chunk buffer as a consumer writing frames out would.
+    // Fast path: one second (after a warm-up second), then the scaling table.
     let one_second = random_features(&cfg, fps, 4);
     let mut out = vec![0f32; fps * frame_values];
     engine.forward_into(&mut ws, &one_second, Some(&template.vertices), &mut out)?;
@@ -478,9 +477,45 @@ fn bench_mesh(
     let gc_wall = timings.graph_conv_thread.as_secs_f64() / timings.threads.max(1) as f64;
     let graph_conv_gflops = engine.graph_conv_flops_per_frame() * fps as f64 / gc_wall / 1e9;
 
+    let scaling = scaling_table(opts, &cfg, &engine, &mut ws, template)?;
+
+    let torch = if opts.torch {
+        run_torch_twin(opts, &cfg, template, &varmap, &one_second, &out)
+    } else {
+        Err("switched off".into())
+    };
+
+    let pipeline = pipeline_bench(opts, speech, &cfg, template, fast)?;
+    Ok(MeshBench {
+        label: label.to_string(),
+        source: template.source.clone(),
+        vertices: n,
+        fast_rtf: fast,
+        fast_fps: fps as f64 / fast,
+        candle_rtf,
+        max_abs_diff_vs_candle,
+        graph_conv_gflops,
+        graph_conv_time_share: gc_wall / fast,
+        scaling,
+        torch,
+        pipeline,
+    })
+}
+
+/// The fast path over each of `opts.seconds` of audio, chunk by chunk into one reused chunk
+/// buffer as a consumer writing frames out would.
+fn scaling_table(
+    opts: &BenchOptions,
+    cfg: &ModelConfig,
+    engine: &Stage1Engine,
+    ws: &mut Workspace,
+    template: &Template,
+) -> Result<Vec<ScalePoint>> {
+    let fps = opts.fps.max(1);
+    let frame_values = template.vertex_count() * 3;
     let chunk = opts.chunk_frames.max(1);
     let fl = engine.feature_len();
-    let chunk_features = random_features(&cfg, chunk, 9);
+    let chunk_features = random_features(cfg, chunk, 9);
     let mut chunk_out = vec![0f32; chunk * frame_values];
     let mut scaling = Vec::with_capacity(opts.seconds.len());
     for &secs in &opts.seconds {
@@ -490,7 +525,7 @@ fn bench_mesh(
         while done < frames {
             let len = chunk.min(frames - done);
             engine.forward_into(
-                &mut ws,
+                ws,
                 &chunk_features[..len * fl],
                 Some(&template.vertices),
                 &mut chunk_out[..len * frame_values],
@@ -506,14 +541,18 @@ fn bench_mesh(
             peak_rss_bytes: peak_rss_bytes(),
         });
     }
+    Ok(scaling)
+}
 
-    let torch = if opts.torch {
-        run_torch_twin(opts, &cfg, template, &varmap, &one_second, &out)
-    } else {
-        Err("switched off".into())
-    };
-
-    // The rest of the pipeline, per second of audio, and the sum.
+/// The rest of the pipeline around stage 1 (whose fast path took `fast` per second of
+/// audio), per second of audio, and the sum.
+fn pipeline_bench(
+    opts: &BenchOptions,
+    speech: &SpeechBench,
+    cfg: &ModelConfig,
+    template: &Template,
+    fast: f64,
+) -> Result<PipelineBench> {
     // The fast encoder: the one `hava animate` runs (hava_engine::whisper::open_from_config).
     let whisper_rtf = speech
         .whisper
@@ -532,7 +571,7 @@ fn bench_mesh(
     let (pose_rtf, export_rtf) = bench_pose_and_export(opts, template)?;
     let features_rtf = whisper_rtf.unwrap_or(0.0) + speech.log_mel_rtf;
     let end_to_end_rtf = features_rtf + stage1_e2e + speech.stage2.fast_rtf + pose_rtf + export_rtf;
-    let pipeline = PipelineBench {
+    Ok(PipelineBench {
         features_rtf,
         stage1_rtf: stage1_e2e,
         stage1_feature_dim,
@@ -540,22 +579,8 @@ fn bench_mesh(
         pose_rtf,
         export_rtf,
         end_to_end_rtf,
-        frames_per_second: fps as f64 / end_to_end_rtf,
+        frames_per_second: opts.fps.max(1) as f64 / end_to_end_rtf,
         includes_whisper: whisper_rtf.is_some(),
-    };
-    Ok(MeshBench {
-        label: label.to_string(),
-        source: template.source.clone(),
-        vertices: n,
-        fast_rtf: fast,
-        fast_fps: fps as f64 / fast,
-        candle_rtf,
-        max_abs_diff_vs_candle,
-        graph_conv_gflops,
-        graph_conv_time_share: gc_wall / fast,
-        scaling,
-        torch,
-        pipeline,
     })
 }
 

@@ -332,6 +332,23 @@ fn corpus_section(o: &Outcome, out: &mut String) {
         o.corpus.sample_rate,
         o.corpus.elapsed_seconds,
     );
+    *out += &split_table(o);
+    held_out_note(o, out);
+    let _ = writeln!(
+        out,
+        "Speech-content features: **{}** ({} values per frame), precomputed in {:.1} s.{}\n",
+        o.features.backend,
+        o.features.dim,
+        o.feature_seconds,
+        o.features
+            .note
+            .as_ref()
+            .map_or_else(String::new, |n| format!(" **Note:** {n}."))
+    );
+}
+
+/// Sequences, frames, seconds and voices per split.
+fn split_table(o: &Outcome) -> String {
     let mut counts: BTreeMap<String, (usize, usize, f64, Vec<String>)> = BTreeMap::new();
     for s in &o.corpus.subjects {
         let planned = o.plan.subjects.iter().find(|p| p.plan.name == s.name);
@@ -366,7 +383,7 @@ fn corpus_section(o: &Outcome, out: &mut String) {
             })
         })
         .collect();
-    *out += &markdown_table(
+    markdown_table(
         &strings(&[
             "split",
             "sequences",
@@ -375,7 +392,11 @@ fn corpus_section(o: &Outcome, out: &mut String) {
             "voices (subjects)",
         ]),
         &rows,
-    );
+    )
+}
+
+/// What the test splits hold out: sentences, voices, languages.
+fn held_out_note(o: &Outcome, out: &mut String) {
     let trained: std::collections::BTreeSet<&str> = o
         .plan
         .texts("train")
@@ -419,17 +440,6 @@ fn corpus_section(o: &Outcome, out: &mut String) {
         list(&trained_languages.iter().copied().collect::<Vec<_>>()),
         list(&seen),
         list(&unseen),
-    );
-    let _ = writeln!(
-        out,
-        "Speech-content features: **{}** ({} values per frame), precomputed in {:.1} s.{}\n",
-        o.features.backend,
-        o.features.dim,
-        o.feature_seconds,
-        o.features
-            .note
-            .as_ref()
-            .map_or_else(String::new, |n| format!(" **Note:** {n}."))
     );
 }
 

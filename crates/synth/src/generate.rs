@@ -690,66 +690,23 @@ pub fn generate_plan(
     let out = &options.out_dir;
     unmark_finished(out)?;
     create_folders(out, ict.is_some())?;
-    let total: usize = plan.iter().map(|s| s.sentences.len()).sum();
-    let mut done = 0usize;
+    let mut totals = Totals {
+        planned: plan.iter().map(|s| s.sentences.len()).sum(),
+        ..Totals::default()
+    };
     let mut subjects = Vec::new();
     let mut templates = Vec::new();
-    let (mut frames_total, mut audio_total, mut speech_seconds) = (0usize, 0.0f64, 0.0f64);
     for subject in plan {
-        let name = &subject.name;
-        let voice = &subject.voice;
-        let index = subject.identity_index;
-        let (template, deformer, style) =
-            setup.subject_of(ict.as_ref(), options.seed, index, options.identity_mm)?;
-        let face = match (&ict, style) {
-            (Some(faces), Some(style)) => Face::Ict(faces, style),
-            _ => Face::Rig(&deformer),
-        };
-        let pose_rig = if options.apply_pose {
-            Some(setup.pose_rig(&deformer, &template)?)
-        } else {
-            None
-        };
-        let mut sequences = Vec::new();
-        for (s, text) in subject.sentences.iter().enumerate() {
-            let id = format!("{name}_sentence{:02}", s + 1);
-            let mut rng = SplitMix64::derive(options.seed, &id, 0);
-            let this_voice = sentence_voice(voice, &mut rng);
-            let t0 = Instant::now();
-            let utterance = espeak::synthesize(text, &this_voice)?;
-            speech_seconds += t0.elapsed().as_secs_f64();
-            let anim = animate(
-                &utterance,
-                face,
-                &template,
-                options.fps,
-                &mut rng,
-                pose_rig.as_ref(),
-                options.viseme_lead_s,
-            )?;
-            let frames = anim.frames();
-            write_sequence(out, &id, text, &this_voice, &utterance, &anim)?;
-            frames_total += frames;
-            audio_total += utterance.duration_s();
-            sequences.push(SequenceInfo {
-                id: id.clone(),
-                text: text.clone(),
-                frames,
-                duration_s: utterance.duration_s(),
-                rate_wpm: this_voice.rate_wpm,
-                pitch: this_voice.pitch,
-            });
-            done += 1;
-            progress.step(done as u64, total as u64, &id);
-        }
-        templates.push((name.clone(), template));
-        subjects.push(SubjectInfo {
-            name: name.clone(),
-            voice: voice.clone(),
-            language: corpus::language_of_voice(&voice.name),
-            identity_index: index,
-            sequences,
-        });
+        let (info, template) = generate_subject(
+            options,
+            &setup,
+            ict.as_ref(),
+            subject,
+            &mut totals,
+            progress,
+        )?;
+        templates.push((subject.name.clone(), template));
+        subjects.push(info);
     }
     hava_io::pickle_writer::write(
         out.join("templates.pkl"),
@@ -767,22 +724,98 @@ pub fn generate_plan(
         subjects: &subjects,
         counts: Counts {
             subjects: subjects.len(),
-            sequences: done,
-            frames: frames_total,
-            audio_seconds: audio_total,
+            sequences: totals.sequences,
+            frames: totals.frames,
+            audio_seconds: totals.audio_seconds,
         },
         generation_seconds: elapsed,
     };
     write_json(&out.join("synth.json"), &manifest)?;
     Ok(SynthSummary {
         subjects,
-        sequences: done,
-        frames: frames_total,
-        audio_seconds: audio_total,
+        sequences: totals.sequences,
+        frames: totals.frames,
+        audio_seconds: totals.audio_seconds,
         elapsed_seconds: elapsed,
-        speech_seconds,
+        speech_seconds: totals.speech_seconds,
         sample_rate,
     })
+}
+
+/// What [`generate_plan`] has made so far, over all subjects.
+#[derive(Debug, Default)]
+struct Totals {
+    /// Sequences in the whole plan (the progress bar's length).
+    planned: usize,
+    sequences: usize,
+    frames: usize,
+    audio_seconds: f64,
+    /// Time spent in espeak-ng.
+    speech_seconds: f64,
+}
+
+/// One subject's head and sentences: writes its sequences and returns what the manifest
+/// says of it, with its template.
+fn generate_subject(
+    options: &SynthOptions,
+    setup: &Setup,
+    ict: Option<&IctFaces>,
+    subject: &SubjectPlan,
+    totals: &mut Totals,
+    progress: &dyn Progress,
+) -> Result<(SubjectInfo, Vec<[f32; 3]>)> {
+    let (name, voice, index) = (&subject.name, &subject.voice, subject.identity_index);
+    let (template, deformer, style) =
+        setup.subject_of(ict, options.seed, index, options.identity_mm)?;
+    let face = match (ict, style) {
+        (Some(faces), Some(style)) => Face::Ict(faces, style),
+        _ => Face::Rig(&deformer),
+    };
+    let pose_rig = if options.apply_pose {
+        Some(setup.pose_rig(&deformer, &template)?)
+    } else {
+        None
+    };
+    let mut sequences = Vec::new();
+    for (s, text) in subject.sentences.iter().enumerate() {
+        let id = format!("{name}_sentence{:02}", s + 1);
+        let mut rng = SplitMix64::derive(options.seed, &id, 0);
+        let this_voice = sentence_voice(voice, &mut rng);
+        let t0 = Instant::now();
+        let utterance = espeak::synthesize(text, &this_voice)?;
+        totals.speech_seconds += t0.elapsed().as_secs_f64();
+        let anim = animate(
+            &utterance,
+            face,
+            &template,
+            options.fps,
+            &mut rng,
+            pose_rig.as_ref(),
+            options.viseme_lead_s,
+        )?;
+        let frames = anim.frames();
+        write_sequence(&options.out_dir, &id, text, &this_voice, &utterance, &anim)?;
+        totals.frames += frames;
+        totals.audio_seconds += utterance.duration_s();
+        sequences.push(SequenceInfo {
+            id: id.clone(),
+            text: text.clone(),
+            frames,
+            duration_s: utterance.duration_s(),
+            rate_wpm: this_voice.rate_wpm,
+            pitch: this_voice.pitch,
+        });
+        totals.sequences += 1;
+        progress.step(totals.sequences as u64, totals.planned as u64, &id);
+    }
+    let info = SubjectInfo {
+        name: name.clone(),
+        voice: voice.clone(),
+        language: corpus::language_of_voice(&voice.name),
+        identity_index: index,
+        sequences,
+    };
+    Ok((info, template))
 }
 
 #[cfg(test)]

@@ -5,6 +5,7 @@
 //!   every stage of `hava animate` per second of audio).
 //! - [`train_step`]: one stage-1 training step with the fused FsM op, the composite candle
 //!   layers and PyTorch.
+//! - [`spread`]: the deciding ratios over repeated runs (`hava bench --repeat N`).
 //! - [`reference`] and [`mesh`]: seeded reference models and inputs, and the meshes they
 //!   run on (FLAME from the shared assets, or a generated grid of its size); the
 //!   benchmarks check the fast paths against them, and so do the engine's tests.
@@ -15,6 +16,7 @@ pub mod error;
 pub mod inference;
 pub mod mesh;
 pub mod reference;
+pub mod spread;
 pub mod train_step;
 mod twin;
 

@@ -51,6 +51,10 @@ pub struct BenchArgs {
     /// --serve: the checkpoint (default: the shipped model).
     #[arg(long, requires = "serve")]
     pub model: Option<PathBuf>,
+    /// Run the comparisons this many times and end with the spread (min / median / max) of
+    /// the deciding ratios; the main job runs once, after the first.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=20))]
+    pub repeat: u32,
 }
 
 pub fn run(args: &BenchArgs) -> Result<()> {
@@ -66,20 +70,41 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         options.seconds = vec![1.0];
         options.whisper_runs = 1;
     }
+    let runs = args.repeat as usize;
+    let mut inference = Vec::new();
     if !args.train_only {
-        let report = hava_bench::inference::run(&options).context("benchmark failed")?;
-        println!("{report}");
-        if !args.no_main_job {
-            preview_render()?;
-            main_job(options.whisper_cache_dir.as_deref())?;
+        for run in 1..=runs {
+            if runs > 1 {
+                println!("run {run} of {runs}");
+            }
+            let report = hava_bench::inference::run(&options).context("benchmark failed")?;
+            println!("{report}");
+            inference.push(report);
+            if run == 1 && !args.no_main_job {
+                preview_render()?;
+                main_job(options.whisper_cache_dir.as_deref())?;
+            }
         }
     }
+    let mut train_steps = Vec::new();
     if !args.no_train {
         let mut train = hava_bench::train_step::TrainStepOptions::standard()?;
         train.torch = !args.no_torch;
-        let report =
-            hava_bench::train_step::run(&train).context("training-step benchmark failed")?;
-        println!("{report}");
+        for run in 1..=runs {
+            if runs > 1 {
+                println!("training step, run {run} of {runs}");
+            }
+            let report =
+                hava_bench::train_step::run(&train).context("training-step benchmark failed")?;
+            println!("{report}");
+            train_steps.push(report);
+        }
+    }
+    if runs > 1 {
+        print!(
+            "{}",
+            hava_bench::spread::RepeatSummary::new(&inference, &train_steps)
+        );
     }
     Ok(())
 }

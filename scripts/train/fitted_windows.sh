@@ -8,9 +8,11 @@
 # 6b49de4, or HAVA_BASE_MODEL), remakes its corpus (the same voices, seeds and sentences:
 # 17 voices x 24 sentences, then 24 more training voices x 16 joined with `hava data
 # merge`), computes the fitted features and trains stage 1 EPOCHS epochs at lr 3e-4 with
-# the config's cosine decay, the split's validation voice choosing the checkpoint. Stage 2
-# (head pose, log-mel input) is kept. Writes assets/models/default.safetensors and the
-# gates on the held-out voices.
+# the config's cosine decay, the split's validation voice choosing the checkpoint; then
+# EPOCHS more with the shipped config's window centred 6 frames (100 ms, the corpus's viseme
+# lead) after its frame (`window_lead = 6`: the mouth moves ahead of its sound, so it hears
+# the sound it prepares for). Stage 2 (head pose, log-mel input) is kept. Writes
+# assets/models/default.safetensors and the gates on the held-out voices.
 #
 #   bash scripts/train/fitted_windows.sh [WORK_DIR] [EPOCHS]
 #
@@ -47,18 +49,26 @@ synth extra 2 16 "$extra"
 # The features the config names (fitted windows).
 "$hava" features "$work/corpus" --config "$config"
 
-# train RUN FROM: stage 1 in $work/RUN from FROM's weights (or resuming RUN).
+# The fitted-window stages read the centred window: the shipped config less its lead.
+centred="$work/centred.toml"
+grep -v '^window_lead' "$config" > "$centred"
+
+# train RUN FROM CONFIG: stage 1 in $work/RUN from FROM's weights (or resuming RUN).
 train() {
   local start=(--init "$2")
   [ -f "$work/$1/state.safetensors" ] && start=(--resume)
-  "$hava" train stage1 --data "$work/corpus" --config "$config" --split-file "$split" \
+  "$hava" train stage1 --data "$work/corpus" --config "$3" --split-file "$split" \
     --topology "$face/canonical_face.obj" --rig "$face/rig.toml" \
     --out "$work/$1" --epochs "$epochs" --lr 3e-4 "${start[@]}"
 }
-train stage1 "$base"
+train stage1 "$base" "$centred"
 # A warm restart from the best of those: validation was still falling at the end.
-train stage1-2 "$work/stage1/best.safetensors"
-"$hava" model pack --stage1 "$work/stage1-2/best.safetensors" --stage2 "$rig" --out "$out" --f16
+train stage1-2 "$work/stage1/best.safetensors" "$centred"
+fitted="$work/fitted.safetensors"
+"$hava" model pack --stage1 "$work/stage1-2/best.safetensors" --stage2 "$rig" --out "$fitted" --f16
+# The window moved ahead by the lead (EPOCHS_LEAD epochs, default 10).
+epochs="${EPOCHS_LEAD:-10}" train stage1-lead "$fitted" "$config"
+"$hava" model pack --stage1 "$work/stage1-lead/best.safetensors" --stage2 "$rig" --out "$out" --f16
 
 # The padded model reads other features than corpus/features holds: it is evaluated on a
 # view of the corpus without them (its features computed on the fly, test splits only).
@@ -68,7 +78,7 @@ for f in "$work/corpus"/*; do
 done
 for s in test_voices test_languages; do
   "$hava" eval --data "$work/corpus" --split-file "$split" --split "$s" \
-    --model "$out" --model template --out "$work/eval-$s"
+    --model "$out" --model "$fitted" --model template --out "$work/eval-$s"
   "$hava" eval --data "$work/corpus-padded" --split-file "$split" --split "$s" \
     --model "$base" --out "$work/eval-$s-padded"
 done

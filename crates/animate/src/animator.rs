@@ -400,7 +400,7 @@ impl<'a> Take<'a> {
                 range.clone(),
                 self.out,
                 self.model,
-                animator.config.features.window,
+                animator.config.features.placement(),
                 &mut state.buffers.windows,
             )?;
             let poses = self.track.as_ref().map(|t| &t.rotvecs()[range.clone()]);

@@ -181,11 +181,11 @@ impl Live<'_> {
     }
 
     /// The algorithmic look-ahead: the most audio after a frame's time (seconds) that the
-    /// frame can wait for before it is final (the speech features' windows, then half the
-    /// stage-1 window and one interpolation step).
+    /// frame can wait for before it is final (the speech features' windows, then the
+    /// stage-1 window's rows ahead of its frame and one interpolation step).
     pub fn lookahead_s(&self) -> f64 {
-        let half = (self.animator.config().features.window / 2) as f64;
-        let stage1 = self.features.lookahead_s() + (half + 1.0) / self.model_fps;
+        let ahead = self.animator.config().features.placement().ahead() as f64;
+        let stage1 = self.features.lookahead_s() + (ahead + 1.0) / self.model_fps;
         let pose = self
             .pose
             .as_ref()
@@ -295,16 +295,17 @@ impl Live<'_> {
         if self.finished {
             return true;
         }
-        let half = (self.animator.config().features.window / 2) as f64;
-        let window = self.animator.config().features.window as f64;
+        let placement = self.animator.config().features.placement();
+        let (back, ahead) = (placement.back as f64, placement.ahead() as f64);
+        let window = placement.window as f64;
         let c = i as f64 * self.model_fps / self.fps;
         let last = model_frames as f64 - 1.0;
         // Beyond the audio's last model frame the window is zero-padded: not yet known.
-        if model_frames == 0 || c + (window - 1.0) - half > last {
+        if model_frames == 0 || c + (window - 1.0) - back > last {
             return false;
         }
         // The rows stage1_windows prepares reach to the window's clamped end.
-        let hi = (c + half).clamp(0.0, last) / self.model_fps;
+        let hi = (c + ahead).clamp(0.0, last) / self.model_fps;
         if !self.features.covers(hi, hi) {
             return false;
         }
@@ -321,7 +322,7 @@ impl Live<'_> {
         let model_frames = self.frames_at(self.model_fps);
         let frames = self.frames_at(self.fps);
         let chunk = self.animator.options().chunk_frames;
-        let window = self.animator.config().features.window;
+        let placement = self.animator.config().features.placement();
         let model = Timeline {
             fps: self.model_fps,
             frames: model_frames.max(1),
@@ -345,7 +346,7 @@ impl Live<'_> {
                 start..end,
                 out,
                 model,
-                window,
+                placement,
                 &mut self.chunks.buffers.windows,
             )?;
             self.chunk_poses(start..end)?;
@@ -360,9 +361,9 @@ impl Live<'_> {
             self.sent = end;
             // No later frame's window reaches back before this one's.
             let c = end as f64 * self.model_fps / self.fps;
-            let half = (window / 2) as f64;
+            let back = placement.back as f64;
             self.features
-                .drop_before(((c - half).max(0.0) - 1.0).max(0.0) / self.model_fps);
+                .drop_before(((c - back).max(0.0) - 1.0).max(0.0) / self.model_fps);
         }
         Ok(self.sent - before)
     }

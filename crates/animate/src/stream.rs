@@ -18,6 +18,7 @@ use std::path::{Path, PathBuf};
 
 use hava_audio::FrameMatrix;
 use hava_audio::SPEECH_SAMPLE_RATE;
+use hava_audio::align::WindowPlacement;
 use hava_features::{LiveFeatures, SpeechFeatures};
 
 use crate::error::{AnimateError, Result};
@@ -488,19 +489,21 @@ impl Timeline {
 }
 
 /// Stage-1 input windows for output frames `range`: frame `i` (at `i / out.fps`) gets
-/// `window` rows at model-rate positions `c + k - window / 2` around `c = i * model.fps /
-/// out.fps`; rows outside `0..=model.frames - 1` are zero (VOCA's zero padding). Writes
-/// `range.len() * window * dim` values into `buffer` (resized).
+/// `window` rows at model-rate positions `c + k - back` around `c = i * model.fps / out.fps`
+/// (`placement`: `back = window / 2` when centred); rows outside `0..=model.frames - 1` are
+/// zero (VOCA's zero padding). Writes `range.len() * window * dim` values into `buffer`
+/// (resized).
 pub fn stage1_windows(
     stream: &mut dyn FeatureSource,
     range: Range<usize>,
     out: Timeline,
     model: Timeline,
-    window: usize,
+    placement: WindowPlacement,
     buffer: &mut Vec<f32>,
 ) -> Result<()> {
     let dim = stream.dim();
-    let half = (window / 2) as f64;
+    let WindowPlacement { window, back } = placement;
+    let (back, ahead) = (back as f64, placement.ahead() as f64);
     let centre = |i: usize| i as f64 * model.fps / out.fps;
     let last = (model.frames - 1) as f64;
     buffer.clear();
@@ -508,13 +511,13 @@ pub fn stage1_windows(
     if range.is_empty() {
         return Ok(());
     }
-    let lo = (centre(range.start) - half).clamp(0.0, last);
-    let hi = (centre(range.end - 1) + half).clamp(0.0, last);
+    let lo = (centre(range.start) - back).clamp(0.0, last);
+    let hi = (centre(range.end - 1) + ahead).clamp(0.0, last);
     stream.prepare(lo / model.fps, hi / model.fps)?;
     for (slot, i) in range.enumerate() {
         let c = centre(i);
         for k in 0..window {
-            let p = c + k as f64 - half;
+            let p = c + k as f64 - back;
             if p < 0.0 || p > last {
                 continue;
             }

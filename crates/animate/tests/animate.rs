@@ -94,6 +94,53 @@ fn chunked_run_equals_one_pass_for_both_stage1_paths() {
 }
 
 #[test]
+fn a_window_lead_hears_later_speech_on_every_path() {
+    // The same weights with the window centred 3 frames ahead: frame i reads what the
+    // centred model reads at frame i + 3, in the one-pass reference and both chunked paths.
+    let fx = fixture(7);
+    let lead_model = fx.dir.path().join("lead.safetensors");
+    make_checkpoint(
+        &lead_model,
+        &fx.template,
+        &hava_testkit::tiny_config("[features]\nwindow_lead = 3"),
+        7,
+        true,
+    );
+    let speech = speech_file(fx.dir.path(), "clip.wav", 1.6, 1);
+    let (centred, _) = one_pass(&fx.model, &fx.template, &speech);
+    let (lead_ref, _) = one_pass(&lead_model, &fx.template, &speech);
+    let n = fx.template.num_vertices();
+    let frames = centred.len() / (n * 3);
+    // Interior frames, whose windows touch no padding either way (back 5, ahead 11).
+    for i in 5..frames - 14 {
+        let d = max_abs_diff(frame(&lead_ref, n, i), frame(&centred, n, i + 3));
+        assert!(
+            d < 1e-5,
+            "frame {i}: lead 3 differs from centred frame {} by {d}",
+            i + 3
+        );
+    }
+    assert!(
+        max_abs_diff(&lead_ref, &centred) > 1e-4,
+        "the lead changes the motion"
+    );
+    for path in [Stage1Path::Reference, Stage1Path::Engine] {
+        let out = fx.dir.path().join(format!("lead-{path:?}"));
+        let mut o = quick_options(&speech, &lead_model, &out);
+        o.chunk_frames = 7;
+        o.feature_segment_s = 0.25;
+        o.stage1 = path;
+        run(&o, &()).unwrap();
+        let (_, face) = read_npy(&out.join("face_motion.npy"));
+        let d = max_abs_diff(&face, &lead_ref);
+        assert!(
+            d < 1e-4,
+            "{path:?}: chunked face motion with a lead differs by {d}"
+        );
+    }
+}
+
+#[test]
 fn pose_none_keeps_the_face_motion_of_auto_and_a_still_head() {
     let fx = fixture(11);
     let speech = speech_file(fx.dir.path(), "s.wav", 1.0, 2);

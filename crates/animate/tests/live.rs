@@ -90,10 +90,18 @@ fn live_frames_equal_the_offline_run_in_any_pieces() {
     let template = hava_mesh::Mesh::load(default_face()).unwrap();
     let model = dir.path().join("model.safetensors");
     make_checkpoint(&model, &template, &tiny_config(), 3, true);
+    // The same with the stage-1 window centred ahead of its frame: a longer look-ahead.
+    let lead_model = dir.path().join("lead.safetensors");
+    let lead_config = hava_testkit::tiny_config("[features]\nwindow_lead = 4");
+    make_checkpoint(&lead_model, &template, &lead_config, 3, true);
     let speech = speech_file(dir.path(), "speech", 2.7, 11);
     let samples = hava_audio::load_mono(&speech, Some(16000)).unwrap().samples;
-    for (fps, scale) in [(60.0, 1.0), (25.0, 0.5)] {
-        let mut options = quick_options(&speech, &model, &dir.path().join("out"));
+    for (fps, scale, model) in [
+        (60.0, 1.0, &model),
+        (25.0, 0.5, &model),
+        (60.0, 1.0, &lead_model),
+    ] {
+        let mut options = quick_options(&speech, model, &dir.path().join("out"));
         options.fps = fps;
         options.pose_scale = scale;
         // The ICT head as the character: ARKit weights solved frame by frame.
@@ -106,10 +114,29 @@ fn live_frames_equal_the_offline_run_in_any_pieces() {
             assert_same(
                 &got,
                 &reference,
-                &format!("{fps} fps, pieces up to {piece}"),
+                &format!("{fps} fps, {}, pieces up to {piece}", model.display()),
             );
         }
     }
+}
+
+#[test]
+fn a_window_lead_adds_its_frames_to_the_look_ahead() {
+    let dir = tempfile::tempdir().unwrap();
+    let template = hava_mesh::Mesh::load(default_face()).unwrap();
+    let speech = speech_file(dir.path(), "speech", 1.0, 5);
+    let lookahead = |lead: usize| {
+        let model = dir.path().join(format!("lead{lead}.safetensors"));
+        let config = hava_testkit::tiny_config(&format!("[features]\nwindow_lead = {lead}"));
+        make_checkpoint(&model, &template, &config, 3, false);
+        let mut options = quick_options(&speech, &model, &dir.path().join("out"));
+        // Stage 1's look-ahead alone (the pose network's could be the longer one).
+        options.pose = hava_animate::PoseSource::None;
+        let animator = Animator::new(&options).unwrap();
+        animator.live(None).unwrap().lookahead_s()
+    };
+    let extra = lookahead(6) - lookahead(0);
+    assert!((extra - 0.1).abs() < 1e-9, "6 frames at 60 fps: {extra} s");
 }
 
 #[test]

@@ -313,20 +313,20 @@ fn real_speech_drives_the_default_face() {
                 f.correlation
             ),
         );
-        // The model trained through the ICT head on 34 voices opens 1.35-2.35 mm (the rig
-        // corpus's 1.7-3.1; a jaw-only model 1.1-1.6) and closes and rounds more
-        // (README "The default model").
+        // The shipped default opens 1.41-2.22 mm (the rig corpus's model 1.7-3.1; a
+        // jaw-only model 1.1-1.6) and its width ranges over 10.0-13.0 mm (the rig corpus's
+        // 7.9-10.2; a jaw-only model 0.05) (README "The default model").
         check(
-            f.speech_opening_mm >= 1.2,
+            f.speech_opening_mm >= 1.3,
             format!(
-                "mean lip opening while speaking {:.2} mm < 1.2 mm",
+                "mean lip opening while speaking {:.2} mm < 1.3 mm",
                 f.speech_opening_mm
             ),
         );
         check(
-            f.width_range_mm >= 7.0,
+            f.width_range_mm >= 9.0,
             format!(
-                "mouth width range while speaking {:.2} mm < 7 mm (too little rounding or spreading)",
+                "mouth width range while speaking {:.2} mm < 9 mm (too little rounding or spreading)",
                 f.width_range_mm
             ),
         );
@@ -338,8 +338,8 @@ fn real_speech_drives_the_default_face() {
             ),
         );
         // Only judged where the recording has pauses to judge. The TED recording's pauses
-        // hold breaths and room noise: the 34-voice model opens 56% there (1.0 mm), the
-        // other recordings 5-21%.
+        // hold breaths and room noise: the shipped default opens 28% there, the other
+        // recordings 14-27%.
         if f.pause_frames >= 10 {
             check(
                 f.pause_ratio <= 0.6,

@@ -68,6 +68,37 @@ pub fn interpolate_features(
 /// Default window length of VOCA and the paper (16 feature rows per mesh frame).
 pub const VOCA_WINDOW: usize = 16;
 
+/// Where each frame's window sits: `window` rows of which the first `back` come before the
+/// frame. VOCA centres it (`back = window / 2`); a model whose mouth moves ahead of its sound
+/// looks further ahead (a smaller `back`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct WindowPlacement {
+    pub window: usize,
+    pub back: usize,
+}
+
+impl WindowPlacement {
+    /// VOCA's window: centred, `window / 2` rows before the frame.
+    pub fn centred(window: usize) -> Self {
+        Self {
+            window,
+            back: window / 2,
+        }
+    }
+
+    /// Rows from the frame itself to the window's end (the frame included).
+    pub fn ahead(&self) -> usize {
+        self.window - self.back
+    }
+}
+
+/// A bare length is VOCA's centred window of that length.
+impl From<usize> for WindowPlacement {
+    fn from(window: usize) -> Self {
+        Self::centred(window)
+    }
+}
+
 /// Windows of `window` rows centred on each frame, as VOCA builds them: `window / 2` zero rows
 /// are added before and after the sequence, and window `i` is rows `i .. i + window` of the
 /// padded sequence. VOCA takes every start `0 .. padded_len - window`, which for an even
@@ -75,26 +106,35 @@ pub const VOCA_WINDOW: usize = 16;
 ///
 /// Returned as `windows[i]`, each a `window x dim` matrix.
 pub fn centred_windows(features: &FrameMatrix, window: usize) -> Result<Vec<FrameMatrix>> {
+    placed_windows(features, WindowPlacement::centred(window))
+}
+
+/// [`centred_windows`] with the window placed as `placement` says: window `i` holds rows
+/// `i - back .. i - back + window`, zeros beyond the sequence; as many windows as the
+/// centred ones.
+pub fn placed_windows(
+    features: &FrameMatrix,
+    placement: WindowPlacement,
+) -> Result<Vec<FrameMatrix>> {
+    let WindowPlacement { window, back } = placement;
     if window == 0 {
         return Err(Error::InvalidArgument(
             "window length must be positive".into(),
         ));
     }
+    if back > window {
+        return Err(Error::InvalidArgument(format!(
+            "a window of {window} rows cannot start {back} rows before its frame"
+        )));
+    }
     let (frames, dim) = features.shape();
-    let half = window / 2;
-    let padded_len = frames + 2 * half;
-    let count = padded_len.saturating_sub(window);
-    let padded_row = |p: usize| -> Option<&[f32]> {
-        (half..half + frames)
-            .contains(&p)
-            .then(|| features.row(p - half))
-    };
+    let count = (frames + 2 * (window / 2)).saturating_sub(window);
     Ok((0..count)
-        .map(|start| {
+        .map(|i| {
             let mut w = FrameMatrix::zeros(window, dim);
             for r in 0..window {
-                if let Some(src) = padded_row(start + r) {
-                    w.row_mut(r).copy_from_slice(src);
+                if let Some(src) = (i + r).checked_sub(back).filter(|&s| s < frames) {
+                    w.row_mut(r).copy_from_slice(features.row(src));
                 }
             }
             w
@@ -103,16 +143,17 @@ pub fn centred_windows(features: &FrameMatrix, window: usize) -> Result<Vec<Fram
 }
 
 /// The usual pipeline step: interpolate features to the mesh rate (forcing `mesh_frames`
-/// rows when given) and cut one `window`-row window per mesh frame.
+/// rows when given) and cut one window per mesh frame, placed as `placement` says (a bare
+/// length: centred).
 pub fn mesh_frame_windows(
     features: &FrameMatrix,
     feature_rate: f64,
     mesh_rate: f64,
     mesh_frames: Option<usize>,
-    window: usize,
+    placement: impl Into<WindowPlacement>,
 ) -> Result<Vec<FrameMatrix>> {
     let aligned = interpolate_features(features, feature_rate, mesh_rate, mesh_frames)?;
-    centred_windows(&aligned, window)
+    placed_windows(&aligned, placement.into())
 }
 
 #[cfg(test)]
@@ -145,5 +186,19 @@ mod tests {
             &[0.0, 0.0, 0.0, 0.0, 1.0, 2.0, 3.0, 4.0]
         );
         assert_eq!(windows[4].row(3), &[0.0, 0.0]);
+    }
+
+    #[test]
+    fn a_window_placed_ahead_is_the_centred_window_of_a_later_frame() {
+        let input = FrameMatrix::from_vec(9, 1, (0..9).map(|v| v as f32 + 1.0).collect()).unwrap();
+        let centred = centred_windows(&input, 6).unwrap();
+        let ahead = placed_windows(&input, WindowPlacement { window: 6, back: 1 }).unwrap();
+        assert_eq!(ahead.len(), centred.len());
+        for i in 0..7 {
+            assert_eq!(ahead[i], centred[i + 2], "window {i}");
+        }
+        // The last frames' windows run past the end into zeros.
+        assert_eq!(ahead[8].as_slice(), &[8.0, 9.0, 0.0, 0.0, 0.0, 0.0]);
+        assert!(placed_windows(&input, WindowPlacement { window: 4, back: 5 }).is_err());
     }
 }

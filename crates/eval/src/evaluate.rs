@@ -21,6 +21,7 @@ use std::path::Path;
 
 use candle_core::{Device, Tensor};
 use hava_audio::FrameMatrix;
+use hava_audio::align::WindowPlacement;
 use hava_audio::noise::{NoiseScaling, add_white_noise};
 use hava_data::{Dataset, SplitSpec};
 use hava_features::SpeechFeatures;
@@ -247,7 +248,7 @@ struct Network {
     psm: Option<Psm>,
     mel: Option<LogMel>,
     features: Box<dyn SpeechFeatures>,
-    window: usize,
+    placement: WindowPlacement,
     device: Device,
 }
 
@@ -429,7 +430,7 @@ fn load_network(
         psm,
         mel,
         features,
-        window: cfg.features.window,
+        placement: cfg.features.placement(),
         device,
     })
 }
@@ -531,7 +532,7 @@ fn sequence_windows(
         backend.fps(),
         info.fps,
         Some(info.frames),
-        net.window,
+        net.placement,
     )
     .map_err(|e| features_error(e.to_string()))
 }

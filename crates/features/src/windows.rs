@@ -4,6 +4,7 @@
 
 use candle_core::{Device, Tensor};
 use hava_audio::FrameMatrix;
+use hava_audio::align::WindowPlacement;
 
 use crate::error::{Error, Result};
 
@@ -50,20 +51,23 @@ impl FeatureWindows {
 }
 
 /// Interpolates `features` (at `feature_fps`) to `mesh_fps`, forcing `mesh_frames` rows when
-/// given (a dataset sequence's length), and cuts one `window`-row window centred on each.
+/// given (a dataset sequence's length), and cuts one window per frame, placed as `placement`
+/// says (a bare length: centred on it; a model's is `FeatureConfig::placement`).
 pub fn mesh_windows(
     features: &FrameMatrix,
     feature_fps: f64,
     mesh_fps: f64,
     mesh_frames: Option<usize>,
-    window: usize,
+    placement: impl Into<WindowPlacement>,
 ) -> Result<FeatureWindows> {
+    let placement = placement.into();
+    let window = placement.window;
     let windows = hava_audio::align::mesh_frame_windows(
         features,
         feature_fps,
         mesh_fps,
         mesh_frames,
-        window,
+        placement,
     )?;
     let dim = features.dim();
     let mut data = Vec::with_capacity(windows.len() * window * dim);

@@ -6,7 +6,7 @@
 //! |----------------------|---------------------------------------------------------|
 //! | `hava.format`        | `hava-model/1`                                          |
 //! | `hava.config`        | the full [`ModelConfig`] as TOML                        |
-//! | `hava.feature`       | JSON `{backend, dim, window, settings}` (copy of config) |
+//! | `hava.feature`       | JSON `{backend, dim, window, [window_lead,] settings}` (copy of config) |
 //! | `hava.vertex_count`  | template vertex count, decimal                          |
 //! | `hava.topology_hash` | caller's topology hash, 16 hex digits                   |
 //! | `hava.provenance`    | free-form JSON (command, data, epochs, git rev, ...)    |
@@ -72,13 +72,17 @@ pub fn varmap_tensors(varmap: &VarMap) -> BTreeMap<String, Tensor> {
 }
 
 fn feature_json(cfg: &ModelConfig) -> String {
-    serde_json::json!({
+    let mut json = serde_json::json!({
         "backend": cfg.features.backend,
         "dim": cfg.features.dim,
         "window": cfg.features.window,
         "settings": cfg.features.settings,
-    })
-    .to_string()
+    });
+    // Only where set, so checkpoints written before the field existed still agree.
+    if cfg.features.window_lead != 0 {
+        json["window_lead"] = cfg.features.window_lead.into();
+    }
+    json.to_string()
 }
 
 /// How a checkpoint stores its weights. Loading always yields f32; f16 halves the file

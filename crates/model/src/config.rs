@@ -406,6 +406,14 @@ impl ModelConfig {
         }
         check_width("features.dim", f.dim)?;
         check_width("features.window", f.window)?;
+        if f.window_lead > f.window / 2 {
+            return Err(format!(
+                "features.window_lead = {} would leave frame outside its own window of {}: at most {}",
+                f.window_lead,
+                f.window,
+                f.window / 2
+            ));
+        }
 
         let a = &self.alm;
         check_layers("alm.conv_layers", a.conv_layers, 1)?;

@@ -92,6 +92,33 @@ fn round_trip_restores_metadata_and_outputs() {
 }
 
 #[test]
+fn a_window_lead_round_trips_and_a_checkpoint_without_one_is_centred() {
+    let dir = tempfile::tempdir().unwrap();
+    let (centred, lead) = (
+        dir.path().join("centred.safetensors"),
+        dir.path().join("lead.safetensors"),
+    );
+    let (_, _, meta) = write_checkpoint(&centred);
+    let ck = Checkpoint::load(&centred, &Expected::default(), &Device::Cpu).unwrap();
+    assert_eq!(ck.meta.config.features.window_lead, 0);
+    let mut lead_meta = meta.clone();
+    lead_meta.config.features.window_lead = 5;
+    save(
+        &lead,
+        &lead_meta,
+        &ck.tensors
+            .iter()
+            .map(|(k, v)| (k.clone(), v.clone()))
+            .collect(),
+    )
+    .unwrap();
+    let ck = Checkpoint::load(&lead, &Expected::default(), &Device::Cpu).unwrap();
+    assert_eq!(ck.meta, lead_meta);
+    let placement = ck.meta.config.features.placement();
+    assert_eq!((placement.window, placement.back), (16, 3));
+}
+
+#[test]
 fn truncated_and_corrupt_files_give_errors_naming_the_file() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("model.safetensors");

@@ -72,6 +72,7 @@ fn nonsense_values_are_rejected_naming_the_key() {
         ("[fsm]\nhidden = 0\n", "fsm.hidden"),
         ("[alm]\nconv_channels = 100000000\n", "alm.conv_channels"),
         ("[features]\nwindow = 8\n", "alm"),
+        ("[features]\nwindow_lead = 9\n", "features.window_lead"),
         ("[agm]\nconv_filters = []\n", "agm.conv_filters"),
         ("[fsm]\nleaky_slope = -1.0\n", "fsm.leaky_slope"),
         ("[fsm]\nleaky_slope = nan\n", "fsm.leaky_slope"),

@@ -8,6 +8,7 @@ use std::sync::Arc;
 
 use candle_core::{Device, Tensor};
 use candle_nn::VarMap;
+use hava_audio::align::WindowPlacement;
 use hava_data::Dataset;
 use hava_engine::FusedFsmOp;
 use hava_mesh::{Csr, Mesh};
@@ -108,7 +109,7 @@ pub(crate) struct Stage1Task<'a> {
     train: Vec<(usize, usize)>,
     val: Vec<(usize, usize)>,
     batch: usize,
-    window: usize,
+    placement: WindowPlacement,
     vertices: usize,
     velocity_weight: f64,
     /// `(1, N, 1)` per-vertex loss weights (`train.stage1.mouth_weight`), `None`: uniform.
@@ -216,12 +217,12 @@ impl Stage1Task<'_> {
             frames,
             span.start,
             span.len,
-            self.window,
+            self.placement,
             perturbation.as_mut().map(|p| p as &mut RowPerturbation),
         )?;
         tensor(
             values,
-            &[span.len, self.window, self.inputs.dim()],
+            &[span.len, self.placement.window, self.inputs.dim()],
             &self.device,
         )
     }
@@ -489,7 +490,7 @@ fn task<'a>(
         train: with_frames(dataset, &split.train)?,
         val: with_frames(dataset, &split.val)?,
         batch: cfg.train.stage1.batch,
-        window: cfg.features.window,
+        placement: cfg.features.placement(),
         velocity_weight: cfg.train.stage1.velocity_weight,
         micro_batch: options.micro_batch,
         seed,

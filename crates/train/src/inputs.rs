@@ -10,6 +10,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use hava_audio::FrameMatrix;
+use hava_audio::align::WindowPlacement;
 use hava_data::Dataset;
 use hava_features::SpeechFeatures;
 use hava_features::backends::LogMel;
@@ -189,10 +190,10 @@ impl RowStore {
         }
     }
 
-    /// Stage 1's input for frames `start..start + len` of `seq`: for each frame a window of
-    /// `window` rows centred on it (rows `i - window/2 .. i - window/2 + window`, zeros
-    /// beyond the sequence, as `hava_audio::align::centred_windows` cuts them), packed
-    /// `len x window x dim`.
+    /// Stage 1's input for frames `start..start + len` of `seq`: for each frame a window
+    /// placed as `placement` says (rows `i - back .. i - back + window`, zeros beyond the
+    /// sequence, as `hava_audio::align::placed_windows` cuts them; a bare length: centred),
+    /// packed `len x window x dim`.
     ///
     /// With `perturb`, each row the windows read passes once through `perturb(frame, row)`
     /// first, so a frame in several windows changes the same way.
@@ -202,14 +203,14 @@ impl RowStore {
         frames: usize,
         start: usize,
         len: usize,
-        window: usize,
+        placement: impl Into<WindowPlacement>,
         mut perturb: Option<&mut RowPerturbation>,
     ) -> Result<Vec<f32>> {
-        let half = window / 2;
+        let WindowPlacement { window, back } = placement.into();
         let dim = self.dim;
         // Every row any window of the span touches, read once.
-        let first = start.saturating_sub(half);
-        let end = (start + len + window - half).min(frames).max(first);
+        let first = start.saturating_sub(back);
+        let end = (start + len + window - back).min(frames).max(first);
         let mut rows = vec![0f32; (end - first) * dim];
         self.read(seq, first..end, &mut rows)?;
         if let Some(perturb) = perturb.as_mut().filter(|_| dim > 0) {
@@ -221,7 +222,7 @@ impl RowStore {
         for i in 0..len {
             let frame = start + i;
             for r in 0..window {
-                let Some(src) = (frame + r).checked_sub(half) else {
+                let Some(src) = (frame + r).checked_sub(back) else {
                     continue;
                 };
                 if src < first || src >= end {
@@ -295,26 +296,38 @@ mod tests {
     use super::*;
 
     #[test]
-    fn windows_match_hava_audios_centred_windows() {
-        // One sequence of 11 rows; compare every span's windows with the reference cut.
+    fn windows_match_hava_audios_centred_and_placed_windows() {
+        // One sequence of 11 rows; compare every span's windows with the reference cut, for
+        // the centred window and windows placed ahead of their frame.
         let (frames, dim, window) = (11usize, 2usize, 4usize);
         let values: Vec<f32> = (0..frames * dim).map(|v| v as f32 + 1.0).collect();
         let matrix = FrameMatrix::from_vec(frames, dim, values).unwrap();
-        let reference = hava_audio::align::centred_windows(&matrix, window).unwrap();
         let store = RowStore {
             dim,
-            rows: BTreeMap::from([(0, Rows::Memory(matrix))]),
+            rows: BTreeMap::from([(0, Rows::Memory(matrix.clone()))]),
         };
-        for start in 0..frames {
-            for len in 1..=frames - start {
-                let got = store.windows(0, frames, start, len, window, None).unwrap();
-                for i in 0..len {
-                    let w = &got[i * window * dim..(i + 1) * window * dim];
-                    assert_eq!(
-                        w,
-                        reference[start + i].as_slice(),
-                        "start {start} len {len}"
-                    );
+        for back in [2, 1, 0] {
+            let placement = WindowPlacement { window, back };
+            let reference = hava_audio::align::placed_windows(&matrix, placement).unwrap();
+            if back == 2 {
+                assert_eq!(
+                    reference,
+                    hava_audio::align::centred_windows(&matrix, window).unwrap()
+                );
+            }
+            for start in 0..frames {
+                for len in 1..=frames - start {
+                    let got = store
+                        .windows(0, frames, start, len, placement, None)
+                        .unwrap();
+                    for i in 0..len {
+                        let w = &got[i * window * dim..(i + 1) * window * dim];
+                        assert_eq!(
+                            w,
+                            reference[start + i].as_slice(),
+                            "back {back} start {start} len {len}"
+                        );
+                    }
                 }
             }
         }

@@ -69,7 +69,7 @@ pub fn one_pass(checkpoint: &Path, template: &Mesh, speech: &Path) -> (Vec<f32>,
         backend.fps(),
         60.0,
         Some(frames),
-        cfg.features.window,
+        cfg.features.placement(),
     )
     .unwrap();
     let csr = template.neighbours().unwrap();

@@ -182,7 +182,7 @@ pub struct MeshBench {
     pub label: String,
     pub source: String,
     pub vertices: usize,
-    /// Fast path, stage 1 seconds per second of audio (from the 1 s run).
+    /// Fast path, stage 1 seconds per second of audio (best of 3 runs over one second).
     pub fast_rtf: f64,
     pub fast_fps: f64,
     /// candle reference, seconds per second of audio (scaled from `candle_frames`).
@@ -442,6 +442,10 @@ fn bench_pose_and_export(opts: &BenchOptions, template: &Template) -> Result<(f6
     Ok((pose.as_secs_f64(), export.as_secs_f64()))
 }
 
+/// Timed runs of the fast path's one second, of which the best counts (the PyTorch twin's
+/// `best_time` repeats 3 times too).
+const FAST_PATH_REPEATS: usize = 3;
+
 fn bench_mesh(
     opts: &BenchOptions,
     speech: &SpeechBench,
@@ -465,15 +469,21 @@ fn bench_mesh(
     let got = engine.forward(&mut ws, &features, Some(&template.vertices))?;
     let max_abs_diff_vs_candle = max_abs_diff(&got, &expected) as f64;
 
-    // Fast path: one second (after a warm-up second), then the scaling table.
+    // Fast path: one second, best of 3 after a warm-up second (as the PyTorch twin times
+    // itself, so load on a shared machine biases neither side), then the scaling table.
     let one_second = random_features(&cfg, fps, 4);
     let mut out = vec![0f32; fps * frame_values];
     engine.forward_into(&mut ws, &one_second, Some(&template.vertices), &mut out)?;
-    ws.reset_timings();
-    let t = Instant::now();
-    engine.forward_into(&mut ws, &one_second, Some(&template.vertices), &mut out)?;
-    let fast = t.elapsed().as_secs_f64();
-    let timings = ws.timings();
+    let (mut fast, mut timings) = (f64::INFINITY, ws.timings());
+    for _ in 0..FAST_PATH_REPEATS {
+        ws.reset_timings();
+        let t = Instant::now();
+        engine.forward_into(&mut ws, &one_second, Some(&template.vertices), &mut out)?;
+        let elapsed = t.elapsed().as_secs_f64();
+        if elapsed < fast {
+            (fast, timings) = (elapsed, ws.timings());
+        }
+    }
     let gc_wall = timings.graph_conv_thread.as_secs_f64() / timings.threads.max(1) as f64;
     let graph_conv_gflops = engine.graph_conv_flops_per_frame() * fps as f64 / gc_wall / 1e9;
 

@@ -6,7 +6,7 @@
 #   scripts/fuzz/run.sh [--seconds N] [--runs R] [--seed S] [--report FILE] [target ...]
 #
 # Needs a nightly toolchain (libFuzzer's instrumentation) and cargo-fuzz (`cargo install
-# cargo-fuzz`). Limits per input: 10 s (a hang), 2 GiB RSS (libFuzzer), and the target's own
+# cargo-fuzz`). Limits per input: the target's time (10 s for most; a hang), 2 GiB RSS (libFuzzer), and the target's own
 # heap bound (hava_fuzz::MemoryBound, checked inside the target). Crashes are written to
 # fuzz/artifacts/<target>/; each one found becomes a file in fuzz/regressions/<target>/,
 # which `cargo test -p hava-fuzz` replays. New inputs go to a working corpus beside the
@@ -42,11 +42,12 @@ if ! cargo fuzz --version >/dev/null 2>&1; then
   exit 3
 fi
 
-# Names and -max_len from the targets themselves (crates/fuzz on stable, in the main
-# workspace's target dir).
-declare -A max_len
-while read -r name len; do
+# Names, -max_len and -timeout from the targets themselves (crates/fuzz on stable, in the
+# main workspace's target dir).
+declare -A max_len timeout
+while read -r name len limit; do
   max_len[$name]=$len
+  timeout[$name]=$limit
 done < <(cargo run --quiet -p hava-fuzz -- list)
 if [ "${#targets[@]}" -eq 0 ]; then
   mapfile -t targets < <(printf '%s\n' "${!max_len[@]}" | sort)
@@ -75,7 +76,7 @@ for t in "${targets[@]}"; do
   log="$work/$t.log"
   set +e
   cargo "+$toolchain" fuzz run -O --fuzz-dir fuzz "$t" "${dirs[@]}" -- \
-    -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 -max_len="${max_len[$t]}" \
+    -max_total_time="$seconds" -timeout="${timeout[$t]}" -rss_limit_mb=2048 -max_len="${max_len[$t]}" \
     -seed="$seed" -runs="$runs" -print_final_stats=1 -artifact_prefix="fuzz/artifacts/$t/" >"$log" 2>&1
   status=$?
   set -e

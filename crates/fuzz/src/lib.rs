@@ -36,7 +36,12 @@ pub struct Target {
     pub memory: MemoryBound,
     /// Largest input libFuzzer makes for it (`-max_len`).
     pub max_len: usize,
+    /// Seconds one input may take before libFuzzer calls it a hang (`-timeout`).
+    pub timeout_s: u32,
 }
+
+/// The per-input time limit of most targets: far above what any input of theirs takes.
+pub const DEFAULT_TIMEOUT_S: u32 = 10;
 
 /// Every target, in the order the runner and the README list them.
 pub const TARGETS: &[Target] = targets::ALL;

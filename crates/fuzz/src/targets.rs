@@ -12,6 +12,7 @@ use hava_mesh::Mesh;
 use hava_model::{Checkpoint, Device, Expected, ModelConfig};
 use hava_pose::EulerConvention;
 
+use crate::DEFAULT_TIMEOUT_S;
 use crate::input::{as_file, selector};
 use crate::memory::MemoryBound;
 use crate::properties::{all_finite, checked, clean_error, one_line_error};
@@ -29,6 +30,7 @@ pub(crate) const ALL: &[Target] = &[
         // decodes to 2,048 samples (8 KB as f32), so audio's bound is a ratio, not a copy.
         memory: MemoryBound::new(4096, 16),
         max_len: 256 << 10,
+        timeout_s: DEFAULT_TIMEOUT_S,
     },
     Target {
         name: "wav_structured",
@@ -36,6 +38,7 @@ pub(crate) const ALL: &[Target] = &[
         fuzz: wav_structured,
         memory: MemoryBound::new(64, 16),
         max_len: 64 << 10,
+        timeout_s: DEFAULT_TIMEOUT_S,
     },
     Target {
         name: "mesh",
@@ -43,6 +46,7 @@ pub(crate) const ALL: &[Target] = &[
         fuzz: mesh,
         memory: MemoryBound::new(64, 4),
         max_len: 256 << 10,
+        timeout_s: DEFAULT_TIMEOUT_S,
     },
     Target {
         name: "ply_structured",
@@ -50,6 +54,7 @@ pub(crate) const ALL: &[Target] = &[
         fuzz: ply_structured,
         memory: MemoryBound::new(64, 4),
         max_len: 64 << 10,
+        timeout_s: DEFAULT_TIMEOUT_S,
     },
     Target {
         name: "npy",
@@ -57,6 +62,7 @@ pub(crate) const ALL: &[Target] = &[
         fuzz: npy,
         memory: PARSED,
         max_len: 256 << 10,
+        timeout_s: DEFAULT_TIMEOUT_S,
     },
     Target {
         name: "npy_structured",
@@ -64,6 +70,7 @@ pub(crate) const ALL: &[Target] = &[
         fuzz: npy_structured,
         memory: PARSED,
         max_len: 64 << 10,
+        timeout_s: DEFAULT_TIMEOUT_S,
     },
     Target {
         name: "npz",
@@ -72,6 +79,7 @@ pub(crate) const ALL: &[Target] = &[
         // Deflate's largest expansion is 1032:1.
         memory: MemoryBound::new(2100, 4),
         max_len: 256 << 10,
+        timeout_s: DEFAULT_TIMEOUT_S,
     },
     Target {
         name: "pickle",
@@ -79,6 +87,7 @@ pub(crate) const ALL: &[Target] = &[
         fuzz: pickle,
         memory: MemoryBound::new(256, 4),
         max_len: 256 << 10,
+        timeout_s: DEFAULT_TIMEOUT_S,
     },
     Target {
         name: "pickle_structured",
@@ -86,6 +95,7 @@ pub(crate) const ALL: &[Target] = &[
         fuzz: pickle_structured,
         memory: MemoryBound::new(256, 4),
         max_len: 64 << 10,
+        timeout_s: DEFAULT_TIMEOUT_S,
     },
     Target {
         name: "checkpoint",
@@ -93,6 +103,7 @@ pub(crate) const ALL: &[Target] = &[
         fuzz: checkpoint,
         memory: MemoryBound::new(64, 32),
         max_len: 256 << 10,
+        timeout_s: DEFAULT_TIMEOUT_S,
     },
     Target {
         name: "checkpoint_structured",
@@ -100,6 +111,7 @@ pub(crate) const ALL: &[Target] = &[
         fuzz: checkpoint_structured,
         memory: MemoryBound::new(64, 32),
         max_len: 4 << 10,
+        timeout_s: DEFAULT_TIMEOUT_S,
     },
     Target {
         name: "ct2",
@@ -107,6 +119,7 @@ pub(crate) const ALL: &[Target] = &[
         fuzz: ct2,
         memory: PARSED,
         max_len: 256 << 10,
+        timeout_s: DEFAULT_TIMEOUT_S,
     },
     Target {
         name: "pose_file",
@@ -114,6 +127,7 @@ pub(crate) const ALL: &[Target] = &[
         fuzz: pose_file,
         memory: MemoryBound::new(64, 4),
         max_len: 128 << 10,
+        timeout_s: DEFAULT_TIMEOUT_S,
     },
     Target {
         name: "pose_import",
@@ -121,6 +135,7 @@ pub(crate) const ALL: &[Target] = &[
         fuzz: pose_import,
         memory: MemoryBound::new(128, 4),
         max_len: 128 << 10,
+        timeout_s: DEFAULT_TIMEOUT_S,
     },
     Target {
         name: "rig",
@@ -128,6 +143,7 @@ pub(crate) const ALL: &[Target] = &[
         fuzz: rig,
         memory: MemoryBound::new(64, 8),
         max_len: 64 << 10,
+        timeout_s: DEFAULT_TIMEOUT_S,
     },
     Target {
         name: "model_config",
@@ -135,6 +151,7 @@ pub(crate) const ALL: &[Target] = &[
         fuzz: model_config,
         memory: MemoryBound::new(64, 4),
         max_len: 32 << 10,
+        timeout_s: DEFAULT_TIMEOUT_S,
     },
     Target {
         name: "arkit_json",
@@ -142,6 +159,7 @@ pub(crate) const ALL: &[Target] = &[
         fuzz: arkit_json,
         memory: MemoryBound::new(64, 4),
         max_len: 128 << 10,
+        timeout_s: DEFAULT_TIMEOUT_S,
     },
     Target {
         name: "feature_file",
@@ -149,6 +167,7 @@ pub(crate) const ALL: &[Target] = &[
         fuzz: feature_file,
         memory: PARSED,
         max_len: 128 << 10,
+        timeout_s: DEFAULT_TIMEOUT_S,
     },
     Target {
         name: "regions",
@@ -156,6 +175,7 @@ pub(crate) const ALL: &[Target] = &[
         fuzz: regions,
         memory: MemoryBound::new(256, 4),
         max_len: 64 << 10,
+        timeout_s: DEFAULT_TIMEOUT_S,
     },
     Target {
         name: "split",
@@ -163,6 +183,7 @@ pub(crate) const ALL: &[Target] = &[
         fuzz: split,
         memory: MemoryBound::new(64, 4),
         max_len: 32 << 10,
+        timeout_s: DEFAULT_TIMEOUT_S,
     },
     Target {
         name: "serve_messages",
@@ -170,6 +191,7 @@ pub(crate) const ALL: &[Target] = &[
         fuzz: serve_messages,
         memory: MemoryBound::new(64, 16),
         max_len: 64 << 10,
+        timeout_s: DEFAULT_TIMEOUT_S,
     },
     Target {
         name: "video_probe",
@@ -177,6 +199,7 @@ pub(crate) const ALL: &[Target] = &[
         fuzz: video_probe,
         memory: MemoryBound::new(64, 4),
         max_len: 64 << 10,
+        timeout_s: DEFAULT_TIMEOUT_S,
     },
     Target {
         name: "video_frames",
@@ -186,6 +209,9 @@ pub(crate) const ALL: &[Target] = &[
         // tensors are a few MiB whatever the pixels.
         memory: MemoryBound::new(16, 160),
         max_len: VIDEO_FRAME_MAX_BYTES,
+        // Three networks on two frames under AddressSanitizer: 1.5-3.5 s an input on
+        // this 2-core machine, over 10 s for some when the host is loaded.
+        timeout_s: 60,
     },
 ];
 

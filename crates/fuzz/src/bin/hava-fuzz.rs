@@ -1,5 +1,5 @@
 //! `hava-fuzz seeds`: writes the seed corpora to `fuzz/corpus/<target>/` (see
-//! `hava_fuzz::seeds`). `hava-fuzz list`: one line per target, `name max_len`, for
+//! `hava_fuzz::seeds`). `hava-fuzz list`: one line per target, `name max_len timeout_s`, for
 //! `scripts/fuzz/run.sh`.
 
 use std::process::ExitCode;
@@ -26,7 +26,7 @@ fn main() -> ExitCode {
         Some("seeds") => write_seeds(),
         Some("list") => {
             for target in hava_fuzz::TARGETS {
-                println!("{} {}", target.name, target.max_len);
+                println!("{} {} {}", target.name, target.max_len, target.timeout_s);
             }
             Ok(())
         }

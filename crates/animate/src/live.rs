@@ -295,13 +295,12 @@ impl Live<'_> {
         if self.finished {
             return true;
         }
-        let placement = self.animator.config().features.placement();
-        let (back, ahead) = (placement.back as f64, placement.ahead() as f64);
-        let window = placement.window as f64;
+        let ahead = self.animator.config().features.placement().ahead() as f64;
         let c = i as f64 * self.model_fps / self.fps;
         let last = model_frames as f64 - 1.0;
-        // Beyond the audio's last model frame the window is zero-padded: not yet known.
-        if model_frames == 0 || c + (window - 1.0) - back > last {
+        // Beyond the audio's last model frame the window is zero-padded: not yet known. Its
+        // last row is `ahead - 1` rows after the frame.
+        if model_frames == 0 || c + ahead - 1.0 > last {
             return false;
         }
         // The rows stage1_windows prepares reach to the window's clamped end.

@@ -52,8 +52,8 @@ pub use error::{AnimateError, Result};
 pub use head::ict_preview_renderer;
 pub use live::Live;
 pub use options::{
-    AnimateOptions, Format, HeadChoice, PoseFileOptions, PoseSource, PoseWeights, Stage1Path,
-    VideoOptions,
+    AnimateOptions, DEFAULT_PREVIEW_FPS, Format, HeadChoice, PoseFileOptions, PoseSource,
+    PoseWeights, Stage1Path, VideoOptions,
 };
 pub use pipeline::run;
 pub use report::{AnimateReport, Output, PoseSummary, Timings};

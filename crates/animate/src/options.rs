@@ -208,7 +208,16 @@ pub struct VideoOptions {
     pub force_png_frames: bool,
     /// The ffmpeg program (name on PATH or path).
     pub ffmpeg: PathBuf,
+    /// Frame rate of the preview video: the output rate divided by a whole number (the
+    /// video shows every `k`-th frame); `None`: [`DEFAULT_PREVIEW_FPS`] or the output rate
+    /// halved until it is no higher.
+    pub fps: Option<f64>,
 }
+
+/// The preview video's frame rate unless asked otherwise: what players, screen captures
+/// and talking-head papers show. At 60 fps output the video shows every second frame,
+/// which halves the main job's largest cost (drawing the head) for a preview.
+pub const DEFAULT_PREVIEW_FPS: f64 = 30.0;
 
 impl Default for VideoOptions {
     fn default() -> Self {
@@ -217,7 +226,31 @@ impl Default for VideoOptions {
             supersample: 2,
             force_png_frames: false,
             ffmpeg: PathBuf::from("ffmpeg"),
+            fps: None,
         }
+    }
+}
+
+impl VideoOptions {
+    /// Every how many output frames (at `output_fps`) the preview video shows one.
+    pub fn frame_step(&self, output_fps: f64) -> Result<usize> {
+        let Some(fps) = self.fps else {
+            let mut step = 1;
+            while output_fps / step as f64 > DEFAULT_PREVIEW_FPS + 1e-9 {
+                step += 1;
+            }
+            return Ok(step);
+        };
+        let ratio = output_fps / fps;
+        let step = ratio.round();
+        if !(fps.is_finite() && fps > 0.0) || step < 1.0 || (ratio - step).abs() > 1e-6 * ratio {
+            return Err(AnimateError::Option(format!(
+                "--preview-fps {fps}: must be the output's {output_fps} fps divided by a whole number \
+                 (e.g. {output_fps} or {})",
+                output_fps / 2.0
+            )));
+        }
+        Ok(step as usize)
     }
 }
 
@@ -362,6 +395,7 @@ impl AnimateOptions {
         {
             return bad(format!("feature context {c} s: must be in [0, 60]"));
         }
+        self.video.frame_step(self.fps)?;
         if !(16..=4096).contains(&self.video.size) {
             return bad(format!(
                 "video size {}: must be in 16..=4096",

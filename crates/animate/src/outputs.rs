@@ -216,6 +216,8 @@ impl FrameSink for StreamedArrays {
 struct PreviewVideo {
     renderer: Renderer,
     settings: PreviewSettings,
+    /// The video shows every `step`-th frame ([`crate::VideoOptions::frame_step`]).
+    step: usize,
     size: u32,
     path: PathBuf,
     writer: Option<PreviewWriter>,
@@ -234,12 +236,15 @@ impl PreviewVideo {
             Some(ict) => ict.renderer(render_options, animator.lips())?,
             None => Renderer::new(animator.template(), render_options)?,
         };
-        let mut settings = PreviewSettings::new(options.fps).with_audio(&options.speech);
+        let step = options.video.frame_step(options.fps)?;
+        let mut settings =
+            PreviewSettings::new(options.fps / step as f64).with_audio(&options.speech);
         settings.force_png_frames = options.video.force_png_frames;
         settings.ffmpeg = options.video.ffmpeg.clone();
         Ok(Self {
             renderer,
             settings,
+            step,
             size: options.video.size,
             path,
             writer: None,
@@ -259,6 +264,9 @@ impl FrameSink for PreviewVideo {
     }
 
     fn frame(&mut self, frame: &Frame) -> Result<()> {
+        if !frame.index.is_multiple_of(self.step) {
+            return Ok(());
+        }
         let image = self.renderer.render(frame.posed.as_chunks::<3>().0)?;
         if let Some(writer) = self.writer.as_mut() {
             writer.push_frame(&image)?;
@@ -272,7 +280,10 @@ impl FrameSink for PreviewVideo {
         };
         let outcome = writer.finish()?;
         let (path, note) = match &outcome {
-            PreviewOutcome::Video { path, .. } => (path.clone(), "preview video".to_string()),
+            PreviewOutcome::Video { path, .. } => (
+                path.clone(),
+                format!("preview video, {} fps", self.settings.fps),
+            ),
             PreviewOutcome::PngFrames { dir, .. } => {
                 finished.warnings.push(outcome.to_string());
                 (dir.clone(), outcome.to_string())

@@ -421,13 +421,64 @@ fn every_format_is_written_and_reads_back() {
                 .is_some_and(|x| x == "png")
         })
         .count();
-    assert_eq!(pngs, report.frames);
+    // At 60 fps output the preview shows every second frame (30 fps).
+    assert_eq!(o.fps, 60.0);
+    assert_eq!(pngs, report.frames.div_ceil(2));
     assert!(report.to_string().contains("PNG"), "{report}");
     let leftovers: Vec<_> = std::fs::read_dir(&png_out)
         .unwrap()
         .map(|e| e.unwrap().file_name())
         .collect();
     assert_eq!(leftovers.len(), 1, "only the frames folder: {leftovers:?}");
+}
+
+#[test]
+fn the_preview_shows_every_kth_frame_at_the_rate_asked() {
+    let fx = fixture(23);
+    let speech = speech_file(fx.dir.path(), "k.wav", 0.4, 5);
+    let count_pngs = |dir: &Path| {
+        std::fs::read_dir(dir)
+            .unwrap()
+            .filter(|e| {
+                let path = e.as_ref().unwrap().path();
+                path.extension().is_some_and(|x| x == "png")
+            })
+            .count()
+    };
+    let mut frames_by_rate = Vec::new();
+    for (name, preview_fps) in [
+        ("all", Some(60.0)),
+        ("third", Some(20.0)),
+        ("default", None),
+    ] {
+        let out = fx.dir.path().join(name);
+        let mut o = quick_options(&speech, &fx.model, &out);
+        o.formats = Format::parse_list("mp4").unwrap();
+        o.video.size = 32;
+        o.video.force_png_frames = true;
+        o.video.fps = preview_fps;
+        let report = run(&o, &()).unwrap();
+        frames_by_rate.push((report.frames, count_pngs(&out.join("k_frames"))));
+    }
+    let frames = frames_by_rate[0].0;
+    assert!(frames >= 20, "{frames} frames");
+    assert_eq!(frames_by_rate[0].1, frames);
+    assert_eq!(frames_by_rate[1].1, frames.div_ceil(3));
+    assert_eq!(frames_by_rate[2].1, frames.div_ceil(2));
+    // A rate the output's does not divide into is refused, naming the option.
+    for bad in [45.0, 0.0, -30.0, 120.0, f64::NAN] {
+        let mut o = quick_options(&speech, &fx.model, &fx.dir.path().join("bad"));
+        o.video.fps = Some(bad);
+        let e = run(&o, &()).unwrap_err().to_string();
+        assert!(e.contains("--preview-fps"), "{bad}: {e}");
+    }
+    // At 25 fps output the default preview keeps every frame.
+    let mut o = hava_animate::VideoOptions::default();
+    assert_eq!(o.frame_step(25.0).unwrap(), 1);
+    assert_eq!(o.frame_step(60.0).unwrap(), 2);
+    assert_eq!(o.frame_step(120.0).unwrap(), 4);
+    o.fps = Some(60.0);
+    assert_eq!(o.frame_step(60.0).unwrap(), 1);
 }
 
 #[test]

@@ -758,26 +758,44 @@ fn render_band(pixels: &mut [u8], band: &Band, bin: &Bin, shading: &Shading) -> 
         y0, rows, width, ..
     } = *band;
     let n = (rows * width) as usize;
-    let mut depth = vec![0f32; n];
-    let mut owner = vec![u32::MAX; n];
-    for &t_id in &bin.front {
-        draw_triangle(&mut depth, &mut owner, band, t_id, shading.triangles);
-    }
-    let mut skipped = 0;
-    if !bin.back.is_empty() {
-        let tiles = TileDepths::farthest(&depth, band);
-        for &t_id in &bin.back {
-            let tri = triangle(shading.triangles, t_id);
-            let (row0, row1) = band.rows_of(tri);
-            if tiles.all_nearer(tri.nearest, (row0 - y0, row1 - y0), tri.cols) {
-                skipped += 1;
-            } else {
-                draw_triangle(&mut depth, &mut owner, band, t_id, shading.triangles);
+    BAND_BUFFERS.with_borrow_mut(|buffers| {
+        let BandBuffers { depth, owner } = buffers;
+        depth.clear();
+        depth.resize(n, 0.0);
+        owner.clear();
+        owner.resize(n, u32::MAX);
+        for &t_id in &bin.front {
+            draw_triangle(depth, owner, band, t_id, shading.triangles);
+        }
+        let mut skipped = 0;
+        if !bin.back.is_empty() {
+            let tiles = TileDepths::farthest(depth, band);
+            for &t_id in &bin.back {
+                let tri = triangle(shading.triangles, t_id);
+                let (row0, row1) = band.rows_of(tri);
+                if tiles.all_nearer(tri.nearest, (row0 - y0, row1 - y0), tri.cols) {
+                    skipped += 1;
+                } else {
+                    draw_triangle(depth, owner, band, t_id, shading.triangles);
+                }
             }
         }
-    }
-    resolve(pixels, band, &owner, shading);
-    skipped
+        resolve(pixels, band, owner, shading);
+        skipped
+    })
+}
+
+/// A band's z-buffer and sample owners, kept by each worker thread from band to band and
+/// frame to frame: allocated afresh, a band's 2 x 128 KiB (512 px, 2 x 2 samples) were
+/// mapped and page-faulted in for every band of every frame.
+#[derive(Default)]
+struct BandBuffers {
+    depth: Vec<f32>,
+    owner: Vec<u32>,
+}
+
+thread_local! {
+    static BAND_BUFFERS: std::cell::RefCell<BandBuffers> = std::cell::RefCell::default();
 }
 
 /// The triangle of face `id`, one that a bin or a sample names (so set up).
@@ -833,7 +851,11 @@ impl TileDepths {
         for (row, samples) in depth.chunks_exact(width).enumerate() {
             let tiles = &mut farthest[row / TILE as usize * columns..][..columns];
             for (tile, samples) in tiles.iter_mut().zip(samples.chunks(TILE as usize)) {
-                *tile = samples.iter().fold(*tile, |far, &z| far.min(z));
+                // A plain comparison rather than `f32::min` (depths are never NaN), so
+                // the minimum vectorises.
+                *tile = samples
+                    .iter()
+                    .fold(*tile, |far, &z| if z < far { z } else { far });
             }
         }
         Self { farthest, columns }
@@ -864,60 +886,66 @@ fn cover_span(
     [mut z, dz]: [f32; 2],
     t_id: u32,
 ) {
-    // A triangle is convex: once a row has entered it and left, it does not come back.
-    let mut entered = false;
-    for (d, o) in depths.iter_mut().zip(owners.iter_mut()) {
-        if (e[0] | e[1] | e[2]) >= 0 {
-            entered = true;
-            if z > *d || (z == *d && t_id < *o) {
-                *d = z;
-                *o = t_id;
-            }
-        } else if entered {
-            break;
-        }
-        for k in 0..3 {
-            e[k] += steps[k];
-        }
+    // A triangle is convex: a row enters it once and leaves it once. Two loops (find the
+    // entry, then cover up to the exit) rather than one with an "entered" flag.
+    let len = depths.len().min(owners.len());
+    let (depths, owners) = (&mut depths[..len], &mut owners[..len]);
+    let mut i = 0;
+    while i < len && (e[0] | e[1] | e[2]) < 0 {
+        e = [e[0] + steps[0], e[1] + steps[1], e[2] + steps[2]];
         z += dz;
+        i += 1;
+    }
+    while i < len && (e[0] | e[1] | e[2]) >= 0 {
+        let (d, o) = (&mut depths[i], &mut owners[i]);
+        if z > *d || (z == *d && t_id < *o) {
+            *d = z;
+            *o = t_id;
+        }
+        e = [e[0] + steps[0], e[1] + steps[1], e[2] + steps[2]];
+        z += dz;
+        i += 1;
     }
 }
 
 /// Output pixels of one band from its samples' owners (see [`render_band`]).
 fn resolve(pixels: &mut [u8], band: &Band, owner: &[u32], shading: &Shading) {
-    let s = band.supersample as usize;
+    // The sample count as a constant: the pixel loops unroll and the averages divide by
+    // a constant (at 2 x 2 samples a third less work per frame than a run-time count).
+    match band.supersample {
+        1 => resolve_with::<1>(pixels, band, owner, shading),
+        2 => resolve_with::<2>(pixels, band, owner, shading),
+        3 => resolve_with::<3>(pixels, band, owner, shading),
+        _ => resolve_with::<4>(pixels, band, owner, shading),
+    }
+}
+
+/// [`resolve`] at `S` x `S` samples per pixel.
+fn resolve_with<const S: usize>(pixels: &mut [u8], band: &Band, owner: &[u32], shading: &Shading) {
     let width = band.width as usize;
-    let out_width = width / s;
-    let count = (s * s) as u32;
-    // Distinct owners of one pixel's samples (at most s * s = 16), with their sample
-    // counts and summed sample offsets within the pixel.
+    let out_width = width / S;
+    let count = (S * S) as u32;
+    // Distinct owners of one pixel's samples (at most S * S), with their sample counts
+    // and summed sample offsets within the pixel.
     let mut owners = [0u32; 16];
     let mut counts = [0u32; 16];
     let mut offsets = [[0u32; 2]; 16];
     for (oy, row) in pixels.chunks_exact_mut(out_width * 4).enumerate() {
-        let samples = &owner[oy * s * width..(oy + 1) * s * width];
+        let samples = &owner[oy * S * width..(oy + 1) * S * width];
         for (ox, out) in row.chunks_exact_mut(4).enumerate() {
             // Most pixels lie wholly on the background or inside one triangle.
-            let first = samples[ox * s];
-            let uniform = match s {
-                1 => true,
-                // The common case spelt out: 2 x 2 samples.
-                2 => {
-                    let (top, bottom) = (&samples[ox * 2..][..2], &samples[width + ox * 2..][..2]);
-                    top[1] == first && bottom[0] == first && bottom[1] == first
-                }
-                _ => (0..s).all(|dy| {
-                    samples[dy * width + ox * s..][..s]
-                        .iter()
-                        .all(|&o| o == first)
-                }),
-            };
+            let first = samples[ox * S];
+            let uniform = (0..S).all(|dy| {
+                samples[dy * width + ox * S..][..S]
+                    .iter()
+                    .all(|&o| o == first)
+            });
             if uniform {
                 out.copy_from_slice(&if first == u32::MAX {
                     shading.options.background
                 } else {
                     // The centroid of all the pixel's samples: its centre.
-                    let centre = |o: usize| (o * s) as f32 + s as f32 / 2.0;
+                    let centre = |o: usize| (o * S) as f32 + S as f32 / 2.0;
                     let tri = triangle(shading.triangles, first);
                     let (sx, sy) = (centre(ox), band.y0 as f32 + centre(oy));
                     shade(tri, perspective_weights(tri, sx, sy), shading)
@@ -925,9 +953,8 @@ fn resolve(pixels: &mut [u8], band: &Band, owner: &[u32], shading: &Shading) {
                 continue;
             }
             let mut distinct = 0;
-            for dy in 0..s {
-                let base = (oy * s + dy) * width + ox * s;
-                for (dx, &o) in owner[base..base + s].iter().enumerate() {
+            for dy in 0..S {
+                for (dx, &o) in samples[dy * width + ox * S..][..S].iter().enumerate() {
                     let k = match owners[..distinct].iter().position(|&known| known == o) {
                         Some(k) => k,
                         None => {
@@ -950,8 +977,8 @@ fn resolve(pixels: &mut [u8], band: &Band, owner: &[u32], shading: &Shading) {
                 // Shaded at the centroid of the samples it covers (inside the triangle:
                 // a mean of points inside it).
                 let n = counts[k] as f32;
-                let sx = (ox * s) as f32 + offsets[k][0] as f32 / n + 0.5;
-                let sy = (band.y0 as usize + oy * s) as f32 + offsets[k][1] as f32 / n + 0.5;
+                let sx = (ox * S) as f32 + offsets[k][0] as f32 / n + 0.5;
+                let sy = (band.y0 as usize + oy * S) as f32 + offsets[k][1] as f32 / n + 0.5;
                 let tri = triangle(shading.triangles, owners[k]);
                 shade(tri, perspective_weights(tri, sx, sy), shading)
             };
@@ -961,9 +988,11 @@ fn resolve(pixels: &mut [u8], band: &Band, owner: &[u32], shading: &Shading) {
             }
             let mut total = [0u32; 4];
             for (k, &covered) in counts[..distinct].iter().enumerate() {
-                for (sum, value) in total.iter_mut().zip(colour(k)) {
-                    *sum += covered * u32::from(value);
-                }
+                let [r, g, b, a] = colour(k);
+                total[0] += covered * u32::from(r);
+                total[1] += covered * u32::from(g);
+                total[2] += covered * u32::from(b);
+                total[3] += covered * u32::from(a);
             }
             for (out, sum) in out.iter_mut().zip(total) {
                 *out = ((sum + count / 2) / count) as u8;
@@ -995,35 +1024,41 @@ fn perspective_weights(tri: &ScreenTriangle, px: f32, py: f32) -> [f32; 2] {
 }
 
 fn shade(tri: &ScreenTriangle, [w0, w1]: [f32; 2], shading: &Shading) -> [u8; 4] {
-    let w = [w0, w1, 1.0 - w0 - w1];
-    let [a, b, c] = tri.vertices.map(|v| v as usize);
+    // Written out per channel: the array `map`s this replaced were not inlined and were a
+    // fifth of a frame's time on the ICT head.
+    let w2 = 1.0 - w0 - w1;
+    let [a, b, c] = tri.vertices;
+    let (a, b, c) = (a as usize, b as usize, c as usize);
+    let blend = |ca: [f32; 3], cb: [f32; 3], cc: [f32; 3]| {
+        [
+            w0 * ca[0] + w1 * cb[0] + w2 * cc[0],
+            w0 * ca[1] + w1 * cb[1] + w2 * cc[1],
+            w0 * ca[2] + w1 * cb[2] + w2 * cc[2],
+        ]
+    };
     let rgb = match shading.lit {
         // Lit per vertex: the colours blend.
         Some(lit) => {
             let side = usize::from(tri.back);
-            let [ca, cb, cc] = [a, b, c].map(|v| lit[v][side]);
-            [0, 1, 2].map(|k| w[0] * ca[k] + w[1] * cb[k] + w[2] * cc[k])
+            blend(lit[a][side], lit[b][side], lit[c][side])
         }
         None => {
-            let n = [0, 1, 2].map(|k| {
-                w[0] * shading.normals[a][k]
-                    + w[1] * shading.normals[b][k]
-                    + w[2] * shading.normals[c][k]
-            });
+            let n = blend(shading.normals[a], shading.normals[b], shading.normals[c]);
             let base = if tri.back {
-                shading.options.inside_colour.map(f32::from)
+                rgb_f32(shading.options.inside_colour)
             } else {
                 match shading.scalars {
                     Some((values, scale)) => {
-                        let value = w[0] * values[a] + w[1] * values[b] + w[2] * values[c];
-                        scale.rgb(value).map(f32::from)
+                        let value = w0 * values[a] + w1 * values[b] + w2 * values[c];
+                        rgb_f32(scale.rgb(value))
                     }
                     None => match shading.colours {
-                        Some(colours) => {
-                            let [ca, cb, cc] = [a, b, c].map(|v| colours[v].map(f32::from));
-                            [0, 1, 2].map(|k| w[0] * ca[k] + w[1] * cb[k] + w[2] * cc[k])
-                        }
-                        None => shading.options.surface_colour.map(f32::from),
+                        Some(colours) => blend(
+                            rgb_f32(colours[a]),
+                            rgb_f32(colours[b]),
+                            rgb_f32(colours[c]),
+                        ),
+                        None => rgb_f32(shading.options.surface_colour),
                     },
                 }
             };
@@ -1036,8 +1071,16 @@ fn shade(tri: &ScreenTriangle, [w0, w1]: [f32; 2], shading: &Shading) -> [u8; 4]
         }
     };
     // `as u8` saturates, so adding 0.5 rounds without a libm call.
-    let rgb = rgb.map(|v| (v + 0.5) as u8);
-    [rgb[0], rgb[1], rgb[2], 255]
+    [
+        (rgb[0] + 0.5) as u8,
+        (rgb[1] + 0.5) as u8,
+        (rgb[2] + 0.5) as u8,
+        255,
+    ]
+}
+
+fn rgb_f32([r, g, b]: [u8; 3]) -> [f32; 3] {
+    [f32::from(r), f32::from(g), f32::from(b)]
 }
 
 /// How a surface takes the light.

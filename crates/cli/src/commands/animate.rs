@@ -43,6 +43,10 @@ pub struct AnimateArgs {
     /// Output frame rate (60, 30 or 25).
     #[arg(long, default_value_t = 60.0)]
     pub fps: f64,
+    /// Frame rate of the preview video: the output's divided by a whole number (default:
+    /// 30, or the output's when lower; every second frame at 60 fps).
+    #[arg(long)]
+    pub preview_fps: Option<f64>,
     /// Output folder (default: <speech stem>_animation).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -79,6 +83,7 @@ pub fn run(args: &AnimateArgs) -> Result<()> {
     options.pose_scale = args.pose_scale;
     options.pose_smooth = args.pose_smooth;
     options.fps = args.fps;
+    options.video.fps = args.preview_fps;
     if let Some(out) = &args.out {
         options.out = out.clone();
     }

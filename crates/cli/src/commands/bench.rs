@@ -151,7 +151,11 @@ fn serve(args: &BenchArgs) -> Result<()> {
 /// and once with all of them, in a temporary folder: wall time against the audio's length
 /// and where it went.
 fn main_job(cache_dir: Option<&std::path::Path>) -> Result<()> {
-    println!("main job: hava animate as a user runs it (default face -> ICT head, 60 fps)");
+    println!(
+        "main job: hava animate as a user runs it (default face -> ICT head, 60 fps, preview \
+         video {} fps unless named)",
+        hava::animate::DEFAULT_PREVIEW_FPS
+    );
     let speech = match hava::animate::template::asset_path("speech/arctic_a0007.wav") {
         Ok(path) => path,
         Err(tried) => {
@@ -161,13 +165,21 @@ fn main_job(cache_dir: Option<&std::path::Path>) -> Result<()> {
     };
     let scratch = std::env::temp_dir().join(format!("hava-bench-{}", std::process::id()));
     let mut rows = Vec::new();
-    for (label, formats) in [
-        ("glb,mp4,arkit (default)", Format::DEFAULT.to_vec()),
-        ("all", Format::ALL.to_vec()),
-    ] {
+    // The preview at the output's 60 fps too: what the default 30 fps saves.
+    let runs = [
+        ("glb,mp4,arkit (default)", Format::DEFAULT.to_vec(), None),
+        (
+            "default, preview 60 fps",
+            Format::DEFAULT.to_vec(),
+            Some(60.0),
+        ),
+        ("all", Format::ALL.to_vec(), None),
+    ];
+    for (k, (label, formats, preview_fps)) in runs.into_iter().enumerate() {
         let mut options = AnimateOptions::new(&speech);
-        options.out = scratch.join(label.split(' ').next().unwrap_or("run"));
+        options.out = scratch.join(format!("run{k}"));
         options.formats = formats.into_iter().collect();
+        options.video.fps = preview_fps;
         options.cache_dir = cache_dir.map(PathBuf::from);
         let result = hava::animate::run(&options, &());
         let _ = std::fs::remove_dir_all(&options.out);

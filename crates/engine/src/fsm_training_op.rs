@@ -431,16 +431,6 @@ impl FsmOp {
         m
     }
 
-    fn transpose(m: &[f32], rows: usize, cols: usize) -> Vec<f32> {
-        let mut t = vec![0f32; m.len()];
-        for r in 0..rows {
-            for c in 0..cols {
-                t[c * rows + r] = m[r * cols + c];
-            }
-        }
-        t
-    }
-
     fn prepare(&self, params: &[f32]) -> Prepared {
         let (n, h, dm) = (self.graph.vertex_count(), self.hidden, self.mlm_dim);
         let layers = self.layer_params();
@@ -450,7 +440,7 @@ impl FsmOp {
             // Layer 0's products cover only its local columns (the first ones).
             let width = if k == 0 { self.local_dim } else { l.in_dim };
             let m = self.weight_columns(l, params, 0, width);
-            forward_weights.push(Self::transpose(&m, h, self.blocks() * width));
+            forward_weights.push(crate::weights::transpose(&m, h, self.blocks() * width));
             backward_weights.push(m);
         }
         // Layer 0's MLM part: [m | S m] times its columns, plus both biases.
@@ -477,7 +467,7 @@ impl FsmOp {
             &mut layer0_constant,
             h,
             MatRef::dense(&mlm_wide, n, wide),
-            MatRef::dense(&Self::transpose(&mlm_cols, h, wide), wide, h),
+            MatRef::dense(&crate::weights::transpose(&mlm_cols, h, wide), wide, h),
             false,
             1,
         );

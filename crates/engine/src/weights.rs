@@ -43,10 +43,20 @@ impl NamedWeights {
                 t.dims()
             )));
         }
-        let values = t
-            .to_dtype(candle_core::DType::F32)?
-            .flatten_all()?
-            .to_vec1::<f32>()?;
+        let flat = t.flatten_all()?;
+        let values = match t.dtype() {
+            candle_core::DType::F32 => flat.to_vec1::<f32>()?,
+            // Converted in one pass into the values' own buffer (candle's `to_dtype` makes
+            // an f32 tensor first, then a copy of it: most of loading Whisper's encoder).
+            candle_core::DType::F16 => {
+                use half::slice::HalfFloatSliceExt;
+                let halves = flat.to_vec1::<half::f16>()?;
+                let mut values = vec![0f32; halves.len()];
+                halves.convert_to_f32_slice(&mut values);
+                values
+            }
+            _ => flat.to_dtype(candle_core::DType::F32)?.to_vec1::<f32>()?,
+        };
         if values.iter().any(|v| !v.is_finite()) {
             return Err(EngineError::Weights(format!(
                 "'{name}' holds NaN or infinite values"
@@ -96,10 +106,21 @@ impl InputNorm {
 
 /// `(rows, cols)` row-major -> `(cols, rows)` row-major.
 pub fn transpose(a: &[f32], rows: usize, cols: usize) -> Vec<f32> {
+    debug_assert_eq!(a.len(), rows * cols);
+    // In square tiles, so both sides stay in cache: element by element, every write of a
+    // large matrix (Whisper's 2048 x 512 layers) missed it, and transposing was a fifth of
+    // loading the encoder.
+    const TILE: usize = 32;
     let mut t = vec![0f32; a.len()];
-    for r in 0..rows {
-        for c in 0..cols {
-            t[c * rows + r] = a[r * cols + c];
+    for r0 in (0..rows).step_by(TILE) {
+        let r1 = (r0 + TILE).min(rows);
+        for c0 in (0..cols).step_by(TILE) {
+            for c in c0..(c0 + TILE).min(cols) {
+                let column = a[r0 * cols + c..].iter().step_by(cols);
+                for (out, &v) in t[c * rows + r0..c * rows + r1].iter_mut().zip(column) {
+                    *out = v;
+                }
+            }
         }
     }
     t
@@ -203,5 +224,46 @@ impl Conv {
         let rhs = MatRef::dense(&self.w, self.kernel * self.in_dim, self.out_dim);
         matmul(y, self.out_dim, lhs, rhs, false, 1);
         add_row_bias(y, out_len, self.out_dim, &self.bias);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn transpose_moves_every_element_across_partial_tiles() {
+        // Neither side a multiple of the tile, so the edge tiles are exercised.
+        let (rows, cols) = (37, 70);
+        let a: Vec<f32> = (0..rows * cols).map(|i| i as f32).collect();
+        let t = transpose(&a, rows, cols);
+        for r in 0..rows {
+            for c in 0..cols {
+                assert_eq!(t[c * rows + r], a[r * cols + c], "({r}, {c})");
+            }
+        }
+        assert_eq!(transpose(&t, cols, rows), a);
+    }
+
+    #[test]
+    fn half_precision_weights_read_as_candle_converts_them() {
+        let values: Vec<f32> = (0..24).map(|i| (i as f32 - 11.5) * 0.37).collect();
+        let stored = Tensor::from_vec(values, (4, 6), &candle_core::Device::Cpu)
+            .unwrap()
+            .to_dtype(candle_core::DType::F16)
+            .unwrap();
+        let expected = stored
+            .to_dtype(candle_core::DType::F32)
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap();
+        let weights = NamedWeights::new(HashMap::from([("w".to_string(), stored)]));
+        assert_eq!(weights.get("w", &[4, 6]).unwrap(), expected);
+        assert!(
+            weights.get("w", &[6, 4]).is_err(),
+            "a wrong shape is refused"
+        );
     }
 }

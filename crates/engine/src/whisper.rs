@@ -27,7 +27,7 @@ use rayon::prelude::*;
 
 use crate::error::{EngineError, Result};
 use crate::kernels::{MatRef, add_row_bias, matmul};
-use crate::weights::{Conv, Dense, NamedWeights};
+use crate::weights::{Conv, Dense, NamedWeights, transpose};
 
 /// Whisper's layer-norm epsilon (PyTorch's default).
 const LN_EPS: f32 = 1e-5;
@@ -170,7 +170,8 @@ impl WhisperEncoderEngine {
             let mut qkv_w = vec![0f32; d * 3 * d];
             let mut qkv_b = vec![0f32; 3 * d];
             for (part, name) in ["query", "key", "value"].iter().enumerate() {
-                let weight = get(&format!("attn.{name}.weight"), &[d, d])?;
+                // (out, in) -> (in, out), then each input's row into its third of `qkv_w`.
+                let weight_t = transpose(&get(&format!("attn.{name}.weight"), &[d, d])?, d, d);
                 let bias_name = format!("{p}.attn.{name}.bias");
                 // Whisper's key has no bias; a stored (zero) one is used like candle's.
                 let bias = if *name != "key" || w.contains(&bias_name) {
@@ -179,11 +180,14 @@ impl WhisperEncoderEngine {
                     vec![0f32; d]
                 };
                 let s = if part == 0 { scale } else { 1.0 };
-                for o in 0..d {
-                    for k in 0..d {
-                        qkv_w[k * 3 * d + part * d + o] = weight[o * d + k] * s;
+                for (k, row) in weight_t.chunks_exact(d).enumerate() {
+                    let out = &mut qkv_w[k * 3 * d + part * d..][..d];
+                    for (o, &v) in out.iter_mut().zip(row) {
+                        *o = v * s;
                     }
-                    qkv_b[part * d + o] = bias[o] * s;
+                }
+                for (o, &b) in qkv_b[part * d..][..d].iter_mut().zip(&bias) {
+                    *o = b * s;
                 }
             }
             blocks.push(Block {
@@ -218,22 +222,28 @@ impl WhisperEncoderEngine {
             }
             .into());
         }
-        let bytes = std::fs::read(&path).map_err(|err| EngineError::Io {
-            path: path.clone(),
-            what: "cannot read weights",
-            err,
-        })?;
-        let dims = fw::dims_from_safetensors(&bytes, &path)?;
+        let io_error = |what: &'static str| {
+            let path = path.clone();
+            move |err| EngineError::Io { path, what, err }
+        };
+        let file = std::fs::File::open(&path).map_err(io_error("cannot read weights"))?;
+        // Mapped, not read: only the encoder's pages (under half of the file: the decoder
+        // and its token embedding are never used here) are brought in, once.
+        // SAFETY: the map is read-only and lives only while this function does; a file
+        // changed underneath it while loading is the user's doing, as with any reader.
+        let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io_error("cannot map weights"))?;
+        let bytes: &[u8] = &map;
+        let dims = fw::dims_from_safetensors(bytes, &path)?;
         let bad = |message: String| {
             EngineError::Features(hava_features::Error::ModelFile {
                 path: path.clone(),
                 message,
             })
         };
-        let file = safetensors::SafeTensors::deserialize(&bytes)
+        let tensors_file = safetensors::SafeTensors::deserialize(bytes)
             .map_err(|e| bad(format!("not a safetensors file: {e}")))?;
         let mut tensors = HashMap::new();
-        for (name, view) in file.tensors() {
+        for (name, view) in tensors_file.tensors() {
             if name.starts_with("encoder.") {
                 let t = candle_core::safetensors::Load::load(&view, &Device::Cpu)
                     .map_err(|e| bad(format!("tensor '{name}': {e}")))?;

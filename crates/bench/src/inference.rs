@@ -98,6 +98,9 @@ pub struct WhisperResult {
     pub real_time_factor: f64,
     /// The fast path: one full window (best of the runs, after a warm-up).
     pub fast_window: Duration,
+    /// Reading the weights into each (best of the runs).
+    pub load: Duration,
+    pub candle_load: Duration,
     pub fast_real_time_factor: f64,
     /// The fast path's FLOP rate over the whole window (mel front end included).
     pub fast_gflops: f64,
@@ -303,9 +306,17 @@ fn bench_whisper(opts: &BenchOptions) -> std::result::Result<WhisperResult, Stri
             dir.display()
         ));
     }
-    let model = hava_features::whisper::WhisperModel::load(&dir, &Device::Cpu)
+    // Loading is part of every `hava animate`: timed too (best of the runs, so the file is
+    // in the page cache for both).
+    let (candle_load, model) = best_of(opts.whisper_runs, || {
+        Ok(hava_features::whisper::WhisperModel::load(
+            &dir,
+            &Device::Cpu,
+        )?)
+    })
+    .map_err(|e| format!("failed: {e}"))?;
+    let (load, fast) = best_of(opts.whisper_runs, || Ok(WhisperEncoderEngine::load(&dir)?))
         .map_err(|e| format!("failed: {e}"))?;
-    let fast = WhisperEncoderEngine::load(&dir).map_err(|e| format!("failed: {e}"))?;
     let window_s = WHISPER_WINDOW_FRAMES as f64 / WHISPER_FPS;
     let audio = test_audio(window_s);
     let (window, expected) = best_of(opts.whisper_runs, || {
@@ -324,6 +335,8 @@ fn bench_whisper(opts: &BenchOptions) -> std::result::Result<WhisperResult, Stri
         used_seconds,
         real_time_factor: window.as_secs_f64() / used_seconds,
         fast_window,
+        load,
+        candle_load,
         fast_real_time_factor: fast_window.as_secs_f64() / used_seconds,
         fast_gflops: fast.flops_per_window(WHISPER_WINDOW_FRAMES) / fast_window.as_secs_f64() / 1e9,
         max_abs_diff_vs_candle: max_abs_diff(got.as_slice(), states) as f64,
@@ -645,7 +658,7 @@ impl fmt::Display for BenchReport {
         match &sp.whisper {
             Ok(w) => writeln!(
                 f,
-                "  Whisper base encoder: fast path RTF {:.4} ({:.1} GFLOP/s), candle RTF {:.4} -> fast path is {:.1}x faster (max |diff| {:.2e}, states up to {:.1}); one 30 s window {:.2} s vs {:.2} s, animate uses {:.0} s of each",
+                "  Whisper base encoder: fast path RTF {:.4} ({:.1} GFLOP/s), candle RTF {:.4} -> fast path is {:.1}x faster (max |diff| {:.2e}, states up to {:.1}); one 30 s window {:.2} s vs {:.2} s, animate uses {:.0} s of each; loading the weights {:.2} s vs {:.2} s",
                 w.fast_real_time_factor,
                 w.fast_gflops,
                 w.real_time_factor,
@@ -654,7 +667,9 @@ impl fmt::Display for BenchReport {
                 w.max_abs_state,
                 w.fast_window.as_secs_f64(),
                 w.window.as_secs_f64(),
-                w.used_seconds
+                w.used_seconds,
+                w.load.as_secs_f64(),
+                w.candle_load.as_secs_f64()
             )?,
             Err(why) => writeln!(f, "  Whisper base encoder: {why}")?,
         }

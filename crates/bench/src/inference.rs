@@ -101,12 +101,53 @@ pub struct WhisperResult {
     /// Reading the weights into each (best of the runs).
     pub load: Duration,
     pub candle_load: Duration,
+    /// A short clip as `hava animate` encodes it with the shipped model's windows; `Err`
+    /// says why it was not measured.
+    pub clip: std::result::Result<ClipEncoding, String>,
     pub fast_real_time_factor: f64,
     /// The fast path's FLOP rate over the whole window (mel front end included).
     pub fast_gflops: f64,
     /// Max |fast - candle| over the window's states, and the largest |state|.
     pub max_abs_diff_vs_candle: f64,
     pub max_abs_state: f64,
+}
+
+/// The fast encoder on one short clip, in the window the shipped default model's config
+/// gives it (`fit_frames`: the clip's length rounded up, not Whisper's padded 30 s).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClipEncoding {
+    pub seconds: f64,
+    /// Encoder frames of its window.
+    pub window_frames: usize,
+    /// Best of the runs.
+    pub encode: Duration,
+    /// Encoding, and encoding plus loading the weights, per second of the clip.
+    pub rtf: f64,
+    pub rtf_with_load: f64,
+}
+
+/// A 5 s clip through the fast encoder, windowed as `assets/models/default.toml` says.
+fn bench_fitted_clip(
+    fast: &WhisperEncoderEngine,
+    runs: usize,
+    load: Duration,
+) -> std::result::Result<ClipEncoding, String> {
+    let config = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../assets/models/default.toml");
+    let shipped = ModelConfig::load(&config).map_err(|e| format!("skipped: {e}"))?;
+    let stitch = hava_features::backends::whisper_stitch(&shipped.features.settings)
+        .map_err(|e| format!("skipped: {e}"))?;
+    let seconds = 5.0;
+    let audio = test_audio(seconds);
+    let window_frames = stitch.window_len(0, (seconds * WHISPER_FPS).ceil() as usize);
+    let (encode, _) = best_of(runs, || Ok(fast.encode_window(&audio, window_frames)?))
+        .map_err(|e| format!("failed: {e}"))?;
+    Ok(ClipEncoding {
+        seconds,
+        window_frames,
+        encode,
+        rtf: encode.as_secs_f64() / seconds,
+        rtf_with_load: (encode + load).as_secs_f64() / seconds,
+    })
 }
 
 /// Stage 2: the fast pose module beside hava-model's candle `Psm`, streamed in chunks.
@@ -328,6 +369,7 @@ fn bench_whisper(opts: &BenchOptions) -> std::result::Result<WhisperResult, Stri
         Ok(fast.encode_window(&audio, WHISPER_WINDOW_FRAMES)?)
     })
     .map_err(|e| format!("failed: {e}"))?;
+    let clip = bench_fitted_clip(&fast, opts.whisper_runs + 1, load);
     let used_seconds = window_s - 2.0 * WHISPER_CONTEXT_S;
     let states = expected.as_slice();
     Ok(WhisperResult {
@@ -337,6 +379,7 @@ fn bench_whisper(opts: &BenchOptions) -> std::result::Result<WhisperResult, Stri
         fast_window,
         load,
         candle_load,
+        clip,
         fast_real_time_factor: fast_window.as_secs_f64() / used_seconds,
         fast_gflops: fast.flops_per_window(WHISPER_WINDOW_FRAMES) / fast_window.as_secs_f64() / 1e9,
         max_abs_diff_vs_candle: max_abs_diff(got.as_slice(), states) as f64,
@@ -672,6 +715,19 @@ impl fmt::Display for BenchReport {
                 w.candle_load.as_secs_f64()
             )?,
             Err(why) => writeln!(f, "  Whisper base encoder: {why}")?,
+        }
+        match sp.whisper.as_ref().map(|w| &w.clip) {
+            Ok(Ok(c)) => writeln!(
+                f,
+                "  a {:.0} s clip, shipped model's window ({} encoder frames): encoder {:.3} s, RTF {:.4}; with loading the weights RTF {:.4}",
+                c.seconds,
+                c.window_frames,
+                c.encode.as_secs_f64(),
+                c.rtf,
+                c.rtf_with_load
+            )?,
+            Ok(Err(why)) => writeln!(f, "  a 5 s clip, shipped model's window: {why}")?,
+            Err(_) => {}
         }
         writeln!(f, "  log-mel (PsM input)   RTF {:.4}", sp.log_mel_rtf)?;
         let s2 = &sp.stage2;

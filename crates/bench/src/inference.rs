@@ -126,7 +126,11 @@ pub struct ClipEncoding {
     pub rtf_with_load: f64,
 }
 
-/// A 5 s clip through the fast encoder, windowed as `assets/models/default.toml` says.
+/// The short clip's length: a sentence or two of speech.
+const CLIP_SECONDS: f64 = 5.0;
+
+/// A [`CLIP_SECONDS`] clip through the fast encoder, windowed as
+/// `assets/models/default.toml` says.
 fn bench_fitted_clip(
     fast: &WhisperEncoderEngine,
     runs: usize,
@@ -136,7 +140,7 @@ fn bench_fitted_clip(
     let shipped = ModelConfig::load(&config).map_err(|e| format!("skipped: {e}"))?;
     let stitch = hava_features::backends::whisper_stitch(&shipped.features.settings)
         .map_err(|e| format!("skipped: {e}"))?;
-    let seconds = 5.0;
+    let seconds = CLIP_SECONDS;
     let audio = test_audio(seconds);
     let window_frames = stitch.window_len(0, (seconds * WHISPER_FPS).ceil() as usize);
     let (encode, _) = best_of(runs, || Ok(fast.encode_window(&audio, window_frames)?))
@@ -393,7 +397,7 @@ fn bench_speech(opts: &BenchOptions) -> Result<SpeechBench> {
 
     let cfg = ModelConfig::default();
     let mel = hava_features::backends::LogMel::pose_input(cfg.psm.mels)?;
-    let seconds = 5.0;
+    let seconds = CLIP_SECONDS;
     let audio = test_audio(seconds);
     let (t, _) = best_of(3, || {
         Ok(hava_features::SpeechFeatures::extract(&mel, &audio)?)
@@ -726,7 +730,10 @@ impl fmt::Display for BenchReport {
                 c.rtf,
                 c.rtf_with_load
             )?,
-            Ok(Err(why)) => writeln!(f, "  a 5 s clip, shipped model's window: {why}")?,
+            Ok(Err(why)) => writeln!(
+                f,
+                "  a {CLIP_SECONDS:.0} s clip, shipped model's window: {why}"
+            )?,
             Err(_) => {}
         }
         writeln!(f, "  log-mel (PsM input)   RTF {:.4}", sp.log_mel_rtf)?;

@@ -289,8 +289,11 @@ async fn session_limit_refuses_then_frees() {
 /// its queue is full, instead of the server buffering its frames.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_client_that_stops_reading_is_dropped() {
+    // The queue holds more than the 30 frames `still_serves` gets at once from the fake
+    // engine (it emits a whole chunk's frames together): a client that reads must not trip
+    // the limit when the writer task is scheduled late on a loaded host (it did at 16).
     let limits = Limits {
-        max_pending_frames: 16,
+        max_pending_frames: 64,
         idle_timeout: Duration::from_secs(10),
         ..Limits::default()
     };

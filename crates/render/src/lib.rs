@@ -25,5 +25,5 @@ pub use heatmap::{HeatmapOptions, HeatmapView, render_heatmap, save_heatmap};
 pub use image::{MAX_IMAGE_SIDE, RgbaImage};
 pub use look::head_colours;
 pub use plot::{Chart, Series, YScale};
-pub use raster::{Camera, CameraOptions, FrontFaces, Lighting, RenderOptions, Renderer};
+pub use raster::{Camera, CameraOptions, Coverage, FrontFaces, Lighting, RenderOptions, Renderer};
 pub use video::{PreviewOutcome, PreviewSettings, PreviewWriter, write_preview};

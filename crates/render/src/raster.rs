@@ -253,6 +253,44 @@ impl Default for RenderOptions {
     }
 }
 
+/// The loop that decides which samples a triangle covers and wins (the rasteriser's
+/// hottest); both give the same pixels, bit for bit (tested).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Coverage {
+    /// 8 samples at a time in AVX2 registers (x86-64 CPUs that have AVX2).
+    Avx2,
+    /// One sample at a time (every CPU).
+    Scalar,
+}
+
+impl Coverage {
+    /// The best this CPU runs.
+    pub fn detect() -> Self {
+        if Self::Avx2.is_available() {
+            Self::Avx2
+        } else {
+            Self::Scalar
+        }
+    }
+
+    pub fn is_available(self) -> bool {
+        match self {
+            Self::Scalar => true,
+            #[cfg(target_arch = "x86_64")]
+            Self::Avx2 => std::arch::is_x86_feature_detected!("avx2"),
+            #[cfg(not(target_arch = "x86_64"))]
+            Self::Avx2 => false,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Avx2 => "avx2",
+            Self::Scalar => "scalar",
+        }
+    }
+}
+
 /// A rasteriser bound to one template topology and one fixed camera.
 #[derive(Debug, Clone)]
 pub struct Renderer {
@@ -268,6 +306,7 @@ pub struct Renderer {
     /// Light the vertices and blend their colours rather than light every pixel
     /// ([`Lighting`], decided once from the template).
     vertex_lighting: bool,
+    coverage: Coverage,
 }
 
 /// Mean on-screen triangle area (output pixels) below which [`Lighting::Auto`] lights
@@ -319,7 +358,7 @@ struct ScreenTriangle {
     /// 1 / depth as a plane over sample positions: `[d/dx, d/dy, value at the sample
     /// (cols.0, rows.0)]`.
     inv_depth_plane: [f32; 3],
-    /// An upper bound on the 1 / depth that [`cover_span`] computes at any sample of the
+    /// An upper bound on the 1 / depth that [`cover_scalar`] computes at any sample of the
     /// triangle (the nearest vertex's, plus room for the plane's f32 rounding), so a
     /// tile whose every sample is nearer can skip it ([`render_band`]).
     nearest: f32,
@@ -398,6 +437,7 @@ impl Renderer {
             faces: template.faces.clone(),
             num_vertices: template.vertices.len(),
             vertex_colours: None,
+            coverage: Coverage::detect(),
         })
     }
 
@@ -413,6 +453,24 @@ impl Renderer {
         }
         self.vertex_colours = Some(colours);
         Ok(self)
+    }
+
+    /// Decides coverage with `coverage` instead of the best this CPU has (to compare
+    /// them); an error when this CPU cannot run it.
+    pub fn with_coverage(mut self, coverage: Coverage) -> Result<Self> {
+        if !coverage.is_available() {
+            return Err(RenderError::invalid(format!(
+                "this CPU cannot run the {} coverage loop",
+                coverage.name()
+            )));
+        }
+        self.coverage = coverage;
+        Ok(self)
+    }
+
+    /// The coverage loop this renderer runs.
+    pub fn coverage(&self) -> Coverage {
+        self.coverage
     }
 
     pub fn camera(&self) -> &Camera {
@@ -561,6 +619,7 @@ impl Renderer {
                     rows: (pixels.len() / (self.options.width as usize * 4)) as u32 * s,
                     width,
                     supersample: s,
+                    coverage: self.coverage,
                 };
                 render_band(pixels, &band, bin, &shading)
             })
@@ -702,9 +761,9 @@ fn depth_plane(
 }
 
 /// [`ScreenTriangle::nearest`]: inside the triangle the plane is a mean of the vertices'
-/// 1 / depth, so it never exceeds the largest; the incremental f32 sums of [`cover_span`]
-/// over at most `span` (columns, rows) steps err by under 2^-13 of the largest term
-/// (2,048 steps of a 2^-24 rounding each), so 2^-10 of them is room to spare.
+/// 1 / depth, so it never exceeds the largest; [`cover_scalar`]'s f32 evaluation of the plane
+/// (`value + row * d/dy`, then `+ column * d/dx`, four roundings) errs by a few 2^-24 of
+/// its largest term, so 2^-10 of them is room to spare.
 fn nearest_bound(inv_depth: [f32; 3], [dz_dx, dz_dy, z_origin]: [f32; 3], span: (i64, i64)) -> f32 {
     let largest = inv_depth[0].max(inv_depth[1]).max(inv_depth[2]);
     let terms = z_origin.abs() + dz_dx.abs() * span.0 as f32 + dz_dy.abs() * span.1 as f32;
@@ -731,6 +790,7 @@ struct Band {
     rows: u32,
     width: u32,
     supersample: u32,
+    coverage: Coverage,
 }
 
 impl Band {
@@ -813,24 +873,242 @@ fn draw_triangle(
     t_id: u32,
     triangles: &[Option<ScreenTriangle>],
 ) {
-    let Band { y0, width, .. } = *band;
+    let Band {
+        y0,
+        width,
+        coverage,
+        ..
+    } = *band;
     let tri = triangle(triangles, t_id);
     let (row0, row1) = band.rows_of(tri);
     let (col0, col1) = tri.cols;
-    let [e0, e1, e2] = tri.edges;
-    // Edge function steps of one sample to the right.
-    let steps = [e0[0], e1[0], e2[0]].map(|a| a * SUBPIXEL);
+    // Sample centres: (col + 0.5, row + 0.5) in samples.
+    let px = i64::from(col0) * SUBPIXEL + SUBPIXEL / 2;
+    let py = i64::from(row0) * SUBPIXEL + SUBPIXEL / 2;
     let [dz_dx, dz_dy, z_origin] = tri.inv_depth_plane;
-    for row in row0..=row1 {
-        // Sample centres: (col + 0.5, row + 0.5) in samples.
-        let py = i64::from(row) * SUBPIXEL + SUBPIXEL / 2;
-        let px = i64::from(col0) * SUBPIXEL + SUBPIXEL / 2;
-        let e = [e0, e1, e2].map(|e| e[0] * px + e[1] * py + e[2]);
-        let z = z_origin + dz_dy * (row - tri.rows.0) as f32;
-        let row_base = ((row - y0) * width) as usize;
-        let span = row_base + col0 as usize..=row_base + col1 as usize;
-        let (depths, owners) = (&mut depth[span.clone()], &mut owner[span]);
-        cover_span(depths, owners, e, steps, [z, dz_dx], t_id);
+    let area = CoverArea {
+        first: ((row0 - y0) * width + col0) as usize,
+        stride: width as usize,
+        rows: row1 - row0 + 1,
+        len: (col1 - col0 + 1) as usize,
+        edges: tri.edges.map(|e| e[0] * px + e[1] * py + e[2]),
+        col_steps: tri.edges.map(|e| e[0] * SUBPIXEL),
+        row_steps: tri.edges.map(|e| e[1] * SUBPIXEL),
+        z_origin,
+        dz_dy,
+        dz_dx,
+        first_row: row0 - tri.rows.0,
+        t_id,
+    };
+    match coverage {
+        // SAFETY: a renderer holds `Avx2` only where the CPU has it (`Coverage::detect`,
+        // `Renderer::with_coverage`).
+        #[cfg(target_arch = "x86_64")]
+        Coverage::Avx2 => unsafe { cover_avx2(depth, owner, &area) },
+        _ => cover_scalar(depth, owner, &area),
+    }
+}
+
+/// The rows of one triangle that one band draws, and the planes over them: the edge
+/// functions (`edges` at the first sample, stepping by `col_steps` and `row_steps`) and
+/// 1 / depth (`z_origin + dz_dy * r + dz_dx * c` at the triangle's row `r`, column `c`
+/// from its first covered sample).
+struct CoverArea {
+    /// The first sample's index in the band's buffers.
+    first: usize,
+    /// Samples from one row to the next.
+    stride: usize,
+    rows: u32,
+    /// Samples in each row.
+    len: usize,
+    edges: [i64; 3],
+    col_steps: [i64; 3],
+    row_steps: [i64; 3],
+    z_origin: f32,
+    dz_dy: f32,
+    dz_dx: f32,
+    /// The triangle row of the area's first row.
+    first_row: u32,
+    t_id: u32,
+}
+
+impl CoverArea {
+    /// 1 / depth at the start of the area's row `r`, as both loops compute it.
+    fn row_depth(&self, r: u32) -> f32 {
+        self.z_origin + self.dz_dy * (self.first_row + r) as f32
+    }
+
+    /// The edge functions at the start of the area's row `r`.
+    fn row_edges(&self, r: u32) -> [i64; 3] {
+        let r = i64::from(r);
+        [0, 1, 2].map(|k| self.edges[k] + r * self.row_steps[k])
+    }
+}
+
+/// Edge-function magnitude below which an area is tested in `i32` lanes: below 2^30 at
+/// its four corners (where a plane's extremes lie) with steps below 2^26, no value in it
+/// overflows.
+const LANE_EDGE_LIMIT: i64 = 1 << 30;
+
+/// Depth-tests a [`CoverArea`] one sample at a time: sample `c` of a row is covered when
+/// all three edge functions are >= 0 there, and drawn when its 1 / depth
+/// `row_depth + c * dz_dx` is nearer than what is there, or as near and the triangle comes
+/// earlier in face order.
+fn cover_scalar(depth: &mut [f32], owner: &mut [u32], area: &CoverArea) {
+    for r in 0..area.rows {
+        let start = area.first + r as usize * area.stride;
+        cover_row_scalar(
+            &mut depth[start..start + area.len],
+            &mut owner[start..start + area.len],
+            area,
+            r,
+            0,
+        );
+    }
+}
+
+/// Row `r` of `area` from its sample `from`; `depths` and `owners` are the row's.
+fn cover_row_scalar(depths: &mut [f32], owners: &mut [u32], area: &CoverArea, r: u32, from: usize) {
+    let steps = area.col_steps;
+    let z0 = area.row_depth(r);
+    let at = area.row_edges(r);
+    let mut e = [0, 1, 2].map(|k| at[k] + from as i64 * steps[k]);
+    // A triangle is convex: a row enters it once and leaves it once. Two loops (find the
+    // entry, then cover up to the exit) rather than one with an "entered" flag.
+    let len = area.len.min(depths.len()).min(owners.len());
+    let mut i = from;
+    while i < len && (e[0] | e[1] | e[2]) < 0 {
+        e = [e[0] + steps[0], e[1] + steps[1], e[2] + steps[2]];
+        i += 1;
+    }
+    while i < len && (e[0] | e[1] | e[2]) >= 0 {
+        let z = z0 + i as f32 * area.dz_dx;
+        let (d, o) = (&mut depths[i], &mut owners[i]);
+        if z > *d || (z == *d && area.t_id < *o) {
+            *d = z;
+            *o = area.t_id;
+        }
+        e = [e[0] + steps[0], e[1] + steps[1], e[2] + steps[2]];
+        i += 1;
+    }
+}
+
+/// [`cover_scalar`] 8 samples at a time (one AVX2 register of `i32` edge values, of `f32`
+/// depths, of `u32` owners; a third of a frame's time on the ICT head was the scalar
+/// loop, branchy over rows of a few samples). Lanes past a row's end are masked, so they
+/// may read and rewrite (unchanged) the samples after it; where fewer than 8 samples are
+/// left in the band's buffers, and in areas whose edge functions need 64 bits, the scalar
+/// loop takes over. The depth is computed as there (a product, then a sum, not fused), so
+/// the two agree to the bit.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn cover_avx2(depth: &mut [f32], owner: &mut [u32], area: &CoverArea) {
+    use std::arch::x86_64::*;
+    const LANES: usize = 8;
+    let (len, rows) = (area.len, area.rows);
+    let last_col = len as i64 - 1;
+    let last_row = i64::from(rows) - 1;
+    let fits = |k: usize| {
+        let (e, c, r) = (area.edges[k], area.col_steps[k], area.row_steps[k]);
+        [
+            e,
+            e + last_col * c,
+            e + last_row * r,
+            e + last_col * c + last_row * r,
+        ]
+        .iter()
+        .all(|v| v.abs() < LANE_EDGE_LIMIT)
+            && c.abs() < LANE_EDGE_LIMIT >> 4
+            && r.abs() < LANE_EDGE_LIMIT >> 4
+    };
+    let room = depth.len().min(owner.len());
+    if !(fits(0) && fits(1) && fits(2)) || room > i32::MAX as usize {
+        return cover_scalar(depth, owner, area);
+    }
+    // Written out per edge, without array `map`s: those are not compiled for AVX2, so
+    // their 256-bit values would go through memory.
+    let lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    let lanes_from = |k: usize| {
+        _mm256_add_epi32(
+            _mm256_set1_epi32(area.edges[k] as i32),
+            _mm256_mullo_epi32(lane, _mm256_set1_epi32(area.col_steps[k] as i32)),
+        )
+    };
+    let splat = |v: i64| _mm256_set1_epi32(v as i32);
+    // The edge values of a row's first 8 samples, moved down a row at a time.
+    let (mut row_e0, mut row_e1, mut row_e2) = (lanes_from(0), lanes_from(1), lanes_from(2));
+    let (down0, down1, down2) = (
+        splat(area.row_steps[0]),
+        splat(area.row_steps[1]),
+        splat(area.row_steps[2]),
+    );
+    let block = LANES as i64;
+    let (right0, right1, right2) = (
+        splat(area.col_steps[0] * block),
+        splat(area.col_steps[1] * block),
+        splat(area.col_steps[2] * block),
+    );
+    let dzv = _mm256_set1_ps(area.dz_dx);
+    let id = _mm256_set1_epi32(area.t_id as i32);
+    let len_v = _mm256_set1_epi32(len as i32);
+    let outside = _mm256_set1_epi32(-1);
+    // Unsigned order of owners (empty is u32::MAX) as a signed compare of biased values.
+    let bias = _mm256_set1_epi32(i32::MIN);
+    let id_biased = _mm256_xor_si256(id, bias);
+    for r in 0..rows {
+        let row_start = area.first + r as usize * area.stride;
+        let z0v = _mm256_set1_ps(area.row_depth(r));
+        let (mut e0, mut e1, mut e2) = (row_e0, row_e1, row_e2);
+        let mut index = lane;
+        let mut start = 0;
+        while start < len && row_start + start + LANES <= room {
+            let inside = _mm256_or_si256(_mm256_or_si256(e0, e1), e2);
+            let covered = _mm256_and_si256(
+                _mm256_cmpgt_epi32(inside, outside),
+                _mm256_cmpgt_epi32(len_v, index),
+            );
+            if _mm256_testz_si256(covered, covered) == 0 {
+                let z = _mm256_add_ps(z0v, _mm256_mul_ps(_mm256_cvtepi32_ps(index), dzv));
+                let at = row_start + start;
+                let d_slot = depth[at..at + LANES].as_mut_ptr();
+                let o_slot = owner[at..at + LANES].as_mut_ptr().cast::<__m256i>();
+                // SAFETY: both slots are 8 elements long (sliced just above).
+                let (d, o) = unsafe { (_mm256_loadu_ps(d_slot), _mm256_loadu_si256(o_slot)) };
+                let nearer = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_GT_OQ>(z, d));
+                let tie = _mm256_and_si256(
+                    _mm256_castps_si256(_mm256_cmp_ps::<_CMP_EQ_OQ>(z, d)),
+                    _mm256_cmpgt_epi32(_mm256_xor_si256(o, bias), id_biased),
+                );
+                let wins = _mm256_and_si256(covered, _mm256_or_si256(nearer, tie));
+                if _mm256_testz_si256(wins, wins) == 0 {
+                    let d = _mm256_blendv_ps(d, z, _mm256_castsi256_ps(wins));
+                    let o = _mm256_blendv_epi8(o, id, wins);
+                    // SAFETY: as for the loads.
+                    unsafe {
+                        _mm256_storeu_ps(d_slot, d);
+                        _mm256_storeu_si256(o_slot, o);
+                    }
+                }
+            }
+            e0 = _mm256_add_epi32(e0, right0);
+            e1 = _mm256_add_epi32(e1, right1);
+            e2 = _mm256_add_epi32(e2, right2);
+            index = _mm256_add_epi32(index, _mm256_set1_epi32(LANES as i32));
+            start += LANES;
+        }
+        if start < len {
+            let end = row_start + len;
+            cover_row_scalar(
+                &mut depth[row_start..end],
+                &mut owner[row_start..end],
+                area,
+                r,
+                start,
+            );
+        }
+        row_e0 = _mm256_add_epi32(row_e0, down0);
+        row_e1 = _mm256_add_epi32(row_e1, down1);
+        row_e2 = _mm256_add_epi32(row_e2, down2);
     }
 }
 
@@ -871,40 +1149,6 @@ impl TileDepths {
                 .iter()
                 .all(|&far| far > nearest)
         })
-    }
-}
-
-/// Depth-tests one row of a triangle's bounding box: sample `i` is covered when all
-/// three edge functions `e + i * steps` are >= 0, and drawn when its 1 / depth
-/// `z[0] + i * z[1]` is nearer than what is there, or as near and the triangle comes
-/// earlier in face order.
-fn cover_span(
-    depths: &mut [f32],
-    owners: &mut [u32],
-    mut e: [i64; 3],
-    steps: [i64; 3],
-    [mut z, dz]: [f32; 2],
-    t_id: u32,
-) {
-    // A triangle is convex: a row enters it once and leaves it once. Two loops (find the
-    // entry, then cover up to the exit) rather than one with an "entered" flag.
-    let len = depths.len().min(owners.len());
-    let (depths, owners) = (&mut depths[..len], &mut owners[..len]);
-    let mut i = 0;
-    while i < len && (e[0] | e[1] | e[2]) < 0 {
-        e = [e[0] + steps[0], e[1] + steps[1], e[2] + steps[2]];
-        z += dz;
-        i += 1;
-    }
-    while i < len && (e[0] | e[1] | e[2]) >= 0 {
-        let (d, o) = (&mut depths[i], &mut owners[i]);
-        if z > *d || (z == *d && t_id < *o) {
-            *d = z;
-            *o = t_id;
-        }
-        e = [e[0] + steps[0], e[1] + steps[1], e[2] + steps[2]];
-        z += dz;
-        i += 1;
     }
 }
 
@@ -1332,6 +1576,92 @@ mod tests {
                 both_ways(&soup, &soup.vertices, options);
             }
         }
+    }
+
+    /// The AVX2 coverage loop against the scalar one, byte for byte: spheres filling the
+    /// frame (rows running into the band buffers' last samples), crossing triangles of
+    /// either winding, and triangles reaching far off screen on a large frame (edge
+    /// functions past the `i32` lanes, which fall back to the scalar loop).
+    #[test]
+    fn both_coverage_loops_draw_the_same_bytes() {
+        if !Coverage::Avx2.is_available() {
+            eprintln!("SKIPPED: this CPU has no AVX2, only the scalar coverage loop runs");
+            return;
+        }
+        let same = |mesh: &Mesh, options: RenderOptions| {
+            let fast = Renderer::new(mesh, options).unwrap();
+            assert_eq!(fast.coverage(), Coverage::Avx2);
+            let scalar = fast.clone().with_coverage(Coverage::Scalar).unwrap();
+            let (a, b) = (
+                fast.render(&mesh.vertices).unwrap(),
+                scalar.render(&mesh.vertices).unwrap(),
+            );
+            let differing = a
+                .as_bytes()
+                .iter()
+                .zip(b.as_bytes())
+                .filter(|(x, y)| x != y)
+                .count();
+            assert_eq!(
+                differing, 0,
+                "the coverage loops differ in {differing} bytes"
+            );
+        };
+        for supersample in [1, 2, 3, 4] {
+            for (w, h) in [(64, 64), (61, 37)] {
+                let options = RenderOptions {
+                    width: w,
+                    height: h,
+                    supersample,
+                    camera: CameraOptions {
+                        margin: 0.0,
+                        ..CameraOptions::default()
+                    },
+                    ..RenderOptions::default()
+                };
+                same(&sphere(24, 32, None), options.clone());
+                same(&sphere(20, 28, Some(0.5)), options);
+            }
+        }
+        for seed in 0..4 {
+            let options = RenderOptions {
+                width: 90,
+                height: 70,
+                ..RenderOptions::default()
+            };
+            same(&soup(250, seed), options.clone());
+            // Every triangle twice, the copy wound the other way: depths tie exactly, and
+            // the earlier face must win in both loops.
+            let mut doubled = soup(120, seed + 10);
+            let flipped: Vec<[u32; 3]> = doubled.faces.iter().map(|&[a, b, c]| [a, c, b]).collect();
+            doubled.faces.extend(flipped.into_iter().rev());
+            same(&doubled, options);
+        }
+        // Slivers reaching 50 frame widths off screen on a 1200 px frame at 4 x 4 samples.
+        let mut far = soup(40, 9);
+        for (i, v) in far.vertices.iter_mut().enumerate() {
+            if i % 3 == 0 {
+                v[0] *= 100.0;
+            }
+        }
+        far.vertices
+            .extend([[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [1.0, 1.0, 0.0]]);
+        let options = RenderOptions {
+            width: 1200,
+            height: 64,
+            supersample: 4,
+            ..RenderOptions::default()
+        };
+        let framed = BoundingBox {
+            min: [-1.0, -1.0, -1.0],
+            max: [1.0, 1.0, 1.0],
+        };
+        let fast = Renderer::framed_on(&far, options, &framed).unwrap();
+        let scalar = fast.clone().with_coverage(Coverage::Scalar).unwrap();
+        assert_eq!(
+            fast.render(&far.vertices).unwrap().as_bytes(),
+            scalar.render(&far.vertices).unwrap().as_bytes()
+        );
     }
 
     #[test]

@@ -233,7 +233,7 @@ fn main_job(cache_dir: Option<&std::path::Path>) -> Result<()> {
 /// the ICT head and the default face, with its automatic lighting beside per-pixel
 /// lighting in the same run.
 fn preview_render() -> Result<()> {
-    use hava::render::{Lighting, RenderOptions, Renderer};
+    use hava::render::{Coverage, Lighting, RenderOptions, Renderer};
     println!("preview renderer: ms per 512 x 512 frame (2 x 2 samples), best of 3 x 10 frames");
     let best_ms = |renderer: &Renderer, vertices: &[[f32; 3]]| -> Result<f64> {
         renderer.render(vertices)?;
@@ -256,30 +256,43 @@ fn preview_render() -> Result<()> {
         meshes.push(("default face", hava::mesh::Mesh::load(&path)?, None));
     }
     for (name, mesh, head) in &meshes {
-        let mut times = Vec::new();
-        let mut chosen = false;
-        for lighting in [Lighting::Auto, Lighting::PerPixel] {
+        // The ICT head as `hava animate` frames and paints it (lip tint aside).
+        let renderer = |lighting| -> Result<Renderer> {
             let options = RenderOptions {
                 lighting,
                 ..RenderOptions::default()
             };
-            // The ICT head as `hava animate` frames and paints it (lip tint aside).
-            let renderer = match head {
+            Ok(match head {
                 Some(head) => hava::animate::ict_preview_renderer(head, options, &[])?,
                 None => Renderer::new(mesh, options)?,
-            };
-            if lighting == Lighting::Auto {
-                chosen = renderer.lights_vertices();
-            }
-            times.push(best_ms(&renderer, &mesh.vertices)?);
-        }
+            })
+        };
+        let chosen = renderer(Lighting::Auto)?;
+        let auto_ms = best_ms(&chosen, &mesh.vertices)?;
+        let per_pixel_ms = best_ms(&renderer(Lighting::PerPixel)?, &mesh.vertices)?;
+        let scalar = if chosen.coverage() == Coverage::Scalar {
+            String::new()
+        } else {
+            let scalar_ms = best_ms(
+                &renderer(Lighting::Auto)?.with_coverage(Coverage::Scalar)?,
+                &mesh.vertices,
+            )?;
+            format!(
+                "; scalar coverage {scalar_ms:.1} ms ({:.2}x)",
+                scalar_ms / auto_ms
+            )
+        };
         println!(
-            "  {name:<13} {:>6} triangles: {:.1} ms ({} lighting), per-pixel lighting {:.1} ms ({:.2}x)",
+            "  {name:<13} {:>6} triangles: {auto_ms:.1} ms ({} lighting, {} coverage), \
+             per-pixel lighting {per_pixel_ms:.1} ms ({:.2}x){scalar}",
             mesh.faces.len(),
-            times[0],
-            if chosen { "per-vertex" } else { "per-pixel" },
-            times[1],
-            times[1] / times[0],
+            if chosen.lights_vertices() {
+                "per-vertex"
+            } else {
+                "per-pixel"
+            },
+            chosen.coverage().name(),
+            per_pixel_ms / auto_ms,
         );
     }
     Ok(())

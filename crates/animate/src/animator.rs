@@ -83,9 +83,27 @@ impl<'o> Animator<'o> {
         let neighbours = template.neighbours()?;
         let mut formats = options.formats.clone();
         let mut warnings = Vec::new();
-        let character = load_character(options, &template, &mut formats, &mut warnings)?;
+        // The character (the ICT head, inflated from its npz, and its ARKit solver) loads on
+        // a second thread while the checkpoint and the speech model's weights load here:
+        // each takes about a tenth of a second on one core. Errors come in the order the
+        // steps are listed.
+        let (character, loaded) = std::thread::scope(|scope| {
+            let character =
+                scope.spawn(|| load_character(options, &template, &mut formats, &mut warnings));
+            let loaded = load_checkpoint(options, &template_path, &template).and_then(
+                |(model_path, checkpoint)| {
+                    let features = open_features(options, &checkpoint.meta.config)?;
+                    Ok((model_path, checkpoint, features))
+                },
+            );
+            let character = character
+                .join()
+                .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+            (character, loaded)
+        });
+        let character = character?;
+        let (model_path, checkpoint, features) = loaded?;
         let metres = metres_per_unit(&template);
-        let (model_path, checkpoint) = load_checkpoint(options, &template_path, &template)?;
         let model_fps = options
             .model_fps
             .or_else(|| provenance_fps(&checkpoint))
@@ -136,7 +154,6 @@ impl<'o> Animator<'o> {
             &neighbours,
             &template_flat,
         )?;
-        let features = open_features(options, &checkpoint.meta.config)?;
         let setup_time = t.elapsed();
         Ok(Animator {
             options,

@@ -16,7 +16,7 @@ use hava_render::{PreviewOutcome, PreviewSettings, PreviewWriter, RenderOptions,
 
 use crate::animator::Animator;
 use crate::arkit::{ArkitJob, write_arkit, write_head_glb};
-use crate::error::Result;
+use crate::error::{AnimateError, Result};
 use crate::options::{Format, speech_stem};
 use crate::report::Output;
 use crate::sink::{Clip, Finished, Frame, FrameSink};
@@ -211,16 +211,61 @@ impl FrameSink for StreamedArrays {
     }
 }
 
-/// `<stem>.mp4` with the speech as soundtrack (PNG frames without ffmpeg), drawn from the
-/// posed frames.
+/// `<stem>.mp4` with the speech as soundtrack (PNG frames without ffmpeg): every `step`-th
+/// posed frame, drawn and encoded on a thread of its own ([`PreviewThread`]) so that the
+/// next frames are animated meanwhile (drawn in the caller's thread, they left a core of
+/// two idle while it animated).
 struct PreviewVideo {
-    renderer: Renderer,
+    /// Until [`FrameSink::begin`] hands it to the thread.
+    renderer: Option<Renderer>,
     settings: PreviewSettings,
     /// The video shows every `step`-th frame ([`crate::VideoOptions::frame_step`]).
     step: usize,
     size: u32,
     path: PathBuf,
-    writer: Option<PreviewWriter>,
+    thread: Option<PreviewThread>,
+}
+
+/// Frames queued for the drawing thread: enough to keep it busy while a frame is animated,
+/// few enough that memory stays flat (a posed ICT head is 320 KB).
+const PREVIEW_QUEUE: usize = 3;
+
+/// The thread drawing and encoding the preview: it takes posed frames from `frames` and
+/// returns its writer, still to finish, once they stop coming (or its first error).
+struct PreviewThread {
+    frames: std::sync::mpsc::SyncSender<Vec<[f32; 3]>>,
+    handle: std::thread::JoinHandle<Result<PreviewWriter>>,
+}
+
+impl PreviewThread {
+    fn spawn(renderer: Renderer, mut writer: PreviewWriter, path: &Path) -> Result<Self> {
+        let (frames, queue) = std::sync::mpsc::sync_channel::<Vec<[f32; 3]>>(PREVIEW_QUEUE);
+        let handle = std::thread::Builder::new()
+            .name("hava-preview".into())
+            .spawn(move || {
+                for vertices in queue {
+                    writer.push_frame(&renderer.render(&vertices)?)?;
+                }
+                Ok(writer)
+            })
+            .map_err(|e| AnimateError::io(path, "cannot start the preview video's thread", e))?;
+        Ok(Self { frames, handle })
+    }
+
+    /// Queues one frame; `false` when the thread has stopped (on an error, which
+    /// [`PreviewThread::join`] returns).
+    fn send(&self, vertices: Vec<[f32; 3]>) -> bool {
+        self.frames.send(vertices).is_ok()
+    }
+
+    /// Waits for the queued frames; the writer to finish, or the thread's error.
+    fn join(self) -> Result<PreviewWriter> {
+        drop(self.frames);
+        match self.handle.join() {
+            Ok(result) => result,
+            Err(panic) => std::panic::resume_unwind(panic),
+        }
+    }
 }
 
 impl PreviewVideo {
@@ -242,24 +287,22 @@ impl PreviewVideo {
         settings.force_png_frames = options.video.force_png_frames;
         settings.ffmpeg = options.video.ffmpeg.clone();
         Ok(Self {
-            renderer,
+            renderer: Some(renderer),
             settings,
             step,
             size: options.video.size,
             path,
-            writer: None,
+            thread: None,
         })
     }
 }
 
 impl FrameSink for PreviewVideo {
     fn begin(&mut self, _clip: &Clip) -> Result<()> {
-        self.writer = Some(PreviewWriter::create(
-            &self.path,
-            self.size,
-            self.size,
-            &self.settings,
-        )?);
+        let writer = PreviewWriter::create(&self.path, self.size, self.size, &self.settings)?;
+        if let Some(renderer) = self.renderer.take() {
+            self.thread = Some(PreviewThread::spawn(renderer, writer, &self.path)?);
+        }
         Ok(())
     }
 
@@ -267,18 +310,24 @@ impl FrameSink for PreviewVideo {
         if !frame.index.is_multiple_of(self.step) {
             return Ok(());
         }
-        let image = self.renderer.render(frame.posed.as_chunks::<3>().0)?;
-        if let Some(writer) = self.writer.as_mut() {
-            writer.push_frame(&image)?;
+        let Some(thread) = &self.thread else {
+            return Ok(());
+        };
+        if thread.send(frame.posed.as_chunks::<3>().0.to_vec()) {
+            return Ok(());
         }
-        Ok(())
+        // The thread stopped: its error (dropping its writer removed the partial video).
+        match self.thread.take() {
+            Some(thread) => thread.join().map(drop),
+            None => Ok(()),
+        }
     }
 
-    fn finish(self: Box<Self>, finished: &mut Finished) -> Result<Vec<Output>> {
-        let Some(writer) = self.writer else {
+    fn finish(mut self: Box<Self>, finished: &mut Finished) -> Result<Vec<Output>> {
+        let Some(thread) = self.thread.take() else {
             return Ok(Vec::new());
         };
-        let outcome = writer.finish()?;
+        let outcome = thread.join()?.finish()?;
         let (path, note) = match &outcome {
             PreviewOutcome::Video { path, .. } => (
                 path.clone(),
@@ -290,6 +339,18 @@ impl FrameSink for PreviewVideo {
             }
         };
         Ok(vec![Output::new(Format::Mp4, path, &note)])
+    }
+}
+
+impl Drop for PreviewVideo {
+    /// A run that fails elsewhere stops the thread here, before the staging folder goes:
+    /// its writer, dropped unfinished, stops ffmpeg and removes the partial video.
+    fn drop(&mut self) {
+        if let Some(PreviewThread { frames, handle }) = self.thread.take() {
+            drop(frames);
+            // Its outcome is moot: the run is failing already.
+            let _ = handle.join();
+        }
     }
 }
 

@@ -616,7 +616,9 @@ fn bad_inputs_give_one_line_errors_naming_the_file_and_leave_nothing() {
     .unwrap();
     std::fs::set_permissions(&fake, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
     o.video.ffmpeg = fake;
-    assert!(run(&o, &()).is_err());
+    // The preview's drawing thread meets the broken pipe; its error is the run's.
+    let text = run(&o, &()).unwrap_err().to_string();
+    assert!(text.contains("ffmpeg failed"), "{text}");
     assert!(entries(&out).is_empty(), "{:?}", entries(&out));
 }
 

@@ -764,6 +764,9 @@ impl SpeechFeatures for FastWhisperBase {
         self.stitch.write_settings(&mut settings);
         settings
     }
+    fn prepare(&self) -> hava_features::Result<()> {
+        self.engine().map(drop)
+    }
     fn extract(&self, samples_16k: &[f32]) -> hava_features::Result<FrameMatrix> {
         fw::encode_stitched(self.engine()?, samples_16k, &self.stitch)
     }

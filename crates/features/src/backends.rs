@@ -316,6 +316,9 @@ impl SpeechFeatures for WhisperBase {
         self.stitch.write_settings(&mut settings);
         settings
     }
+    fn prepare(&self) -> Result<()> {
+        self.model().map(drop)
+    }
     fn extract(&self, samples_16k: &[f32]) -> Result<FrameMatrix> {
         self.model()?.encode(samples_16k, &self.stitch)
     }
@@ -359,6 +362,9 @@ impl SpeechFeatures for Cached {
     }
     fn settings(&self) -> serde_json::Value {
         self.inner.settings()
+    }
+    fn prepare(&self) -> Result<()> {
+        self.inner.prepare()
     }
     fn extract(&self, samples_16k: &[f32]) -> Result<FrameMatrix> {
         self.inner.extract(samples_16k)

@@ -20,6 +20,12 @@ pub trait SpeechFeatures: Send + Sync {
     /// The settings that determine the features (defaults filled in; no local paths), to
     /// store beside a checkpoint or a feature folder.
     fn settings(&self) -> serde_json::Value;
+    /// Loads what extraction needs (a model's weights) now instead of on the first call,
+    /// for a caller that overlaps it with other work; a no-op for backends with nothing
+    /// to load.
+    fn prepare(&self) -> Result<()> {
+        Ok(())
+    }
     /// Features of mono 16 kHz samples.
     fn extract(&self, samples_16k: &[f32]) -> Result<FrameMatrix>;
     /// Features of the dataset sequence `name`; `audio` yields its 16 kHz samples when they

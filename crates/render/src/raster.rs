@@ -362,7 +362,13 @@ struct ScreenTriangle {
     /// triangle (the nearest vertex's, plus room for the plane's f32 rounding), so a
     /// tile whose every sample is nearer can skip it ([`render_band`]).
     nearest: f32,
+    /// Lit per vertex: the third vertex's colour and the first two's differences from it
+    /// (the side the triangle shows), so a pixel blends them without looking them up.
+    colours: [[f32; 3]; 3],
 }
+
+/// A vertex on screen: its sample position and 1 / depth; `None` behind the camera.
+type Projected = Option<([f32; 2], f32)>;
 
 /// Output rows per band of parallel work.
 const BAND_PIXEL_ROWS: u32 = 16;
@@ -553,23 +559,40 @@ impl Renderer {
         let (width, height) = (camera.width, camera.height);
 
         let sign = if self.flip_winding { -1.0 } else { 1.0 };
-        let normals: Vec<[f32; 3]> = vertex_normals(vertices, &self.faces)
-            .into_iter()
-            .map(|n| {
-                let n = n.map(|c| c * sign);
-                [dot(n, camera.right), dot(n, camera.up), dot(n, camera.back)]
-            })
-            .collect();
-        let projected: Vec<Option<([f32; 2], f32)>> = vertices
-            .iter()
-            .map(|&p| {
-                let in_camera = camera.to_camera(p);
-                camera
-                    .project_camera(in_camera)
-                    .map(|xy| (xy, 1.0 / in_camera[2]))
-            })
-            .collect();
-        let triangles = self.setup_triangles(&projected, width, height);
+        // The normals (a serial sum over faces) beside the projection: the workers would
+        // otherwise wait for both in turn.
+        let (normals, projected): (Vec<[f32; 3]>, Vec<Projected>) = rayon::join(
+            || {
+                vertex_normals(vertices, &self.faces)
+                    .into_iter()
+                    .map(|n| {
+                        let n = n.map(|c| c * sign);
+                        [dot(n, camera.right), dot(n, camera.up), dot(n, camera.back)]
+                    })
+                    .collect()
+            },
+            || {
+                vertices
+                    .par_iter()
+                    .map(|&p| {
+                        let in_camera = camera.to_camera(p);
+                        camera
+                            .project_camera(in_camera)
+                            .map(|xy| (xy, 1.0 / in_camera[2]))
+                    })
+                    .collect()
+            },
+        );
+        let lights = lights();
+        let lit = (self.vertex_lighting && scalars.is_none()).then(|| {
+            vertex_colours_lit(
+                &normals,
+                self.vertex_colours.as_deref(),
+                &self.options,
+                &lights,
+            )
+        });
+        let triangles = self.setup_triangles(&projected, lit.as_deref(), width, height);
 
         // Bands of whole output rows, so each band resolves its own pixels.
         let band_rows = BAND_PIXEL_ROWS * s;
@@ -588,15 +611,6 @@ impl Renderer {
             }
         }
 
-        let lights = lights();
-        let lit = (self.vertex_lighting && scalars.is_none()).then(|| {
-            vertex_colours_lit(
-                &normals,
-                self.vertex_colours.as_deref(),
-                &self.options,
-                &lights,
-            )
-        });
         let mut image = RgbaImage::new(self.options.width, self.options.height, [0; 4])?;
         let band_bytes = (BAND_PIXEL_ROWS * self.options.width * 4) as usize;
         let skipped = image
@@ -608,7 +622,7 @@ impl Renderer {
                 let shading = Shading {
                     triangles: &triangles,
                     normals: &normals,
-                    lit: lit.as_deref(),
+                    lit_per_vertex: lit.is_some(),
                     scalars,
                     colours: self.vertex_colours.as_deref(),
                     options: &self.options,
@@ -629,7 +643,8 @@ impl Renderer {
 
     fn setup_triangles(
         &self,
-        projected: &[Option<([f32; 2], f32)>],
+        projected: &[Projected],
+        lit: Option<&[[[f32; 3]; 2]]>,
         width: u32,
         height: u32,
     ) -> Vec<Option<ScreenTriangle>> {
@@ -672,13 +687,21 @@ impl Renderer {
             let inv_depth = [p[0].1, p[1].1, p[2].1];
             let inv_depth_plane =
                 depth_plane(&edges, fixed_area, inv_depth, (col0 as u32, row0 as u32));
+            let back = clockwise_on_screen != self.flip_winding;
+            let colours = lit.map_or([[0.0; 3]; 3], |lit| {
+                let side = usize::from(back);
+                let [a, b, c] = face.map(|v| lit[v as usize][side]);
+                let minus = |p: [f32; 3]| [p[0] - c[0], p[1] - c[1], p[2] - c[2]];
+                [c, minus(a), minus(b)]
+            });
             Some(ScreenTriangle {
                 vertices: face,
+                colours,
                 x,
                 y,
                 inv_depth,
                 inv_area: 1.0 / area,
-                back: clockwise_on_screen != self.flip_winding,
+                back,
                 rows: (row0 as u32, row1 as u32),
                 cols: (col0 as u32, col1 as u32),
                 inv_depth_plane,
@@ -774,9 +797,9 @@ struct Shading<'a> {
     /// Indexed by face; `None` for faces that cover no sample.
     triangles: &'a [Option<ScreenTriangle>],
     normals: &'a [[f32; 3]],
-    /// Colours lit per vertex (outside, inside), when the triangles are too small for
-    /// per-pixel lighting to show.
-    lit: Option<&'a [[[f32; 3]; 2]]>,
+    /// Lit per vertex (the triangles too small for per-pixel lighting to show): the
+    /// triangles carry their vertices' lit colours ([`ScreenTriangle::colours`]).
+    lit_per_vertex: bool,
     scalars: Option<(&'a [f32], &'a ColourScale)>,
     colours: Option<&'a [[u8; 3]]>,
     options: &'a RenderOptions,
@@ -1192,7 +1215,7 @@ fn resolve_with<const S: usize>(pixels: &mut [u8], band: &Band, owner: &[u32], s
                     let centre = |o: usize| (o * S) as f32 + S as f32 / 2.0;
                     let tri = triangle(shading.triangles, first);
                     let (sx, sy) = (centre(ox), band.y0 as f32 + centre(oy));
-                    shade(tri, perspective_weights(tri, sx, sy), shading)
+                    shade(tri, sx, sy, shading)
                 });
                 continue;
             }
@@ -1224,7 +1247,7 @@ fn resolve_with<const S: usize>(pixels: &mut [u8], band: &Band, owner: &[u32], s
                 let sx = (ox * S) as f32 + offsets[k][0] as f32 / n + 0.5;
                 let sy = (band.y0 as usize + oy * S) as f32 + offsets[k][1] as f32 / n + 0.5;
                 let tri = triangle(shading.triangles, owners[k]);
-                shade(tri, perspective_weights(tri, sx, sy), shading)
+                shade(tri, sx, sy, shading)
             };
             if distinct == 1 {
                 out.copy_from_slice(&colour(0));
@@ -1245,14 +1268,19 @@ fn resolve_with<const S: usize>(pixels: &mut [u8], band: &Band, owner: &[u32], s
     }
 }
 
-/// Perspective-correct weights of the first two vertices at sample position (px, py).
-fn perspective_weights(tri: &ScreenTriangle, px: f32, py: f32) -> [f32; 2] {
+/// Screen-space (affine) weights of the first two vertices at sample position (px, py).
+fn screen_weights(tri: &ScreenTriangle, px: f32, py: f32) -> [f32; 2] {
     let [x0, x1, x2] = tri.x;
     let [ya, yb, yc] = tri.y;
     let l0 = ((x2 - x1) * (py - yb) - (yc - yb) * (px - x1)) * tri.inv_area;
     let l1 = ((x0 - x2) * (py - yc) - (ya - yc) * (px - x2)) * tri.inv_area;
     // Snapping can put a covered sample a hair outside the float triangle.
-    let (l0, l1) = (l0.clamp(0.0, 1.0), l1.clamp(0.0, 1.0));
+    [l0.clamp(0.0, 1.0), l1.clamp(0.0, 1.0)]
+}
+
+/// Perspective-correct weights of the first two vertices at sample position (px, py).
+fn perspective_weights(tri: &ScreenTriangle, px: f32, py: f32) -> [f32; 2] {
+    let [l0, l1] = screen_weights(tri, px, py);
     let l2 = (1.0 - l0 - l1).max(0.0);
     let w = [
         l0 * tri.inv_depth[0],
@@ -1267,7 +1295,39 @@ fn perspective_weights(tri: &ScreenTriangle, px: f32, py: f32) -> [f32; 2] {
     }
 }
 
-fn shade(tri: &ScreenTriangle, [w0, w1]: [f32; 2], shading: &Shading) -> [u8; 4] {
+/// The colour of `tri` at sample position (px, py).
+fn shade(tri: &ScreenTriangle, px: f32, py: f32, shading: &Shading) -> [u8; 4] {
+    // `as u8` saturates, so adding 0.5 rounds without a libm call.
+    let to_pixel = |rgb: [f32; 3]| {
+        [
+            (rgb[0] + 0.5) as u8,
+            (rgb[1] + 0.5) as u8,
+            (rgb[2] + 0.5) as u8,
+            255,
+        ]
+    };
+    if shading.lit_per_vertex {
+        // Lit per vertex, which is chosen for triangles of a few pixels: the colours
+        // blend with screen-space weights (perspective changes them by far less than a
+        // level there), from the colours the triangle was set up with.
+        let [l0, l1] = screen_weights(tri, px, py);
+        let [c, d0, d1] = tri.colours;
+        return to_pixel([
+            c[0] + l0 * d0[0] + l1 * d1[0],
+            c[1] + l0 * d0[1] + l1 * d1[1],
+            c[2] + l0 * d0[2] + l1 * d1[2],
+        ]);
+    }
+    to_pixel(lit_per_pixel(
+        tri,
+        perspective_weights(tri, px, py),
+        shading,
+    ))
+}
+
+/// The colour (0..=255 per channel, unclamped) of `tri` lit at the point of weights
+/// `[w0, w1]` (per-pixel lighting).
+fn lit_per_pixel(tri: &ScreenTriangle, [w0, w1]: [f32; 2], shading: &Shading) -> [f32; 3] {
     // Written out per channel: the array `map`s this replaced were not inlined and were a
     // fifth of a frame's time on the ICT head.
     let w2 = 1.0 - w0 - w1;
@@ -1280,47 +1340,31 @@ fn shade(tri: &ScreenTriangle, [w0, w1]: [f32; 2], shading: &Shading) -> [u8; 4]
             w0 * ca[2] + w1 * cb[2] + w2 * cc[2],
         ]
     };
-    let rgb = match shading.lit {
-        // Lit per vertex: the colours blend.
-        Some(lit) => {
-            let side = usize::from(tri.back);
-            blend(lit[a][side], lit[b][side], lit[c][side])
-        }
-        None => {
-            let n = blend(shading.normals[a], shading.normals[b], shading.normals[c]);
-            let base = if tri.back {
-                rgb_f32(shading.options.inside_colour)
-            } else {
-                match shading.scalars {
-                    Some((values, scale)) => {
-                        let value = w0 * values[a] + w1 * values[b] + w2 * values[c];
-                        rgb_f32(scale.rgb(value))
-                    }
-                    None => match shading.colours {
-                        Some(colours) => blend(
-                            rgb_f32(colours[a]),
-                            rgb_f32(colours[b]),
-                            rgb_f32(colours[c]),
-                        ),
-                        None => rgb_f32(shading.options.surface_colour),
-                    },
-                }
-            };
-            let style = match (tri.back, shading.scalars.is_some()) {
-                (true, _) => Surface::Inside,
-                (false, true) => Surface::Map,
-                (false, false) => Surface::Outside,
-            };
-            lit_colour(n, base, style, shading.lights)
+    let n = blend(shading.normals[a], shading.normals[b], shading.normals[c]);
+    let base = if tri.back {
+        rgb_f32(shading.options.inside_colour)
+    } else {
+        match shading.scalars {
+            Some((values, scale)) => {
+                let value = w0 * values[a] + w1 * values[b] + w2 * values[c];
+                rgb_f32(scale.rgb(value))
+            }
+            None => match shading.colours {
+                Some(colours) => blend(
+                    rgb_f32(colours[a]),
+                    rgb_f32(colours[b]),
+                    rgb_f32(colours[c]),
+                ),
+                None => rgb_f32(shading.options.surface_colour),
+            },
         }
     };
-    // `as u8` saturates, so adding 0.5 rounds without a libm call.
-    [
-        (rgb[0] + 0.5) as u8,
-        (rgb[1] + 0.5) as u8,
-        (rgb[2] + 0.5) as u8,
-        255,
-    ]
+    let style = match (tri.back, shading.scalars.is_some()) {
+        (true, _) => Surface::Inside,
+        (false, true) => Surface::Map,
+        (false, false) => Surface::Outside,
+    };
+    lit_colour(n, base, style, shading.lights)
 }
 
 fn rgb_f32([r, g, b]: [u8; 3]) -> [f32; 3] {

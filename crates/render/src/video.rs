@@ -9,6 +9,8 @@ use std::fmt;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, Command, Stdio};
+use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
+use std::thread::JoinHandle;
 
 use hava_io::child::StderrTail;
 
@@ -128,7 +130,7 @@ pub struct PreviewWriter {
 enum Sink {
     Ffmpeg {
         child: Child,
-        stdin: Option<ChildStdin>,
+        pipe: Option<FramePipe>,
         stderr: StderrTail,
         temp: PathBuf,
     },
@@ -243,9 +245,9 @@ impl PreviewWriter {
                     self.output.display()
                 )));
             }
-            Some(Sink::Ffmpeg { stdin, .. }) => stdin
+            Some(Sink::Ffmpeg { pipe, .. }) => pipe
                 .as_mut()
-                .is_none_or(|pipe| pipe.write_all(frame.as_bytes()).is_err()),
+                .is_none_or(|pipe| !pipe.send(frame.as_bytes())),
             Some(Sink::Png { temp_dir, .. }) => {
                 let path = temp_dir.join(frame_name(self.frames));
                 if let Err(e) = frame.save_png(&path) {
@@ -261,12 +263,12 @@ impl PreviewWriter {
             // ffmpeg has exited; its stderr says why.
             if let Some(Sink::Ffmpeg {
                 child,
-                stdin,
+                pipe,
                 stderr,
                 temp,
             }) = self.sink.take()
             {
-                let (status, message) = reap(child, stdin, stderr);
+                let (status, message) = reap(child, pipe, stderr);
                 let _ = std::fs::remove_file(&temp);
                 return Err(RenderError::Ffmpeg {
                     path: self.output.clone(),
@@ -298,11 +300,11 @@ impl PreviewWriter {
         match sink {
             Sink::Ffmpeg {
                 child,
-                stdin,
+                pipe,
                 stderr,
                 temp,
             } => {
-                let (status, message) = reap(child, stdin, stderr);
+                let (status, message) = reap(child, pipe, stderr);
                 if status != "exit status: 0" || !temp.is_file() {
                     let _ = std::fs::remove_file(&temp);
                     return Err(RenderError::Ffmpeg {
@@ -453,11 +455,18 @@ fn spawn_ffmpeg(
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
         Err(e) => return Err(RenderError::io(&settings.ffmpeg, e)),
     };
-    let stdin = child.stdin.take();
+    let pipe = match child.stdin.take().map(FramePipe::new).transpose() {
+        Ok(pipe) => pipe,
+        Err(e) => {
+            let _ = child.kill();
+            let _ = child.wait();
+            return Err(RenderError::io(output, e));
+        }
+    };
     let stderr = StderrTail::drain(child.stderr.take(), STDERR_KEEP);
     Ok(Some(Sink::Ffmpeg {
         child,
-        stdin,
+        pipe,
         stderr,
         temp,
     }))
@@ -476,10 +485,64 @@ fn png_sink(output: &Path, settings: &PreviewSettings, reason: FallbackReason) -
     })
 }
 
+/// Frames queued for ffmpeg beyond the one being written (1 MiB each at 512 px).
+const PIPE_QUEUE: usize = 2;
+
+/// ffmpeg's stdin, fed by a thread of its own: the caller draws the next frame while one
+/// goes down the pipe (1 MiB through a 64 KiB pipe, as fast as ffmpeg reads it; written
+/// by the drawing thread, it held the renderer's workers idle).
+struct FramePipe {
+    frames: SyncSender<Vec<u8>>,
+    /// Written buffers coming back to be filled again.
+    spent: Receiver<Vec<u8>>,
+    thread: JoinHandle<()>,
+}
+
+impl FramePipe {
+    fn new(mut stdin: ChildStdin) -> std::io::Result<Self> {
+        let (frames, queue) = sync_channel::<Vec<u8>>(PIPE_QUEUE);
+        let (give_back, spent) = sync_channel(PIPE_QUEUE + 2);
+        let thread = std::thread::Builder::new()
+            .name("hava-ffmpeg-pipe".into())
+            .spawn(move || {
+                for bytes in queue {
+                    // A failed write means ffmpeg exited: stop, so the next send fails and
+                    // the caller reads ffmpeg's status and stderr.
+                    if stdin.write_all(&bytes).is_err() {
+                        return;
+                    }
+                    let _ = give_back.try_send(bytes);
+                }
+            })?;
+        Ok(Self {
+            frames,
+            spent,
+            thread,
+        })
+    }
+
+    /// Queues one frame; `false` once the pipe has broken.
+    fn send(&mut self, bytes: &[u8]) -> bool {
+        let mut buffer = self.spent.try_recv().unwrap_or_default();
+        buffer.clear();
+        buffer.extend_from_slice(bytes);
+        self.frames.send(buffer).is_ok()
+    }
+
+    /// Waits until the queued frames are written, then closes ffmpeg's stdin (its end of
+    /// input). With ffmpeg killed first, the writes fail at once.
+    fn close(self) {
+        drop(self.frames);
+        let _ = self.thread.join();
+    }
+}
+
 /// Closes ffmpeg's stdin, waits for it, and returns its exit status and stderr as one
 /// line (the last few lines it printed, joined).
-fn reap(mut child: Child, stdin: Option<ChildStdin>, stderr: StderrTail) -> (String, String) {
-    drop(stdin);
+fn reap(mut child: Child, pipe: Option<FramePipe>, stderr: StderrTail) -> (String, String) {
+    if let Some(pipe) = pipe {
+        pipe.close();
+    }
     let status = match child.wait() {
         Ok(s) => s.to_string(),
         Err(e) => format!("could not wait for ffmpeg: {e}"),
@@ -498,13 +561,15 @@ fn discard(sink: Sink) {
     match sink {
         Sink::Ffmpeg {
             mut child,
-            stdin,
+            pipe,
             stderr: _,
             temp,
         } => {
-            drop(stdin);
             let _ = child.kill();
             let _ = child.wait();
+            if let Some(pipe) = pipe {
+                pipe.close();
+            }
             let _ = std::fs::remove_file(&temp);
         }
         Sink::Png { temp_dir, .. } => {

@@ -222,9 +222,9 @@ pub(super) fn build_stage1(
     })
 }
 
-/// Stage 1's speech features. The engine path also encodes speech with the engine
-/// (Whisper's fast encoder); the reference path keeps every stage on candle, so the two can
-/// be compared end to end.
+/// Stage 1's speech features, their model loaded. The engine path also encodes speech with
+/// the engine (Whisper's fast encoder); the reference path keeps every stage on candle, so
+/// the two can be compared end to end.
 pub(super) fn open_features(
     options: &AnimateOptions,
     config: &ModelConfig,
@@ -252,6 +252,7 @@ pub(super) fn open_features(
         Stage1Path::Engine => hava_engine::whisper::open_from_config(&features, cache_dir),
         Stage1Path::Reference => hava_features::open_from_config(&features, cache_dir),
     }
+    .and_then(|opened| opened.prepare().map(|()| opened))
     .map_err(|e| AnimateError::Features {
         audio: options.speech.clone(),
         backend: config.features.backend.clone(),

@@ -376,10 +376,46 @@ const BAND_PIXEL_ROWS: u32 = 16;
 /// The triangles reaching one band, front faces apart from back faces (each in face
 /// order): the front faces are drawn first, so that the back faces behind them (the back
 /// of a head, the inside of its mouth behind closed lips) can be skipped tile by tile.
+///
+/// `cols` is the span of sample columns they reach (inclusive): the band clears, draws
+/// and resolves only that span, the rest of its pixels are background (about half of a
+/// head's frame).
 #[derive(Debug, Clone, Default)]
 struct Bin {
     front: Vec<u32>,
     back: Vec<u32>,
+    cols: Option<(u32, u32)>,
+}
+
+impl Bin {
+    fn push(&mut self, t: u32, tri: &ScreenTriangle, culling: Culling) {
+        if tri.back && culling == Culling::HiddenBackFaces {
+            &mut self.back
+        } else {
+            &mut self.front
+        }
+        .push(t);
+        self.cols = Some(match self.cols {
+            None => tri.cols,
+            Some((c0, c1)) => (c0.min(tri.cols.0), c1.max(tri.cols.1)),
+        });
+    }
+
+    /// The sample columns to work on: `cols` widened to whole tiles and whole pixels, so
+    /// no tile or pixel mixes samples of this frame with stale ones; `None` when no
+    /// triangle reaches the band.
+    fn span(&self, band: &Band) -> Option<(usize, usize)> {
+        let (c0, c1) = self.cols?;
+        let (tile, s) = (TILE as usize, band.supersample as usize);
+        // The least common multiple of the tile side and the pixel side.
+        let align = (1..=s)
+            .map(|k| k * tile)
+            .find(|m| m % s == 0)
+            .unwrap_or(tile * s);
+        let start = c0 as usize / align * align;
+        let end = ((c1 as usize / align + 1) * align).min(band.width as usize);
+        Some((start, end))
+    }
 }
 
 /// Whether back faces hidden behind front faces are skipped ([`render_band`]); the
@@ -601,17 +637,16 @@ impl Renderer {
         for (t, tri) in triangles.iter().enumerate() {
             let Some(tri) = tri else { continue };
             for band in (tri.rows.0 / band_rows)..=(tri.rows.1 / band_rows) {
-                let bin = &mut bins[band as usize];
-                if tri.back && culling == Culling::HiddenBackFaces {
-                    &mut bin.back
-                } else {
-                    &mut bin.front
-                }
-                .push(t as u32);
+                bins[band as usize].push(t as u32, tri, culling);
             }
         }
 
-        let mut image = RgbaImage::new(self.options.width, self.options.height, [0; 4])?;
+        // Background where no triangle reaches ([`Bin::cols`]).
+        let mut image = RgbaImage::new(
+            self.options.width,
+            self.options.height,
+            self.options.background,
+        )?;
         let band_bytes = (BAND_PIXEL_ROWS * self.options.width * 4) as usize;
         let skipped = image
             .bytes_mut()
@@ -840,19 +875,27 @@ fn render_band(pixels: &mut [u8], band: &Band, bin: &Bin, shading: &Shading) -> 
     let Band {
         y0, rows, width, ..
     } = *band;
+    let Some(span) = bin.span(band) else {
+        return 0;
+    };
     let n = (rows * width) as usize;
     BAND_BUFFERS.with_borrow_mut(|buffers| {
         let BandBuffers { depth, owner } = buffers;
-        depth.clear();
+        // Samples outside the span keep whatever an earlier band left: nothing reads them
+        // (the coverage lanes past a row's end rewrite them unchanged).
         depth.resize(n, 0.0);
-        owner.clear();
         owner.resize(n, u32::MAX);
+        for row in 0..rows as usize {
+            let samples = row * width as usize + span.0..row * width as usize + span.1;
+            depth[samples.clone()].fill(0.0);
+            owner[samples].fill(u32::MAX);
+        }
         for &t_id in &bin.front {
             draw_triangle(depth, owner, band, t_id, shading.triangles);
         }
         let mut skipped = 0;
         if !bin.back.is_empty() {
-            let tiles = TileDepths::farthest(depth, band);
+            let tiles = TileDepths::farthest(depth, band, span);
             for &t_id in &bin.back {
                 let tri = triangle(shading.triangles, t_id);
                 let (row0, row1) = band.rows_of(tri);
@@ -863,7 +906,7 @@ fn render_band(pixels: &mut [u8], band: &Band, bin: &Bin, shading: &Shading) -> 
                 }
             }
         }
-        resolve(pixels, band, owner, shading);
+        resolve(pixels, band, owner, shading, span);
         skipped
     })
 }
@@ -1144,13 +1187,16 @@ struct TileDepths {
 }
 
 impl TileDepths {
-    fn farthest(depth: &[f32], band: &Band) -> Self {
+    /// Over the sample columns `span` (whole tiles; the other tiles are never asked).
+    fn farthest(depth: &[f32], band: &Band, span: (usize, usize)) -> Self {
         let width = band.width as usize;
         let columns = width.div_ceil(TILE as usize);
         let mut farthest =
             vec![f32::INFINITY; columns * (band.rows as usize).div_ceil(TILE as usize)];
+        let first_tile = span.0 / TILE as usize;
         for (row, samples) in depth.chunks_exact(width).enumerate() {
-            let tiles = &mut farthest[row / TILE as usize * columns..][..columns];
+            let tiles = &mut farthest[row / TILE as usize * columns + first_tile..][..];
+            let samples = &samples[span.0..span.1];
             for (tile, samples) in tiles.iter_mut().zip(samples.chunks(TILE as usize)) {
                 // A plain comparison rather than `f32::min` (depths are never NaN), so
                 // the minimum vectorises.
@@ -1176,21 +1222,30 @@ impl TileDepths {
 }
 
 /// Output pixels of one band from its samples' owners (see [`render_band`]).
-fn resolve(pixels: &mut [u8], band: &Band, owner: &[u32], shading: &Shading) {
+/// Over the sample columns `span` (whole pixels); the band's other pixels are left as
+/// they are (background).
+fn resolve(pixels: &mut [u8], band: &Band, owner: &[u32], shading: &Shading, span: (usize, usize)) {
     // The sample count as a constant: the pixel loops unroll and the averages divide by
     // a constant (at 2 x 2 samples a third less work per frame than a run-time count).
     match band.supersample {
-        1 => resolve_with::<1>(pixels, band, owner, shading),
-        2 => resolve_with::<2>(pixels, band, owner, shading),
-        3 => resolve_with::<3>(pixels, band, owner, shading),
-        _ => resolve_with::<4>(pixels, band, owner, shading),
+        1 => resolve_with::<1>(pixels, band, owner, shading, span),
+        2 => resolve_with::<2>(pixels, band, owner, shading, span),
+        3 => resolve_with::<3>(pixels, band, owner, shading, span),
+        _ => resolve_with::<4>(pixels, band, owner, shading, span),
     }
 }
 
 /// [`resolve`] at `S` x `S` samples per pixel.
-fn resolve_with<const S: usize>(pixels: &mut [u8], band: &Band, owner: &[u32], shading: &Shading) {
+fn resolve_with<const S: usize>(
+    pixels: &mut [u8],
+    band: &Band,
+    owner: &[u32],
+    shading: &Shading,
+    span: (usize, usize),
+) {
     let width = band.width as usize;
     let out_width = width / S;
+    let pixel_span = span.0 / S..span.1.div_ceil(S);
     let count = (S * S) as u32;
     // Distinct owners of one pixel's samples (at most S * S), with their sample counts
     // and summed sample offsets within the pixel.
@@ -1199,7 +1254,8 @@ fn resolve_with<const S: usize>(pixels: &mut [u8], band: &Band, owner: &[u32], s
     let mut offsets = [[0u32; 2]; 16];
     for (oy, row) in pixels.chunks_exact_mut(out_width * 4).enumerate() {
         let samples = &owner[oy * S * width..(oy + 1) * S * width];
-        for (ox, out) in row.chunks_exact_mut(4).enumerate() {
+        let row = &mut row[pixel_span.start * 4..pixel_span.end.min(out_width) * 4];
+        for (ox, out) in (pixel_span.start..).zip(row.chunks_exact_mut(4)) {
             // Most pixels lie wholly on the background or inside one triangle.
             let first = samples[ox * S];
             let uniform = (0..S).all(|dy| {

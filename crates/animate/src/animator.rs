@@ -364,8 +364,7 @@ pub(crate) struct ChunkBuffers {
     pub(crate) windows: Vec<f32>,
     /// The network's motion of the template.
     face: Vec<f32>,
-    arkit: Vec<[f32; ARKIT_COUNT]>,
-    /// The shown mesh, without and with head pose.
+    /// One frame's shown mesh, without and with head pose.
     shown: Vec<f32>,
     posed: Vec<f32>,
 }
@@ -459,7 +458,6 @@ impl Animator<'_> {
             solve,
         } = state;
         let n = self.template.num_vertices();
-        let shown_n = self.shown_mesh().num_vertices();
         let window = self.config.features.window * self.config.features.dim;
         let frames = buffers.windows.len() / window.max(1);
         let tm = Instant::now();
@@ -479,16 +477,34 @@ impl Animator<'_> {
             });
         }
         let tw = Instant::now();
-        self.dress(buffers, solve.as_mut(), poses, meshes)?;
-        let shown_n = if meshes { shown_n } else { 0 };
+        // Each frame is dressed and sent before the next is: the sinks (the preview's
+        // drawing thread) get the chunk's first frame at once, instead of after the whole
+        // chunk has been solved and dressed (a tenth of a second for 128 ICT frames).
+        let mut solve = solve.as_mut();
         for k in 0..frames {
+            let face = &buffers.face[k * n * 3..(k + 1) * n * 3];
+            let arkit = match solve.as_deref_mut() {
+                Some(solve) => {
+                    Some(solve.next_frame(&in_metres(face.as_chunks::<3>().0, self.metres))?)
+                }
+                None => None,
+            };
+            let pose = poses.map(|p| p[k]);
+            self.dress(
+                face,
+                arkit.as_ref(),
+                pose,
+                meshes,
+                &mut buffers.shown,
+                &mut buffers.posed,
+            )?;
             let frame = Frame {
                 index: start + k,
-                face: &buffers.face[k * n * 3..(k + 1) * n * 3],
-                arkit: buffers.arkit.get(k),
-                shown: &buffers.shown[k * shown_n * 3..(k + 1) * shown_n * 3],
-                posed: &buffers.posed[k * shown_n * 3..(k + 1) * shown_n * 3],
-                pose: poses.map(|p| p[k]),
+                face,
+                arkit: arkit.as_ref(),
+                shown: &buffers.shown,
+                posed: &buffers.posed,
+                pose,
             };
             for sink in sinks.iter_mut() {
                 sink.frame(&frame)?;
@@ -497,42 +513,29 @@ impl Animator<'_> {
         Ok((model_time, tw.elapsed()))
     }
 
-    /// The chunk's ARKit weights (when solved), and with `meshes` the shown mesh (the ICT
-    /// head wearing them, or the face itself) and the shown mesh turned by the head pose.
+    /// With `meshes`, one frame's shown mesh (the ICT head wearing `arkit`, or the face
+    /// itself) into `shown`, and into `posed` the same turned by the head pose.
     fn dress(
         &self,
-        buffers: &mut ChunkBuffers,
-        solve: Option<&mut SolveStream>,
-        poses: Option<&[[f64; 3]]>,
+        face: &[f32],
+        arkit: Option<&[f32; ARKIT_COUNT]>,
+        pose: Option<[f64; 3]>,
         meshes: bool,
+        shown: &mut Vec<f32>,
+        posed: &mut Vec<f32>,
     ) -> Result<()> {
-        let n = self.template.num_vertices();
-        buffers.arkit.clear();
-        if let Some(solve) = solve {
-            for f in buffers.face.chunks_exact(n * 3) {
-                let weights = solve.next_frame(&in_metres(f.as_chunks::<3>().0, self.metres))?;
-                buffers.arkit.push(weights);
-            }
-        }
-        buffers.shown.clear();
-        buffers.posed.clear();
+        shown.clear();
+        posed.clear();
         if !meshes {
             return Ok(());
         }
-        match self.ict() {
-            Some(ict) => {
-                for weights in &buffers.arkit {
-                    ict.push_frame(weights, &mut buffers.shown)?;
-                }
-            }
-            None => buffers.shown.extend_from_slice(&buffers.face),
+        match (self.ict(), arkit) {
+            (Some(ict), Some(weights)) => ict.push_frame(weights, shown)?,
+            _ => shown.extend_from_slice(face),
         }
-        buffers.posed.extend_from_slice(&buffers.shown);
-        if let (Some(poses), Some(rig)) = (poses, &self.pose_rig) {
-            let shown_n = self.shown_mesh().num_vertices();
-            for (frame, &pose) in buffers.posed.chunks_exact_mut(shown_n * 3).zip(poses) {
-                rig.apply_in_place(as_vertices(frame), pose)?;
-            }
+        posed.extend_from_slice(shown);
+        if let (Some(pose), Some(rig)) = (pose, &self.pose_rig) {
+            rig.apply_in_place(as_vertices(posed), pose)?;
         }
         Ok(())
     }

@@ -160,11 +160,10 @@ impl WhisperEncoderEngine {
         let d = dims.n_audio_state;
         let dh = d / dims.n_audio_head;
         let scale = (1.0 / (dh as f64).sqrt()) as f32;
-        let conv1 = Conv::load(w, "encoder.conv1", (dims.n_mels, d, 3), 1, 1)?;
-        let conv2 = Conv::load(w, "encoder.conv2", (d, d, 3), 2, 1)?;
-        let positions = w.get("encoder.positional_embedding", &[dims.n_audio_ctx, d])?;
-        let mut blocks = Vec::with_capacity(dims.n_audio_layer);
-        for i in 0..dims.n_audio_layer {
+        // The blocks are converted in parallel (the f16 reads and transposes of one block
+        // are independent of the others'): loading is on the path to every clip's first
+        // frame.
+        let block = |i: usize| -> Result<Block> {
             let p = format!("encoder.blocks.{i}");
             let get = |name: &str, shape: &[usize]| w.get(&format!("{p}.{name}"), shape);
             let mut qkv_w = vec![0f32; d * 3 * d];
@@ -190,7 +189,7 @@ impl WhisperEncoderEngine {
                     *o = b * s;
                 }
             }
-            blocks.push(Block {
+            Ok(Block {
                 attn_ln: Norm::load(w, &format!("{p}.attn_ln"), d)?,
                 qkv_w,
                 qkv_b,
@@ -198,8 +197,26 @@ impl WhisperEncoderEngine {
                 mlp_ln: Norm::load(w, &format!("{p}.mlp_ln"), d)?,
                 fc1: Dense::load(w, &format!("{p}.mlp.0"), d, 4 * d)?,
                 fc2: Dense::load(w, &format!("{p}.mlp.2"), 4 * d, d)?,
-            });
-        }
+            })
+        };
+        let (blocks, convs) = rayon::join(
+            || {
+                (0..dims.n_audio_layer)
+                    .into_par_iter()
+                    .map(block)
+                    .collect::<Result<Vec<Block>>>()
+            },
+            || -> Result<_> {
+                Ok((
+                    Conv::load(w, "encoder.conv1", (dims.n_mels, d, 3), 1, 1)?,
+                    Conv::load(w, "encoder.conv2", (d, d, 3), 2, 1)?,
+                    w.get("encoder.positional_embedding", &[dims.n_audio_ctx, d])?,
+                ))
+            },
+        );
+        // The convolutions' errors first, as when they loaded first.
+        let (conv1, conv2, positions) = convs?;
+        let blocks = blocks?;
         Ok(Self {
             dims: dims.clone(),
             conv1,

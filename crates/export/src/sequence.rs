@@ -76,9 +76,15 @@ pub fn write_obj_sequence(
     write_sequence(animation, dir, "obj", options, |vertices, out| {
         out.extend_from_slice(header.as_bytes());
         let mut text = String::with_capacity(vertices.len() * 32);
-        for [x, y, z] in vertices {
+        let mut digits = ryu::Buffer::new();
+        for xyz in vertices {
             // Shortest round-trip formatting: reading the file gives back the same f32s.
-            let _ = writeln!(text, "v {x} {y} {z}");
+            text.push('v');
+            for &c in xyz {
+                text.push(' ');
+                text.push_str(digits.format(c));
+            }
+            text.push('\n');
         }
         out.extend_from_slice(text.as_bytes());
         out.extend_from_slice(&static_block);

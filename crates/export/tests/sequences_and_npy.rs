@@ -78,6 +78,38 @@ fn obj_and_ply_sequences_read_back_equal_the_posed_frames() {
     }
 }
 
+/// Values whose shortest text is awkward (exponents either way, subnormals, negative
+/// zero, the largest finite f32) read back from OBJ bit for bit.
+#[test]
+fn obj_coordinates_read_back_bit_for_bit_whatever_their_size() {
+    let template = sphere(4, 6, false);
+    let n = template.num_vertices();
+    let awkward = [
+        1e-30f32,
+        -3.4028235e38,
+        -0.0,
+        1e-40,
+        123456790.0,
+        0.1,
+        -7.0e-5,
+        1.0,
+        f32::MIN_POSITIVE,
+        16777217.0,
+    ];
+    let vertices: Vec<[f32; 3]> = (0..n)
+        .map(|v| [0, 1, 2].map(|k| awkward[(3 * v + k) % awkward.len()]))
+        .collect();
+    let frames = InMemoryFrames::new(vertices.clone(), n).unwrap();
+    let animation = Animation::new(&template, &frames, FPS).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("obj");
+    write_obj_sequence(&animation, &out, &SequenceOptions::default()).unwrap();
+    let read = Mesh::load(out.join("00000.obj")).unwrap();
+    let bits =
+        |vs: &[[f32; 3]]| -> Vec<[u32; 3]> { vs.iter().map(|p| p.map(f32::to_bits)).collect() };
+    assert_eq!(bits(&read.vertices), bits(&vertices));
+}
+
 #[test]
 fn sequence_errors_name_the_file_and_leave_no_temporary_files() {
     let template = sphere(4, 6, false);

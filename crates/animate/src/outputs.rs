@@ -244,7 +244,7 @@ impl PreviewThread {
             .name("hava-preview".into())
             .spawn(move || {
                 for vertices in queue {
-                    writer.push_frame(&renderer.render(&vertices)?)?;
+                    writer.push_frame(renderer.render(&vertices)?)?;
                 }
                 Ok(writer)
             })

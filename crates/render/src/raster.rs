@@ -1685,7 +1685,7 @@ mod tests {
     #[test]
     fn both_coverage_loops_draw_the_same_bytes() {
         if !Coverage::Avx2.is_available() {
-            eprintln!("SKIPPED: this CPU has no AVX2, only the scalar coverage loop runs");
+            hava_testkit::skip_optional("this CPU has no AVX2, only the scalar coverage loop runs");
             return;
         }
         let same = |mesh: &Mesh, options: RenderOptions| {

@@ -9,7 +9,7 @@ use std::fmt;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, Command, Stdio};
-use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
+use std::sync::mpsc::{SyncSender, sync_channel};
 use std::thread::JoinHandle;
 
 use hava_io::child::StderrTail;
@@ -225,8 +225,9 @@ impl PreviewWriter {
         self.frames
     }
 
-    /// Appends one frame; it must have the size given to [`PreviewWriter::create`].
-    pub fn push_frame(&mut self, frame: &RgbaImage) -> Result<()> {
+    /// Appends one frame; it must have the size given to [`PreviewWriter::create`]. Taken
+    /// by value: its bytes go to ffmpeg's pipe thread as they are, without a copy.
+    pub fn push_frame(&mut self, frame: RgbaImage) -> Result<()> {
         if frame.width() != self.width || frame.height() != self.height {
             return Err(RenderError::invalid(format!(
                 "{}: frame {} is {}x{}, the preview is {}x{}",
@@ -247,7 +248,7 @@ impl PreviewWriter {
             }
             Some(Sink::Ffmpeg { pipe, .. }) => pipe
                 .as_mut()
-                .is_none_or(|pipe| !pipe.send(frame.as_bytes())),
+                .is_none_or(|pipe| !pipe.send(frame.into_bytes())),
             Some(Sink::Png { temp_dir, .. }) => {
                 let path = temp_dir.join(frame_name(self.frames));
                 if let Err(e) = frame.save_png(&path) {
@@ -368,7 +369,7 @@ where
     let options = renderer.options();
     let mut writer = PreviewWriter::create(output, options.width, options.height, settings)?;
     for vertices in frames {
-        writer.push_frame(&renderer.render(vertices.as_ref())?)?;
+        writer.push_frame(renderer.render(vertices.as_ref())?)?;
     }
     writer.finish()
 }
@@ -493,15 +494,12 @@ const PIPE_QUEUE: usize = 2;
 /// by the drawing thread, it held the renderer's workers idle).
 struct FramePipe {
     frames: SyncSender<Vec<u8>>,
-    /// Written buffers coming back to be filled again.
-    spent: Receiver<Vec<u8>>,
     thread: JoinHandle<()>,
 }
 
 impl FramePipe {
     fn new(mut stdin: ChildStdin) -> std::io::Result<Self> {
         let (frames, queue) = sync_channel::<Vec<u8>>(PIPE_QUEUE);
-        let (give_back, spent) = sync_channel(PIPE_QUEUE + 2);
         let thread = std::thread::Builder::new()
             .name("hava-ffmpeg-pipe".into())
             .spawn(move || {
@@ -511,22 +509,14 @@ impl FramePipe {
                     if stdin.write_all(&bytes).is_err() {
                         return;
                     }
-                    let _ = give_back.try_send(bytes);
                 }
             })?;
-        Ok(Self {
-            frames,
-            spent,
-            thread,
-        })
+        Ok(Self { frames, thread })
     }
 
-    /// Queues one frame; `false` once the pipe has broken.
-    fn send(&mut self, bytes: &[u8]) -> bool {
-        let mut buffer = self.spent.try_recv().unwrap_or_default();
-        buffer.clear();
-        buffer.extend_from_slice(bytes);
-        self.frames.send(buffer).is_ok()
+    /// Queues one frame's bytes; `false` once the pipe has broken.
+    fn send(&mut self, bytes: Vec<u8>) -> bool {
+        self.frames.send(bytes).is_ok()
     }
 
     /// Waits until the queued frames are written, then closes ffmpeg's stdin (its end of

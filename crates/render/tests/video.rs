@@ -81,7 +81,7 @@ fn encode(
     let output = dir.join(name);
     let mut writer = PreviewWriter::create(&output, width, height, settings).unwrap();
     for i in 0..frames {
-        writer.push_frame(&frame(width, height, i)).unwrap();
+        writer.push_frame(frame(width, height, i)).unwrap();
     }
     writer.finish().unwrap()
 }
@@ -200,7 +200,7 @@ fn forced_png_fallback_writes_numbered_frames() {
     assert_eq!(std::fs::read_dir(&frames_dir).unwrap().count(), 3);
     std::fs::write(frames_dir.join("notes.txt"), "mine").unwrap();
     let mut writer = PreviewWriter::create(dir.path().join("clip.mp4"), 40, 30, &settings).unwrap();
-    writer.push_frame(&frame(40, 30, 0)).unwrap();
+    writer.push_frame(frame(40, 30, 0)).unwrap();
     let message = writer.finish().unwrap_err().to_string();
     assert!(
         message.contains("notes.txt") && message.contains("clip_frames"),
@@ -257,7 +257,7 @@ fn ffmpeg_failure_is_reported_with_its_own_message() {
     let result = (|| {
         let mut writer = PreviewWriter::create(&output, 32, 32, &settings)?;
         for i in 0..200 {
-            writer.push_frame(&frame(32, 32, i % 10))?;
+            writer.push_frame(frame(32, 32, i % 10))?;
         }
         writer.finish()
     })();
@@ -304,14 +304,14 @@ fn bad_settings_and_frames_are_errors() {
         .to_string();
     assert!(message.contains("missing"), "{message}");
     let mut writer = PreviewWriter::create(dir.path().join("a.mp4"), 32, 32, &png_only).unwrap();
-    assert!(writer.push_frame(&frame(16, 32, 0)).is_err());
+    assert!(writer.push_frame(frame(16, 32, 0)).is_err());
     assert!(
         writer.finish().is_err(),
         "finishing without frames must fail"
     );
     // Dropping an unfinished writer leaves nothing behind.
     let mut writer = PreviewWriter::create(dir.path().join("b.mp4"), 32, 32, &png_only).unwrap();
-    writer.push_frame(&frame(32, 32, 0)).unwrap();
+    writer.push_frame(frame(32, 32, 0)).unwrap();
     drop(writer);
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
 }
